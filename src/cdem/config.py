@@ -1,0 +1,279 @@
+"""Configuration: defaults, YAML loading, ``--set`` overrides and validation.
+
+The config is a nested dict with the sections ``material``, ``scene``, ``mesh``
+and ``numerics`` (MODEL.md section 8) plus an optional free-form ``workflow``
+section for the Snakemake workflow.  :data:`DEFAULTS` holds the paper's values;
+the JSON Schema :data:`SCHEMA_PATH` types and range-checks every key and is the
+single source of the ranges.  :func:`validate` turns schema violations into
+:class:`ConfigError` messages that name the key by its dotted path.
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import json
+import math
+import re
+from pathlib import Path
+
+import jsonschema
+import yaml
+
+SCHEMA_PATH = Path(__file__).parent / "config.schema.json"
+
+DEFAULTS = {
+    "material": {
+        "density": 3200.0,  # kg/m3
+        "youngs_modulus": 60.0e9,  # Pa
+        "poisson_ratio": 0.25,
+        "cohesion": 36.0e6,  # Pa
+        "tensile_strength": 12.0e6,  # Pa
+        "friction_angle": 40.0,  # deg
+        "dilation_angle": 10.0,  # deg
+        "tensile_fracture_energy": 100.0,  # Pa*m
+        "shear_fracture_energy": 500.0,  # Pa*m
+        "rate_exponent_tensile": 0.3333,  # e2
+        "rate_exponent_shear": 0.3333,  # e1
+    },
+    "scene": {
+        "diameter": 0.010,  # m
+        "velocities": [25.0, 50.0, 75.0, 100.0, 125.0, 150.0],  # m/s
+        "duration": 150.67e-6,  # s
+        "output_interval": 0.5e-6,  # s
+        "wall_friction": 0.839,  # tan(40 deg)
+    },
+    "mesh": {
+        "element_size": 0.6e-3,  # m
+        "target_tets": None,
+        "seed": 0,
+    },
+    "numerics": {
+        "spring_stiffness_factor": 10.0,
+        "time_step_factor": 0.5,
+        "local_damping": 0.05,
+        "fracture": True,
+        "wall_stiffness_factor": 1.0,
+        "rate_scaled_fracture_energy": False,
+        "blowup_energy_factor": 10.0,
+    },
+}
+
+# Extra explanations appended to range errors, by dotted key.
+_HINTS = {
+    "numerics.time_step_factor": "the explicit scheme's stability limit; values above it are refused",
+    "material.poisson_ratio": "0.5 is incompressible: the bulk modulus would be infinite",
+}
+
+_TYPE_NAMES = {
+    "number": "a number",
+    "integer": "an integer",
+    "boolean": "a boolean (true/false)",
+    "array": "a list",
+    "object": "a mapping",
+    "null": "null",
+    "string": "a string",
+}
+
+
+class ConfigError(ValueError):
+    """An invalid configuration file, override or value."""
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads ``60.0e9`` and ``1e-6`` as floats (YAML 1.2).
+
+    PyYAML follows YAML 1.1, where an exponent needs a dot and a sign
+    (``6.0e+10``); otherwise the value silently becomes a string.
+    """
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def _yaml_load(text):
+    """Parse YAML text with :class:`_Loader`."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
+
+
+def _schema():
+    """The config JSON Schema as a dict."""
+    return json.loads(SCHEMA_PATH.read_text())
+
+
+def _deep_merge(base, update):
+    """Merge mapping ``update`` into ``base`` in place (nested dicts merged, rest replaced)."""
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            _deep_merge(base[key], value)
+        else:
+            base[key] = copy.deepcopy(value)
+    return base
+
+
+def _fmt(value):
+    """Short display of a config value in error messages."""
+    return repr(value) if isinstance(value, str) else json.dumps(value)
+
+
+def _dotted(path):
+    """``['scene', 'velocities', 1]`` -> ``'scene.velocities[1]'``."""
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "<config>"
+
+
+def _message(err, schema):
+    """A readable message for one ``jsonschema`` ValidationError."""
+    key = _dotted(err.absolute_path)
+    kind, limit = err.validator, err.validator_value
+    if kind == "additionalProperties":
+        known = list(err.schema.get("properties", {}))
+        msgs = []
+        for extra in sorted(set(err.instance) - set(known)):
+            prefix = f"{key}." if err.absolute_path else ""
+            msg = f"unknown key '{prefix}{extra}'"
+            close = difflib.get_close_matches(str(extra), known, n=1)
+            if close:
+                msg += f" (did you mean '{prefix}{close[0]}'?)"
+            else:
+                msg += f" (known keys: {', '.join(known)})"
+            msgs.append(msg)
+        return "; ".join(msgs)
+    rule = {
+        "minimum": f"must be >= {_fmt(limit)}",
+        "exclusiveMinimum": f"must be > {_fmt(limit)}",
+        "maximum": f"must be <= {_fmt(limit)}",
+        "exclusiveMaximum": f"must be < {_fmt(limit)}",
+        "minItems": "must be a non-empty list",
+    }.get(kind)
+    if kind == "type":
+        types = limit if isinstance(limit, list) else [limit]
+        rule = "must be " + " or ".join(_TYPE_NAMES.get(t, t) for t in types)
+        rule += f", not {type(err.instance).__name__}"
+    if rule is None:
+        rule = err.message
+    hint = _HINTS.get(key)
+    if hint and kind != "type":
+        rule += f" ({hint})"
+    return f"{key} = {_fmt(err.instance)}: {rule}"
+
+
+def _walk_numbers(cfg, path=()):
+    """Yield ``(path, value)`` for every float/int leaf (lists included)."""
+    if isinstance(cfg, dict):
+        for k, v in cfg.items():
+            yield from _walk_numbers(v, path + (k,))
+    elif isinstance(cfg, list):
+        for i, v in enumerate(cfg):
+            yield from _walk_numbers(v, path + (i,))
+    elif isinstance(cfg, (int, float)) and not isinstance(cfg, bool):
+        yield path, cfg
+
+
+def validate(cfg):
+    """Check a full (merged) config; raise :class:`ConfigError` naming every bad key.
+
+    Checks the JSON Schema (types, ranges, unknown keys with a suggestion),
+    finiteness of all numbers and the cross-key rule
+    ``scene.output_interval <= scene.duration``.  Does not modify ``cfg``.
+    """
+    if not isinstance(cfg, dict):
+        raise ConfigError(f"the config must be a mapping of sections, not {type(cfg).__name__}")
+    schema = _schema()
+    validator = jsonschema.Draft7Validator(schema)
+    errors = sorted(validator.iter_errors(cfg), key=lambda e: [str(p) for p in e.absolute_path])
+    msgs = [_message(e, schema) for e in errors]
+    for path, value in _walk_numbers({k: v for k, v in cfg.items() if k != "workflow"}):
+        if not math.isfinite(value):
+            msgs.append(f"{_dotted(path)} = {value}: must be finite")
+    if not msgs:
+        scene = cfg.get("scene", {})
+        if scene.get("output_interval", 0) > scene.get("duration", math.inf):
+            msgs.append(
+                f"scene.output_interval = {_fmt(scene['output_interval'])}: must be <= "
+                f"scene.duration = {_fmt(scene['duration'])}"
+            )
+    if msgs:
+        raise ConfigError(msgs[0] if len(msgs) == 1 else "invalid config:\n" + "\n".join(msgs))
+
+
+def _normalise(cfg):
+    """Canonical number types: floats for number keys, ints for integer keys (stable JSON/hashes)."""
+    props = _schema()["properties"]
+    for section, values in cfg.items():
+        sprops = props.get(section, {}).get("properties", {})
+        for key, value in values.items() if section != "workflow" else ():
+            spec = sprops.get(key, {})
+            types = spec.get("type")
+            types = types if isinstance(types, list) else [types]
+            if "number" in types and isinstance(value, int):
+                values[key] = float(value)
+            elif "integer" in types and isinstance(value, float):  # 2000.0 -> 2000
+                values[key] = int(value)
+            elif spec.get("type") == "array" and spec["items"].get("type") == "number":
+                values[key] = [float(v) for v in value]
+    return cfg
+
+
+def _apply_override(cfg, override):
+    """Apply one ``"section.key=value"`` override to ``cfg`` in place."""
+    key, sep, text = str(override).partition("=")
+    parts = key.strip().split(".")
+    if not sep or len(parts) < 2 or not all(parts):
+        raise ConfigError(f"malformed override {override!r}: expected section.key=value")
+    try:
+        value = _yaml_load(text)
+    except yaml.YAMLError as exc:
+        problem = getattr(exc, "problem", None) or exc
+        raise ConfigError(f"malformed override {override!r}: value is not valid YAML ({problem})") from None
+    node = cfg
+    for i, part in enumerate(parts[:-1]):
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"malformed override {override!r}: '{'.'.join(parts[: i + 1])}' is not a section")
+    node[parts[-1]] = value
+
+
+def load_config(path=None, overrides=()):
+    """Read a YAML config, merge it onto :data:`DEFAULTS`, apply overrides, validate.
+
+    ``path`` None means all defaults; an empty file is valid.  ``overrides`` are
+    strings ``"section.key=value"`` whose value is parsed as YAML (so
+    ``numerics.fracture=false`` is a bool).  Numbers of float-typed keys are
+    returned as floats.  Returns a new dict; :data:`DEFAULTS` is never modified.
+    """
+    cfg = copy.deepcopy(DEFAULTS)
+    if path is not None:
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except FileNotFoundError:
+            raise ConfigError(f"config file not found: {path}") from None
+        except OSError as exc:
+            raise ConfigError(f"cannot read config file {path}: {exc}") from None
+        try:
+            data = _yaml_load(text)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            problem = getattr(exc, "problem", None) or str(exc)
+            raise ConfigError(f"invalid YAML in {path}{where}: {problem}") from None
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"{path}: the config must be a mapping of sections, not {type(data).__name__}")
+        _deep_merge(cfg, data)
+    for override in overrides:
+        _apply_override(cfg, override)
+    validate(cfg)
+    return _normalise(cfg)
+
+
+def config_json(cfg):
+    """Canonical JSON of a resolved config (sorted keys, no whitespace variation)."""
+    return json.dumps(cfg, sort_keys=True, separators=(",", ":"))
