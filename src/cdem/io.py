@@ -1,0 +1,159 @@
+"""netCDF input/output: atomic writes, provenance attributes, checked reads.
+
+Every file cdem writes carries a ``cdem_kind`` attribute ("mesh", "run",
+"fragments", "summary", ...) so that readers can refuse foreign or wrong files
+with a clear message instead of a KeyError deep inside the code.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+import cdem
+
+
+class CdemInputError(ValueError):
+    """An input file that is missing, unreadable, foreign or of the wrong kind."""
+
+
+def _encoding(ds):
+    """Per-variable netCDF encoding: zlib for numeric data, no fill value on coords/ints."""
+    encoding = {}
+    for name, var in ds.variables.items():
+        enc = {}
+        if name in ds.coords or var.dtype.kind in "iub":
+            enc["_FillValue"] = None
+        if name in ds.data_vars and var.dtype.kind in "iuf" and var.ndim > 0:
+            enc.update(zlib=True, complevel=4)
+        if enc:
+            encoding[name] = enc
+    return encoding
+
+
+def write_netcdf_atomic(ds, path):
+    """Write Dataset ``ds`` to ``path`` (netCDF4) so that ``path`` is never half-written.
+
+    The data go to a hidden temporary file in the same directory, which is
+    renamed onto ``path`` only after a complete write; on any error the
+    temporary file is removed and the error re-raised (an existing ``path`` is
+    left untouched).  The parent directory is created if needed.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _git(args, cwd):
+    """stdout of ``git args`` in ``cwd``; raise on any failure."""
+    out = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10, check=True)
+    return out.stdout.strip()
+
+
+def git_commit():
+    """HEAD commit of the git checkout holding the cdem sources (+"-dirty"), or "unknown".
+
+    "-dirty" means tracked files have uncommitted changes.  Returns "unknown"
+    when git is missing, the package is not inside a checkout or its sources
+    are not tracked there (e.g. a site-packages inside some other repository).
+    Never raises.
+    """
+    src = Path(cdem.__file__).resolve().parent
+    try:
+        _git(["ls-files", "--error-unmatch", "__init__.py"], src)
+        commit = _git(["rev-parse", "HEAD"], src)
+        dirty = _git(["status", "--porcelain", "--untracked-files=no"], src)
+    except (OSError, subprocess.SubprocessError, ValueError):
+        return "unknown"
+    return commit + ("-dirty" if dirty else "")
+
+
+def netcdf_attrs(attrs):
+    """Copy of ``attrs`` made netCDF-safe: bools -> 0/1, numpy scalars -> Python, None dropped.
+
+    Dicts and lists are not accepted (store them as JSON strings).
+    """
+    out = {}
+    for key, value in attrs.items():
+        if value is None:
+            continue
+        if isinstance(value, np.generic):
+            value = value.item()
+        if isinstance(value, bool):
+            value = int(value)
+        if not isinstance(value, (str, int, float)):
+            raise TypeError(f"attribute {key!r} = {value!r} is not netCDF-safe (str, int or float)")
+        out[key] = value
+    return out
+
+
+def provenance_attrs(cfg=None, kind="run"):
+    """Global attributes identifying what wrote a file: kind, version, git commit, config.
+
+    ``kind`` is the file's ``cdem_kind`` ("mesh", "run", "fragments", "summary", ...).
+    ``config`` (canonical JSON) is included when ``cfg`` is given.  All values
+    are str/int/float.  Meshes should append ", UGRID-1.0" to ``Conventions``.
+    """
+    from cdem.config import config_json
+
+    attrs = {
+        "Conventions": "CF-1.10",
+        "cdem_kind": str(kind),
+        "cdem_version": str(cdem.__version__),
+        "git_commit": git_commit(),
+    }
+    if cfg is not None:
+        attrs["config"] = config_json(cfg)
+    return attrs
+
+
+def open_cdem_dataset(path, kind):
+    """Load a netCDF file written by cdem fully into memory (the file is closed).
+
+    ``kind`` is the expected ``cdem_kind`` (a str, a tuple of accepted kinds or
+    None for any).  Raises :class:`CdemInputError` naming the file if it is
+    missing, not a readable netCDF/HDF5 file, not written by cdem, or of
+    another kind.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CdemInputError(f"{path}: no such file")
+    try:
+        ds = xr.load_dataset(path, engine="netcdf4", decode_times=False, decode_timedelta=False)
+    except Exception as exc:  # netCDF4/HDF5 raise OSError, RuntimeError, ValueError...
+        raise CdemInputError(f"{path}: not a readable netCDF file ({type(exc).__name__}: {exc})") from exc
+    found = ds.attrs.get("cdem_kind")
+    if found is None:
+        raise CdemInputError(f"{path} was not written by cdem (no cdem_kind attribute)")
+    accepted = (kind,) if isinstance(kind, str) else kind
+    if accepted is not None and found not in accepted:
+        expected = " or ".join(repr(k) for k in accepted)
+        raise CdemInputError(f"{path} is a {found!r} dataset, expected {expected}")
+    return ds
+
+
+def code_version():
+    """``cdem.__version__ + "+" + sha1[:12]`` of all .py/.json files of the cdem package.
+
+    Meant as a Snakemake param (rerun trigger): any edit of the installed
+    sources, including an editable install's, changes it.
+    """
+    root = Path(cdem.__file__).resolve().parent
+    files = sorted(p for p in root.rglob("*") if p.suffix in (".py", ".json") and p.is_file()
+                   and "__pycache__" not in p.parts)
+    digest = hashlib.sha1()
+    for p in files:
+        digest.update(p.relative_to(root).as_posix().encode() + b"\0")
+        digest.update(p.read_bytes() + b"\0")
+    return f"{cdem.__version__}+{digest.hexdigest()[:12]}"

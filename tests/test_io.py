@@ -1,0 +1,147 @@
+"""Tests of cdem.io: atomic writes, provenance attributes, checked reads, code version."""
+import os
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import cdem
+from cdem import io
+from cdem.config import load_config
+from cdem.io import CdemInputError, code_version, open_cdem_dataset, provenance_attrs, write_netcdf_atomic
+
+
+def small_dataset(kind="run", value=1.0):
+    ds = xr.Dataset(
+        {"energy": ("time", np.full(5, value), {"units": "J", "long_name": "energy"}),
+         "count": ("time", np.arange(5, dtype=np.int64), {"units": "1", "long_name": "count"})},
+        coords={"time": ("time", np.linspace(0, 1e-6, 5), {"units": "s", "long_name": "time"})},
+    )
+    ds.attrs.update(provenance_attrs(load_config(), kind=kind))
+    return ds
+
+
+def test_write_and_read_round_trip(tmp_path):
+    path = tmp_path / "sub" / "dir" / "run.nc"  # parent created
+    write_netcdf_atomic(small_dataset(), path)
+    ds = open_cdem_dataset(path, "run")
+    np.testing.assert_array_equal(ds["count"].values, np.arange(5))
+    assert ds["time"].attrs["units"] == "s" and ds["time"].dtype == np.float64  # not decoded
+    assert ds.attrs["cdem_kind"] == "run"
+    assert "_FillValue" not in ds["count"].encoding and "_FillValue" not in ds["time"].encoding
+    assert ds["energy"].encoding.get("zlib") is True
+    assert list(tmp_path.joinpath("sub", "dir").iterdir()) == [path]
+    os.remove(path)  # the file is closed after loading
+
+
+def test_failed_write_keeps_old_file_and_no_temp(tmp_path):
+    path = tmp_path / "run.nc"
+    write_netcdf_atomic(small_dataset(value=1.0), path)
+    before = path.read_bytes()
+    bad = small_dataset(value=2.0)
+    bad.attrs["nested"] = {"not": "allowed"}
+    with pytest.raises(TypeError):
+        write_netcdf_atomic(bad, path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.nc"]
+
+
+def test_failure_after_temp_written_removes_temp(tmp_path, monkeypatch):
+    path = tmp_path / "run.nc"
+    write_netcdf_atomic(small_dataset(value=1.0), path)
+    before = path.read_bytes()
+
+    def boom(src, dst):
+        assert os.path.exists(src)  # the complete temp file exists at this point
+        raise OSError("disk full")
+
+    monkeypatch.setattr(io.os, "replace", boom)
+    with pytest.raises(OSError, match="disk full"):
+        write_netcdf_atomic(small_dataset(value=2.0), path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.nc"]
+
+
+def test_provenance_attrs_are_netcdf_safe(tmp_path):
+    attrs = provenance_attrs(load_config(), kind="mesh")
+    assert attrs["cdem_kind"] == "mesh"
+    assert attrs["cdem_version"] == cdem.__version__
+    assert attrs["Conventions"] == "CF-1.10"
+    assert '"material"' in attrs["config"]
+    commit = attrs["git_commit"]
+    assert commit == "unknown" or len(commit.removesuffix("-dirty")) == 40
+    assert all(isinstance(v, (str, int, float)) and not isinstance(v, bool) for v in attrs.values())
+    assert "config" not in provenance_attrs(kind="summary")
+    # and they really survive a netCDF round trip
+    path = tmp_path / "a.nc"
+    write_netcdf_atomic(xr.Dataset(attrs=attrs), path)
+    assert open_cdem_dataset(path, "mesh").attrs["config"] == attrs["config"]
+
+
+def test_git_commit_outside_checkout_is_unknown(monkeypatch, tmp_path):
+    fake = tmp_path / "cdem"
+    fake.mkdir()
+    (fake / "__init__.py").write_text("")
+    monkeypatch.setattr(cdem, "__file__", str(fake / "__init__.py"))
+    assert io.git_commit() == "unknown"
+    monkeypatch.setenv("PATH", "")  # git missing
+    assert io.git_commit() == "unknown"
+
+
+def test_netcdf_attrs_converts_and_rejects():
+    out = io.netcdf_attrs({"a": True, "b": np.float64(1.5), "c": None, "d": "x"})
+    assert out == {"a": 1, "b": 1.5, "d": "x"} and type(out["b"]) is float
+    with pytest.raises(TypeError, match="'e'"):
+        io.netcdf_attrs({"e": {"x": 1}})
+
+
+def test_open_missing_file(tmp_path):
+    with pytest.raises(CdemInputError, match=r"missing\.nc: no such file"):
+        open_cdem_dataset(tmp_path / "missing.nc", "run")
+
+
+def test_open_corrupt_file(tmp_path):
+    path = tmp_path / "garbage.nc"
+    path.write_bytes(b"this is not netCDF at all \x00\x01\x02" * 50)
+    with pytest.raises(CdemInputError, match=r"garbage\.nc: not a readable netCDF file"):
+        open_cdem_dataset(path, "run")
+
+
+def test_open_truncated_file(tmp_path):
+    path = tmp_path / "cut.nc"
+    write_netcdf_atomic(small_dataset(), path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CdemInputError, match=r"cut\.nc"):
+        open_cdem_dataset(path, "run")
+
+
+def test_open_foreign_netcdf(tmp_path):
+    path = tmp_path / "foreign.nc"
+    xr.Dataset({"x": ("n", np.arange(3.0))}).to_netcdf(path)
+    with pytest.raises(CdemInputError, match=r"foreign\.nc was not written by cdem \(no cdem_kind attribute\)"):
+        open_cdem_dataset(path, "run")
+
+
+def test_open_wrong_kind(tmp_path):
+    path = tmp_path / "run.nc"
+    write_netcdf_atomic(small_dataset("run"), path)
+    with pytest.raises(CdemInputError, match=r"run\.nc is a 'run' dataset, expected 'mesh'"):
+        open_cdem_dataset(path, "mesh")
+    assert open_cdem_dataset(path, ("mesh", "run")).attrs["cdem_kind"] == "run"
+    assert open_cdem_dataset(path, None).attrs["cdem_kind"] == "run"
+
+
+def test_code_version_tracks_sources(monkeypatch, tmp_path):
+    v = code_version()
+    assert v.startswith(cdem.__version__ + "+") and len(v.split("+")[-1]) == 12
+    assert code_version() == v
+    fake = tmp_path / "cdem"
+    fake.mkdir()
+    (fake / "__init__.py").write_text("x = 1\n")
+    monkeypatch.setattr(cdem, "__file__", str(fake / "__init__.py"))
+    first = code_version()
+    (fake / "new.json").write_text("{}")
+    second = code_version()
+    (fake / "__init__.py").write_text("x = 2\n")
+    assert len({v, first, second, code_version()}) == 4
