@@ -1,0 +1,383 @@
+"""Numba kernels of one explicit CDEM step (MODEL.md §2–3).
+
+Three passes, each a flat ``prange`` loop that writes only its own entries (no scatter
+races, so a run is bit-identical for any thread count):
+
+1. ``block_forces``  – constant-strain tets, nodal forces from the block stress (eq. 1);
+2. ``spring_forces`` – interface springs: incremental trial forces (eq. 2), tension
+   cut-off with linear fracture-energy softening (eq. 3), Mohr–Coulomb shear with
+   softening (eq. 4), strain-rate peak strength (eq. 5), broken springs as frictional
+   contacts;
+3. ``node_update``   – gather spring forces, rigid-plane penalty contact with friction,
+   Cundall local damping, explicit update v += a dt, x += v dt.
+
+Arrays are structure-of-arrays: vectors are stored as (3, n).  Node ``k*n_tets + e``
+is corner k of block e.  Dissipated work is accumulated per spring / per node so that
+the energy sums are taken (deterministically) only at output times.
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numba import prange
+
+JIT = dict(cache=True, parallel=True, fastmath=False, boundscheck=False, error_model="numpy")
+
+
+@nb.njit(**JIT)
+def block_forces(x, grad, volume, lam, mu, f, w_block, record):
+    """Elastic forces of constant-strain tets (eq. 1), written to ``f`` (3, 4n).
+
+    Objective by construction: the Green–Lagrange strain E = (FᵀF − I)/2 vanishes in a
+    rigid rotation.  The stress S = λ tr(E) I + 2μ E is eq. 1 integrated (linear
+    elasticity, K − 2G/3 = λ, G = μ), the nodal forces f_k = −V (F S) ∇N_k.  With
+    ``record`` the strain energy V (μ E:E + λ tr(E)²/2) of each block goes to ``w_block``.
+    """
+    n = volume.shape[0]
+    for e in prange(n):
+        i1 = n + e
+        i2 = 2 * n + e
+        i3 = 3 * n + e
+        # edge vectors from corner 0
+        a1x = x[0, i1] - x[0, e]
+        a1y = x[1, i1] - x[1, e]
+        a1z = x[2, i1] - x[2, e]
+        a2x = x[0, i2] - x[0, e]
+        a2y = x[1, i2] - x[1, e]
+        a2z = x[2, i2] - x[2, e]
+        a3x = x[0, i3] - x[0, e]
+        a3y = x[1, i3] - x[1, e]
+        a3z = x[2, i3] - x[2, e]
+        g1x = grad[0, e]
+        g1y = grad[1, e]
+        g1z = grad[2, e]
+        g2x = grad[3, e]
+        g2y = grad[4, e]
+        g2z = grad[5, e]
+        g3x = grad[6, e]
+        g3y = grad[7, e]
+        g3z = grad[8, e]
+        # deformation gradient F_ij = sum_k a_k,i g_k,j
+        f00 = a1x * g1x + a2x * g2x + a3x * g3x
+        f01 = a1x * g1y + a2x * g2y + a3x * g3y
+        f02 = a1x * g1z + a2x * g2z + a3x * g3z
+        f10 = a1y * g1x + a2y * g2x + a3y * g3x
+        f11 = a1y * g1y + a2y * g2y + a3y * g3y
+        f12 = a1y * g1z + a2y * g2z + a3y * g3z
+        f20 = a1z * g1x + a2z * g2x + a3z * g3x
+        f21 = a1z * g1y + a2z * g2y + a3z * g3y
+        f22 = a1z * g1z + a2z * g2z + a3z * g3z
+        # Green-Lagrange strain E = (F^T F - I) / 2
+        e00 = 0.5 * (f00 * f00 + f10 * f10 + f20 * f20 - 1.0)
+        e11 = 0.5 * (f01 * f01 + f11 * f11 + f21 * f21 - 1.0)
+        e22 = 0.5 * (f02 * f02 + f12 * f12 + f22 * f22 - 1.0)
+        e01 = 0.5 * (f00 * f01 + f10 * f11 + f20 * f21)
+        e02 = 0.5 * (f00 * f02 + f10 * f12 + f20 * f22)
+        e12 = 0.5 * (f01 * f02 + f11 * f12 + f21 * f22)
+        # second Piola-Kirchhoff stress, eq. (1)
+        tr = e00 + e11 + e22
+        s00 = lam * tr + 2.0 * mu * e00
+        s11 = lam * tr + 2.0 * mu * e11
+        s22 = lam * tr + 2.0 * mu * e22
+        s01 = 2.0 * mu * e01
+        s02 = 2.0 * mu * e02
+        s12 = 2.0 * mu * e12
+        # first Piola-Kirchhoff P = F S, times -V
+        v = -volume[e]
+        p00 = v * (f00 * s00 + f01 * s01 + f02 * s02)
+        p01 = v * (f00 * s01 + f01 * s11 + f02 * s12)
+        p02 = v * (f00 * s02 + f01 * s12 + f02 * s22)
+        p10 = v * (f10 * s00 + f11 * s01 + f12 * s02)
+        p11 = v * (f10 * s01 + f11 * s11 + f12 * s12)
+        p12 = v * (f10 * s02 + f11 * s12 + f12 * s22)
+        p20 = v * (f20 * s00 + f21 * s01 + f22 * s02)
+        p21 = v * (f20 * s01 + f21 * s11 + f22 * s12)
+        p22 = v * (f20 * s02 + f21 * s12 + f22 * s22)
+        # f_k = -V P grad N_k, f_0 = -(f_1 + f_2 + f_3)
+        f1x = p00 * g1x + p01 * g1y + p02 * g1z
+        f1y = p10 * g1x + p11 * g1y + p12 * g1z
+        f1z = p20 * g1x + p21 * g1y + p22 * g1z
+        f2x = p00 * g2x + p01 * g2y + p02 * g2z
+        f2y = p10 * g2x + p11 * g2y + p12 * g2z
+        f2z = p20 * g2x + p21 * g2y + p22 * g2z
+        f3x = p00 * g3x + p01 * g3y + p02 * g3z
+        f3y = p10 * g3x + p11 * g3y + p12 * g3z
+        f3z = p20 * g3x + p21 * g3y + p22 * g3z
+        f[0, e] = -(f1x + f2x + f3x)
+        f[1, e] = -(f1y + f2y + f3y)
+        f[2, e] = -(f1z + f2z + f3z)
+        f[0, i1] = f1x
+        f[1, i1] = f1y
+        f[2, i1] = f1z
+        f[0, i2] = f2x
+        f[1, i2] = f2y
+        f[2, i2] = f2z
+        f[0, i3] = f3x
+        f[1, i3] = f3y
+        f[2, i3] = f3z
+        if record:
+            w_block[e] = volume[e] * (
+                mu * (e00 * e00 + e11 * e11 + e22 * e22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12))
+                + 0.5 * lam * tr * tr
+            )
+
+
+@nb.njit(**JIT)
+def spring_forces(
+    x, v, dt, face_nodes, spring_a, spring_b, spring_area, spring_length, k_normal,
+    shear_ratio, fn, fs, u_pn, u_ps, peak_t, peak_c, broken, w_fracture, w_friction,
+    force, fracture, tensile_strength, cohesion, tan_phi, gf_t, gf_s, e_t, e_s, rate_gf,
+):
+    """Update the three springs of every interface and store their force on side B.
+
+    ``k_normal`` is kn·A_c (N/m) per spring, ks·A_c = shear_ratio·kn·A_c.  State per
+    spring: normal force ``fn`` (compression positive), shear force ``fs`` (3, S),
+    plastic opening ``u_pn`` and slip ``u_ps``, peak strengths ``peak_t``, ``peak_c``
+    (frozen once softening starts), ``broken`` flag, cumulative fracture and friction
+    work.  ``force`` holds the spring's force on node B (node A gets −force) and, on
+    entry, that of the previous step.  In a step where a spring yields, the dissipated
+    work is E_old − E_new − ½ (F_old + F_new)·Δu, which closes the energy balance of
+    the spring exactly; the Coulomb part of slip on intact springs goes to friction,
+    the rest (softening of σt and c, and the stored energy a breaking spring can no
+    longer hold) is fracture work.
+    """
+    nf = face_nodes.shape[1]
+    for f in prange(nf):
+        p0 = face_nodes[0, f]
+        p1 = face_nodes[1, f]
+        p2 = face_nodes[2, f]
+        # current outward unit normal of block A's face (A -> B)
+        ux = x[0, p1] - x[0, p0]
+        uy = x[1, p1] - x[1, p0]
+        uz = x[2, p1] - x[2, p0]
+        wx = x[0, p2] - x[0, p0]
+        wy = x[1, p2] - x[1, p0]
+        wz = x[2, p2] - x[2, p0]
+        nx = uy * wz - uz * wy
+        ny = uz * wx - ux * wz
+        nz = ux * wy - uy * wx
+        inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx *= inv
+        ny *= inv
+        nz *= inv
+        for i in range(3):
+            s = 3 * f + i
+            a = spring_a[s]
+            b = spring_b[s]
+            kn = k_normal[s]
+            ks = shear_ratio * kn
+            area = spring_area[s]
+            # relative displacement increment of B w.r.t. A, split into normal / shear
+            dux = (v[0, b] - v[0, a]) * dt
+            duy = (v[1, b] - v[1, a]) * dt
+            duz = (v[2, b] - v[2, a]) * dt
+            dun = dux * nx + duy * ny + duz * nz
+            dsx = dux - dun * nx
+            dsy = duy - dun * ny
+            dsz = duz - dun * nz
+            fn_old = fn[s]
+            sx = fs[0, s]
+            sy = fs[1, s]
+            sz = fs[2, s]
+            s_old = math.sqrt(sx * sx + sy * sy + sz * sz)
+            # carry the old shear force into the current face plane (objectivity)
+            if s_old > 0.0:
+                sn = sx * nx + sy * ny + sz * nz
+                sx -= sn * nx
+                sy -= sn * ny
+                sz -= sn * nz
+                rescale = s_old / max(math.sqrt(sx * sx + sy * sy + sz * sz), 1e-300)
+                sx *= rescale
+                sy *= rescale
+                sz *= rescale
+            # elastic trial forces, eq. (2)
+            sx -= ks * dsx
+            sy -= ks * dsy
+            sz -= ks * dsz
+            s_trial = math.sqrt(sx * sx + sy * sy + sz * sz)
+            was_broken = broken[s] != 0
+            yielded = False
+            slip_friction = 0.0
+            s_new = s_trial
+            if was_broken:
+                # contact of a broken interface: compression where the pair overlaps
+                # along the normal, Coulomb friction |Fs| <= Fn tan(phi)
+                gap = (x[0, b] - x[0, a]) * nx + (x[1, b] - x[1, a]) * ny + (x[2, b] - x[2, a]) * nz
+                n_force = max(0.0, -kn * gap)
+                limit = tan_phi * n_force
+                if s_trial > limit:
+                    yielded = True
+                    s_new = limit
+            else:
+                n_force = fn_old - kn * dun
+                if fracture:
+                    kn_area = kn / area  # Pa/m
+                    ks_area = ks / area
+                    inv_rate = 1.0 / (dt * spring_length[s]) if dt > 0.0 else 0.0
+                    # ---- tension cut-off with linear softening, eq. (3); peak by eq. (5)
+                    if u_pn[s] > 0.0:
+                        st_peak = peak_t[s]
+                    else:
+                        st_peak = tensile_strength * (1.0 + max(dun, 0.0) * inv_rate) ** e_t
+                    gft = gf_t * st_peak / tensile_strength if rate_gf and tensile_strength > 0.0 else gf_t
+                    h_t = st_peak * st_peak / (2.0 * gft) if gft > 0.0 else math.inf  # Pa/m
+                    st = max(0.0, st_peak - h_t * u_pn[s]) if gft > 0.0 else st_peak
+                    t_trial = -n_force
+                    if t_trial > st * area:
+                        yielded = True
+                        if u_pn[s] == 0.0:
+                            peak_t[s] = st_peak  # frozen from now on
+                        st_new = -1.0  # snap-back (h_t >= kn) or brittle: fails at once
+                        dup = 0.0
+                        if h_t < kn_area:
+                            dup = (t_trial - st * area) / (area * (kn_area - h_t))
+                            st_new = st - h_t * dup
+                        if st_new <= 0.0:
+                            st_new = 0.0
+                            dup = st / h_t if h_t < math.inf else 0.0
+                            broken[s] = 1
+                        n_force = -st_new * area
+                        u_pn[s] += max(dup, 1e-300)
+                    # ---- Mohr-Coulomb shear with linear softening of c, eq. (4)
+                    if u_ps[s] > 0.0:
+                        c_peak = peak_c[s]
+                    else:
+                        c_peak = cohesion * (1.0 + math.sqrt(dsx * dsx + dsy * dsy + dsz * dsz) * inv_rate) ** e_s
+                    gfs = gf_s * c_peak / cohesion if rate_gf and cohesion > 0.0 else gf_s
+                    h_s = c_peak * c_peak / (2.0 * gfs) if gfs > 0.0 else math.inf
+                    c = max(0.0, c_peak - h_s * u_ps[s]) if gfs > 0.0 else c_peak
+                    limit = max(0.0, n_force * tan_phi + c * area)
+                    if broken[s] == 0 and s_trial > limit:
+                        yielded = True
+                        if u_ps[s] == 0.0:
+                            peak_c[s] = c_peak
+                        c_new = -1.0
+                        dus = 0.0
+                        if h_s < ks_area:
+                            dus = (s_trial - limit) / (ks - area * h_s)
+                            c_new = c - h_s * dus
+                        if c_new <= 0.0:
+                            c_new = 0.0
+                            dus = (s_trial - limit) / ks + (c / h_s if h_s < math.inf else 0.0)
+                            broken[s] = 1
+                        s_new = max(0.0, n_force * tan_phi + c_new * area)
+                        slip_friction = max(0.0, n_force) * tan_phi * dus
+                        u_ps[s] += max(dus, 1e-300)
+                    if broken[s] != 0:
+                        # just broken: both strengths are zero (F_dt = F_dc = 1) and the
+                        # interface becomes a contact of the node pair
+                        if u_pn[s] == 0.0:
+                            peak_t[s] = st_peak
+                        if u_ps[s] == 0.0:
+                            peak_c[s] = c_peak
+                        u_pn[s] += 1e-300
+                        u_ps[s] += 1e-300
+                        gap = (x[0, b] - x[0, a]) * nx + (x[1, b] - x[1, a]) * ny + (x[2, b] - x[2, a]) * nz
+                        n_force = max(0.0, -kn * gap)
+                        s_new = min(s_new, tan_phi * n_force)
+            if yielded:
+                scale = s_new / s_trial if s_trial > 0.0 else 0.0
+                sx *= scale
+                sy *= scale
+                sz *= scale
+            gx = n_force * nx + sx
+            gy = n_force * ny + sy
+            gz = n_force * nz + sz
+            if yielded:
+                # work dissipated in this step: E_old - E_new - (F_old + F_new).du / 2
+                e_old = 0.5 * fn_old * fn_old / kn + 0.5 * s_old * s_old / ks
+                e_new = 0.5 * n_force * n_force / kn + 0.5 * s_new * s_new / ks
+                work = 0.5 * ((force[0, s] + gx) * dux + (force[1, s] + gy) * duy + (force[2, s] + gz) * duz)
+                w = e_old - e_new - work
+                if was_broken:
+                    w_friction[s] += w
+                else:
+                    wf = min(max(w, 0.0), slip_friction)
+                    w_friction[s] += wf
+                    w_fracture[s] += w - wf
+            fn[s] = n_force
+            fs[0, s] = sx
+            fs[1, s] = sy
+            fs[2, s] = sz
+            force[0, s] = gx
+            force[1, s] = gy
+            force[2, s] = gz
+
+
+@nb.njit(**JIT)
+def node_update(
+    x, v, dt, f_block, force, node_spring, node_sign, mass, k_wall, wall_friction,
+    wall_fn, wall_ft, w_wall_friction, damping, w_damping, v_mid, record,
+):
+    """Sum the forces on each node, add the rigid plane z = 0 and local damping, step.
+
+    Plane: penalty normal force k_wall·(−z) for z < 0 and an incremental tangential
+    spring of the same stiffness capped by Coulomb friction.  Local damping (Cundall):
+    F_d = −c_d |F| sign(v) per DOF.  Semi-implicit Euler: v += a dt, x += v dt.
+    With ``record`` the mid-step velocity (v_old + v_new)/2 is stored in ``v_mid``.
+    """
+    nn = mass.shape[0]
+    nt = nn // 4
+    for p in prange(nn):
+        fx = f_block[0, p]
+        fy = f_block[1, p]
+        fz = f_block[2, p]
+        for j in range(3):
+            s = node_spring[j, p]
+            if s >= 0:
+                sg = node_sign[j, p]
+                fx += sg * force[0, s]
+                fy += sg * force[1, s]
+                fz += sg * force[2, s]
+        vx = v[0, p]
+        vy = v[1, p]
+        vz = v[2, p]
+        # rigid plane z = 0, normal +z
+        kw = k_wall[p % nt]
+        z = x[2, p]
+        fnw = -kw * z if z < 0.0 else 0.0
+        tx = wall_ft[0, p]
+        ty = wall_ft[1, p]
+        if fnw > 0.0 or tx != 0.0 or ty != 0.0:
+            t0x = tx
+            t0y = ty
+            if fnw > 0.0:  # incremental tangential spring while in contact
+                tx -= kw * vx * dt
+                ty -= kw * vy * dt
+            t_trial = math.sqrt(tx * tx + ty * ty)
+            limit = wall_friction * fnw
+            if t_trial > limit:  # Coulomb slip: E_old - E_new - (T_old + T_new).du / 2
+                scale = limit / t_trial
+                tx *= scale
+                ty *= scale
+                w_wall_friction[p] += 0.5 * (t0x * t0x + t0y * t0y - tx * tx - ty * ty) / kw - 0.5 * dt * (
+                    (t0x + tx) * vx + (t0y + ty) * vy
+                ) * (1.0 if fnw > 0.0 else 0.0)
+        wall_fn[p] = fnw
+        wall_ft[0, p] = tx
+        wall_ft[1, p] = ty
+        fx += tx
+        fy += ty
+        fz += fnw
+        # local damping on the unbalanced force
+        dx = -damping * abs(fx) * (1.0 if vx > 0.0 else (-1.0 if vx < 0.0 else 0.0))
+        dy = -damping * abs(fy) * (1.0 if vy > 0.0 else (-1.0 if vy < 0.0 else 0.0))
+        dz = -damping * abs(fz) * (1.0 if vz > 0.0 else (-1.0 if vz < 0.0 else 0.0))
+        inv_m = dt / mass[p]
+        vnx = vx + (fx + dx) * inv_m
+        vny = vy + (fy + dy) * inv_m
+        vnz = vz + (fz + dz) * inv_m
+        # damping work over the step, at the mid-step velocity
+        w_damping[p] -= 0.5 * dt * (dx * (vx + vnx) + dy * (vy + vny) + dz * (vz + vnz))
+        v[0, p] = vnx
+        v[1, p] = vny
+        v[2, p] = vnz
+        x[0, p] += vnx * dt
+        x[1, p] += vny * dt
+        x[2, p] += vnz * dt
+        if record:
+            v_mid[0, p] = 0.5 * (vx + vnx)
+            v_mid[1, p] = 0.5 * (vy + vny)
+            v_mid[2, p] = 0.5 * (vz + vnz)

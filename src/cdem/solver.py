@@ -1,0 +1,334 @@
+"""Orchestration of a CDEM impact run: parameters, state, time loop, statistics.
+
+The kernels in :mod:`cdem.kernels` do one explicit step; this module sets up the
+blocks and springs from a mesh and a config (MODEL.md §2, §8), chooses the stable time
+step, runs the loop, samples the energy and damage statistics of MODEL.md §4–5 at a
+fixed output interval, and returns an xarray Dataset.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .topology import Blocks, build_blocks
+
+ENERGIES = (
+    "kinetic_energy",
+    "element_strain_energy",
+    "spring_strain_energy",
+    "spring_fracture_energy",
+    "friction_energy",
+    "damping_energy",
+    "wall_strain_energy",
+    "wall_friction_energy",
+)
+
+
+class SimulationDiverged(RuntimeError):
+    """The explicit integration blew up (non-finite state or runaway energy)."""
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """Material and numerical parameters in SI units (MODEL.md §1, §8)."""
+
+    density: float = 3200.0
+    youngs_modulus: float = 60.0e9
+    poisson_ratio: float = 0.25
+    cohesion: float = 36.0e6
+    tensile_strength: float = 12.0e6
+    friction_angle: float = 40.0  # deg
+    tensile_fracture_energy: float = 100.0
+    shear_fracture_energy: float = 500.0
+    rate_exponent_tensile: float = 1.0 / 3.0
+    rate_exponent_shear: float = 1.0 / 3.0
+    wall_friction: float = math.tan(math.radians(40.0))
+    spring_stiffness_factor: float = 10.0
+    time_step_factor: float = 0.5
+    local_damping: float = 0.05
+    fracture: bool = True
+    wall_stiffness_factor: float = 1.0
+    rate_scaled_fracture_energy: bool = False
+    blowup_energy_factor: float = 10.0
+
+    @classmethod
+    def from_config(cls, cfg: dict) -> "Parameters":
+        m, sc, nu = cfg["material"], cfg["scene"], cfg["numerics"]
+        return cls(
+            density=float(m["density"]),
+            youngs_modulus=float(m["youngs_modulus"]),
+            poisson_ratio=float(m["poisson_ratio"]),
+            cohesion=float(m["cohesion"]),
+            tensile_strength=float(m["tensile_strength"]),
+            friction_angle=float(m["friction_angle"]),
+            tensile_fracture_energy=float(m["tensile_fracture_energy"]),
+            shear_fracture_energy=float(m["shear_fracture_energy"]),
+            rate_exponent_tensile=float(m["rate_exponent_tensile"]),
+            rate_exponent_shear=float(m["rate_exponent_shear"]),
+            wall_friction=float(sc["wall_friction"]),
+            spring_stiffness_factor=float(nu["spring_stiffness_factor"]),
+            time_step_factor=float(nu["time_step_factor"]),
+            local_damping=float(nu["local_damping"]),
+            fracture=bool(nu["fracture"]),
+            wall_stiffness_factor=float(nu.get("wall_stiffness_factor", 1.0)),
+            rate_scaled_fracture_energy=bool(nu.get("rate_scaled_fracture_energy", False)),
+            blowup_energy_factor=float(nu.get("blowup_energy_factor", 10.0)),
+        )
+
+    # elastic constants
+    @property
+    def shear_modulus(self) -> float:
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+
+    @property
+    def bulk_modulus(self) -> float:
+        return self.youngs_modulus / (3.0 * (1.0 - 2.0 * self.poisson_ratio))
+
+    @property
+    def lame_lambda(self) -> float:
+        return self.bulk_modulus - 2.0 * self.shear_modulus / 3.0
+
+    @property
+    def p_wave_modulus(self) -> float:
+        """M = K + 4G/3, the modulus of uniaxial strain."""
+        return self.bulk_modulus + 4.0 * self.shear_modulus / 3.0
+
+
+class Simulation:
+    """State of one CDEM model and the explicit time loop.
+
+    ``Simulation(blocks, params)`` allocates the state (at rest, reference positions);
+    set ``sim.v`` for the initial velocity, then call :meth:`step` or :meth:`run`.
+    The rigid plane z = 0 acts on every node; ``wall=False`` removes it.
+    """
+
+    def __init__(self, blocks: Blocks, params: Parameters, wall: bool = True, dt: float | None = None):
+        self.blocks, self.params, self.wall = blocks, params, wall
+        b, p = blocks, params
+        nn, ns = b.n_nodes, b.n_springs
+        # springs: kn = alpha M / L per unit area (MODEL.md §2), ks = kn G / M
+        self.k_normal = p.spring_stiffness_factor * p.p_wave_modulus / b.spring_length * b.spring_area
+        self.shear_ratio = p.shear_modulus / p.p_wave_modulus
+        self.mass = np.tile(p.density * b.volume / 4.0, 4)
+        # rigid plane: penalty k_w = beta E h per node, h the block's smallest altitude
+        self.k_wall = (p.wall_stiffness_factor * p.youngs_modulus * b.h_min) if wall else np.zeros(b.n_tets)
+        self.dt_critical = self.critical_time_step()
+        if not 0.0 < p.time_step_factor <= 1.0:
+            raise ValueError(
+                f"numerics.time_step_factor = {p.time_step_factor}: must be in (0, 1]; above 1 the explicit "
+                f"scheme exceeds its stability limit (critical step {self.dt_critical:.3e} s)"
+            )
+        self.dt = p.time_step_factor * self.dt_critical if dt is None else float(dt)
+        # state
+        self.x = b.x0.copy()
+        self.v = np.zeros((3, nn))
+        self.f_block = np.zeros((3, nn))
+        self.w_block = np.zeros(b.n_tets)
+        self.v_mid = np.zeros((3, nn))
+        self.fn = np.zeros(ns)
+        self.fs = np.zeros((3, ns))
+        self.u_pn = np.zeros(ns)
+        self.u_ps = np.zeros(ns)
+        self.peak_t = np.zeros(ns)
+        self.peak_c = np.zeros(ns)
+        self.broken = np.zeros(ns, np.int8)
+        self.w_fracture = np.zeros(ns)
+        self.w_friction = np.zeros(ns)
+        self.spring_force = np.zeros((3, ns))
+        self.wall_fn = np.zeros(nn)
+        self.wall_ft = np.zeros((2, nn))
+        self.w_wall_friction = np.zeros(nn)
+        self.w_damping = np.zeros(nn)
+        self.time = 0.0
+        self.n_steps = 0
+
+    # ------------------------------------------------------------------ time step
+    def critical_time_step(self) -> float:
+        """Smallest critical step 2/omega over all nodes (MODEL.md §2).
+
+        omega² of a node bounds the sum of its block's (2 c_p / h_min)² and the
+        Gershgorin bound of its springs and wall, (2 Σ k_spring + k_wall) / m, using
+        λmax(A + B) <= λmax(A) + λmax(B).
+        """
+        b, p = self.blocks, self.params
+        c_p = math.sqrt(p.p_wave_modulus / p.density)
+        omega_block = np.tile(2.0 * c_p / b.h_min, 4)
+        k_node = np.tile(self.k_wall, 4).astype(float)
+        np.add.at(k_node, b.spring_a, 2.0 * self.k_normal)
+        np.add.at(k_node, b.spring_b, 2.0 * self.k_normal)
+        omega2 = omega_block**2 + k_node / self.mass
+        return float(2.0 / math.sqrt(omega2.max()))
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, n: int = 1, record_last: bool = False) -> None:
+        """Advance ``n`` explicit steps; with ``record_last`` the last step stores the
+        block strain energies and mid-step velocities used by :meth:`statistics`."""
+        b, p = self.blocks, self.params
+        tan_phi = math.tan(math.radians(p.friction_angle))
+        for i in range(n):
+            record = record_last and i == n - 1
+            kernels.block_forces(self.x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, record)
+            kernels.spring_forces(
+                self.x, self.v, self.dt, b.face_nodes, b.spring_a, b.spring_b, b.spring_area, b.spring_length,
+                self.k_normal, self.shear_ratio, self.fn, self.fs, self.u_pn, self.u_ps, self.peak_t, self.peak_c,
+                self.broken, self.w_fracture, self.w_friction, self.spring_force, p.fracture, p.tensile_strength,
+                p.cohesion, tan_phi, p.tensile_fracture_energy, p.shear_fracture_energy, p.rate_exponent_tensile,
+                p.rate_exponent_shear, p.rate_scaled_fracture_energy,
+            )
+            kernels.node_update(
+                self.x, self.v, self.dt, self.f_block, self.spring_force, b.node_spring, b.node_sign, self.mass,
+                self.k_wall, p.wall_friction, self.wall_fn, self.wall_ft, self.w_wall_friction, p.local_damping,
+                self.w_damping, self.v_mid, record,
+            )
+        self.n_steps += n
+        self.time = self.n_steps * self.dt
+
+    # ------------------------------------------------------------------ statistics
+    def damage_factors(self) -> tuple[np.ndarray, np.ndarray]:
+        """Tensile and shear damage factors per spring, eqs. (20)-(21).
+
+        F_dt = 1 − σt/σt_peak = σt_peak u_pn / (2 Gft) (linear softening), likewise
+        F_dc; both are 1 on a broken spring.
+        """
+        p = self.params
+        gft = p.tensile_fracture_energy * (self.peak_t / p.tensile_strength if p.rate_scaled_fracture_energy else 1.0)
+        gfs = p.shear_fracture_energy * (self.peak_c / p.cohesion if p.rate_scaled_fracture_energy else 1.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f_dt = np.where(gft > 0, self.peak_t * self.u_pn / (2.0 * gft), 0.0)
+            f_dc = np.where(gfs > 0, self.peak_c * self.u_ps / (2.0 * gfs), 0.0)
+        broken = self.broken != 0
+        f_dt = np.where(broken, 1.0, np.clip(f_dt, 0.0, 1.0))
+        f_dc = np.where(broken, 1.0, np.clip(f_dc, 0.0, 1.0))
+        return f_dt, f_dc
+
+    def statistics(self) -> dict:
+        """Energies (J), fracture and damage degree, wall force at the current step.
+
+        Uses the block energies and mid-step velocities of the last recorded step.
+        """
+        b = self.blocks
+        area = b.spring_area
+        ke_node = 0.5 * self.mass * np.einsum("ij,ij->j", self.v_mid, self.v_mid)
+        v_block = self.v_mid.reshape(3, 4, b.n_tets).mean(axis=1)
+        ke_block = 0.5 * self.params.density * b.volume * np.einsum("ij,ij->j", v_block, v_block)
+        ks = self.shear_ratio * self.k_normal
+        spring_strain = 0.5 * (self.fn**2 / self.k_normal + np.einsum("ij,ij->j", self.fs, self.fs) / ks)
+        kw = np.tile(self.k_wall, 4)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wall_strain = np.where(kw > 0, 0.5 * (self.wall_fn**2 + (self.wall_ft**2).sum(axis=0)) / kw, 0.0)
+        f_dt, f_dc = self.damage_factors()
+        total_area = area.sum()
+        out = {
+            "kinetic_energy": ke_node.sum(),
+            "kinetic_energy_block": ke_block.sum(),
+            "element_strain_energy": self.w_block.sum(),
+            "spring_strain_energy": spring_strain.sum(),
+            "spring_fracture_energy": self.w_fracture.sum(),
+            "friction_energy": self.w_friction.sum(),
+            "damping_energy": self.w_damping.sum(),
+            "wall_strain_energy": wall_strain.sum(),
+            "wall_friction_energy": self.w_wall_friction.sum(),
+            "fracture_degree": (area * (self.broken != 0)).sum() / total_area if total_area > 0 else 0.0,  # eq. 16
+            "damage_degree": (area * np.maximum(f_dt, f_dc)).sum() / total_area if total_area > 0 else 0.0,  # eq. 17
+            "wall_force": self.wall_fn.sum(),
+        }
+        out["total_energy"] = sum(out[k] for k in ENERGIES)
+        return out
+
+    def kinetic_energy_now(self) -> float:
+        return float(0.5 * (self.mass * (self.v**2).sum(axis=0)).sum())
+
+    # ------------------------------------------------------------------ loop
+    def run(self, duration: float, output_interval: float, progress=None) -> dict:
+        """Integrate to ``duration``, sampling statistics every ``output_interval``.
+
+        Returns a dict of numpy arrays over the output times (including t = 0).  Raises
+        :class:`SimulationDiverged` when the state becomes non-finite or the total
+        energy exceeds ``blowup_energy_factor`` × the initial kinetic energy.
+        ``progress(t, steps, wall)`` is called at every output time.
+        """
+        if output_interval <= 0 or duration <= 0:
+            raise ValueError("duration and output_interval must be > 0")
+        e0 = self.kinetic_energy_now()
+        self.initial_kinetic_energy = e0
+        n_total = int(math.ceil(duration / self.dt - 1e-9))
+        stride = max(1, int(round(output_interval / self.dt)))
+        samples = [0] + list(range(stride, n_total, stride)) + [n_total]
+        samples = sorted(set(samples))
+        rows, times = [], []
+        # t = 0: record without moving (statistics need block energies and v_mid)
+        self.v_mid[:] = self.v
+        p = self.params
+        kernels.block_forces(self.x, self.blocks.grad, self.blocks.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, True)
+        rows.append(self.statistics())
+        times.append(0.0)
+        t_start = _time.perf_counter()
+        done = 0
+        for target in samples[1:]:
+            self.step(target - done, record_last=True)
+            done = target
+            st = self.statistics()
+            self._check_blowup(st, e0)
+            rows.append(st)
+            times.append(self.time)
+            if progress is not None:
+                progress(self.time, done, n_total, _time.perf_counter() - t_start)
+        self.wall_time = _time.perf_counter() - t_start
+        hist = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+        hist["time"] = np.array(times)
+        hist["energy_residual"] = e0 - hist.pop("total_energy")
+        return hist
+
+    def _check_blowup(self, st: dict, e0: float) -> None:
+        total = st["total_energy"]
+        bad = not all(np.isfinite(v) for v in st.values())
+        if bad or not np.isfinite(self.x).all():
+            raise SimulationDiverged(
+                f"run diverged at t = {self.time * 1e6:.3f} us (step {self.n_steps}): the state is not finite; "
+                f"lower numerics.time_step_factor (now {self.params.time_step_factor}) "
+                f"or numerics.spring_stiffness_factor (now {self.params.spring_stiffness_factor})"
+            )
+        if e0 > 0 and total > self.params.blowup_energy_factor * e0:
+            raise SimulationDiverged(
+                f"run diverged at t = {self.time * 1e6:.3f} us (step {self.n_steps}): total energy {total:.4g} J is "
+                f"{total / e0:.3g} x the initial kinetic energy (limit numerics.blowup_energy_factor = "
+                f"{self.params.blowup_energy_factor}); lower numerics.time_step_factor "
+                f"(now {self.params.time_step_factor})"
+            )
+
+
+def print_progress(stream=None, every: float = 2.0):
+    """A progress callback printing simulated time, step rate and ETA (plain lines)."""
+    stream = stream or sys.stderr
+    last = [-math.inf]
+
+    def callback(t, done, total, wall):
+        if wall - last[0] < every and done < total:
+            return
+        last[0] = wall
+        rate = done / wall if wall > 0 else 0.0
+        eta = (total - done) / rate if rate > 0 else float("nan")
+        print(
+            f"t = {t * 1e6:8.3f} us  step {done}/{total} ({100.0 * done / total:5.1f} %)  "
+            f"{rate:8.0f} steps/s  ETA {eta:6.1f} s",
+            file=stream,
+            flush=True,
+        )
+
+    return callback
+
+
+def impact_simulation(points: np.ndarray, tets: np.ndarray, params: Parameters, velocity: float) -> Simulation:
+    """A sphere mesh moving at ``-velocity`` along z toward the plane z = 0."""
+    blocks = build_blocks(points, tets)
+    z_min = blocks.x0[2].min()
+    if z_min < -1e-12:
+        raise ValueError(f"the mesh reaches below the plane z = 0 (z_min = {z_min:.3e} m)")
+    sim = Simulation(blocks, params)
+    sim.v[2, :] = -float(velocity)
+    return sim
