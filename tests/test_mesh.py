@@ -1,0 +1,172 @@
+"""Tests of cdem.mesh: gmsh sphere, Kuhn box, UGRID netCDF round trip and checks."""
+import math
+
+import numpy as np
+import pytest
+
+from cdem.config import load_config
+from cdem.io import CdemInputError, write_netcdf_atomic
+from cdem.mesh import (box_mesh, boundary_nodes, mesh_dataset, mesh_from_config, read_mesh,
+                       sphere_mesh, tet_faces, tet_quality, tet_volumes, write_mesh)
+
+D = 0.010
+R = D / 2
+SPHERE_VOLUME = 4.0 / 3.0 * math.pi * R**3
+
+
+@pytest.fixture(scope="module")
+def coarse():
+    return sphere_mesh(D, element_size=1.5e-3)
+
+
+def test_sphere_mesh_basic(coarse):
+    points, tets, info = coarse
+    assert points.dtype == np.float64 and points.shape[1] == 3
+    assert tets.dtype == np.int64 and tets.shape[1] == 4
+    assert (tet_volumes(points, tets) > 0).all()
+    assert abs(tet_volumes(points, tets).sum() / SPHERE_VOLUME - 1) < 0.04
+    # compact numbering: every node used, indices 0..n-1
+    assert np.array_equal(np.unique(tets), np.arange(len(points)))
+    assert points[:, 2].min() == 0.0 and points[:, 2].max() <= D * (1 + 1e-12)
+    assert np.abs(points[:, :2]).max() <= R * (1 + 1e-12)
+    assert np.linalg.norm(points - [0, 0, R], axis=1).max() <= R * (1 + 1e-9)  # nodes inside the sphere
+    for key in ("element_size", "n_tets", "n_nodes", "seed", "gmsh_version", "min_quality",
+                "mean_edge_length"):
+        assert key in info
+    assert info["n_tets"] == len(tets) and info["n_nodes"] == len(points)
+    assert 0 < info["min_quality"] <= 1 and info["element_size"] == 1.5e-3
+
+
+def test_sphere_volume_converges():
+    errors = [abs(sphere_mesh(D, element_size=h)[2]["volume"] / SPHERE_VOLUME - 1) for h in (2.5e-3, 1.25e-3, 0.8e-3)]
+    assert errors[1] < 0.03 and errors[2] < 0.03
+    assert errors[0] > errors[1] > errors[2]
+
+
+def test_sphere_mesh_reproducible(coarse):
+    points, tets, info = sphere_mesh(D, element_size=1.5e-3)
+    assert np.array_equal(points, coarse[0]) and np.array_equal(tets, coarse[1])
+    assert info == coarse[2]
+
+
+def test_target_tets_within_two_percent():
+    points, tets, info = sphere_mesh(D, element_size=123.0, target_tets=2000)  # element_size ignored
+    assert abs(len(tets) - 2000) <= 0.02 * 2000
+    assert info["n_tets"] == len(tets) and info["target_tets"] == 2000
+    assert 0.5e-3 < info["element_size"] < 2e-3
+    assert (tet_volumes(points, tets) > 0).all()
+
+
+def test_seed_rotates_and_perturbs(coarse):
+    p0, t0, _ = coarse
+    p1, t1, info1 = sphere_mesh(D, element_size=1.5e-3, seed=7)
+    p1b, _, _ = sphere_mesh(D, element_size=1.5e-3, seed=7)
+    p2, _, _ = sphere_mesh(D, element_size=1.5e-3, seed=8)
+    assert np.array_equal(t1, t0)  # same topology
+    assert np.array_equal(p1, p1b)  # reproducible
+    assert not np.allclose(p1, p0) and not np.allclose(p1, p2)
+    assert (tet_volumes(p1, t1) > 0).all()
+    assert tet_volumes(p1, t1).sum() == pytest.approx(tet_volumes(p0, t0).sum(), rel=1e-12)
+    assert info1["seed"] == 7 and p1[:, 2].min() == 0.0
+    # the surface moves rigidly (rotation about the centre, interior-only jitter) ...
+    surface = np.flatnonzero(boundary_nodes(t1, len(p1)))
+    def spread(p):
+        return np.linalg.norm(p[surface] - p[surface[0]], axis=1)
+    np.testing.assert_allclose(spread(p1), spread(p0), rtol=0, atol=1e-15)
+    # ... while interior nodes move relative to it
+    interior = np.setdiff1d(np.arange(len(p1)), surface)
+    def to_interior(p):
+        return np.linalg.norm(p[interior] - p[surface[0]], axis=1)
+    moved = np.abs(to_interior(p1) - to_interior(p0))
+    assert moved.max() > 1e-2 * 1.5e-3 and moved.max() <= 0.1 * 1.5e-3 * (1 + 1e-9)
+
+
+def test_box_mesh_kuhn():
+    nx, ny, nz, lx, ly, lz = 3, 2, 4, 0.3, 0.2, 0.5
+    points, tets = box_mesh(nx, ny, nz, lx, ly, lz, origin=(1.0, -1.0, 2.0))
+    assert points.shape == ((nx + 1) * (ny + 1) * (nz + 1), 3)
+    assert tets.shape == (6 * nx * ny * nz, 4)
+    vol = tet_volumes(points, tets)
+    assert (vol > 0).all()
+    assert vol.sum() == pytest.approx(lx * ly * lz, rel=1e-12)
+    np.testing.assert_allclose(vol, lx * ly * lz / len(tets), rtol=1e-12)  # Kuhn tets have equal volume
+    np.testing.assert_allclose(points.min(axis=0), [1.0, -1.0, 2.0])
+    np.testing.assert_allclose(points.max(axis=0), [1.3, -0.8, 2.5])
+    faces, counts = np.unique(tet_faces(tets), axis=0, return_counts=True)
+    assert set(counts) == {1, 2}  # conforming: interior faces shared by exactly two tets
+    boundary = faces[counts == 1]
+    # boundary faces are exactly the 2 triangles per cell face on the box surface
+    assert len(boundary) == 2 * 2 * (nx * ny + ny * nz + nx * nz)
+    on_surface = np.zeros(len(boundary), dtype=bool)
+    for axis, (lo, hi) in enumerate(zip(points.min(axis=0), points.max(axis=0))):
+        c = points[boundary][:, :, axis]
+        on_surface |= np.isclose(c, lo).all(axis=1) | np.isclose(c, hi).all(axis=1)
+    assert on_surface.all()
+
+
+def test_tet_quality_regular_and_flat():
+    regular = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], dtype=float)
+    assert tet_quality(regular, np.array([[0, 1, 2, 3]]))[0] == pytest.approx(1.0)
+    flat = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], dtype=float)
+    assert tet_quality(flat, np.array([[0, 1, 2, 3]]))[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_write_read_round_trip(tmp_path, coarse):
+    points, tets, info = coarse
+    cfg = load_config()
+    path = tmp_path / "mesh.nc"
+    write_mesh(path, points, tets, info, cfg)
+    p, t, ds = read_mesh(path)
+    assert np.array_equal(p, points) and np.array_equal(t, tets)
+    assert ds.attrs["cdem_kind"] == "mesh"
+    assert ds.attrs["Conventions"] == "CF-1.10, UGRID-1.0"
+    assert ds.attrs["n_tets"] == len(tets) and ds.attrs["gmsh_version"] == info["gmsh_version"]
+    assert ds["mesh"].attrs["cf_role"] == "mesh_topology" and ds["mesh"].attrs["topology_dimension"] == 3
+    assert ds["mesh"].attrs["node_coordinates"] == "node_x node_y node_z"
+    assert ds["tet_node_connectivity"].attrs["cf_role"] == "volume_node_connectivity"
+    assert ds["tet_node_connectivity"].attrs["start_index"] == 0
+    assert dict(ds.sizes) == {"node": len(points), "tet": len(tets), "corner": 4}
+    for name, var in ds.variables.items():
+        assert "units" in var.attrs and "long_name" in var.attrs, name
+    np.testing.assert_allclose(ds["tet_volume"].values, tet_volumes(points, tets))
+
+
+def test_read_mesh_rejects_inverted_tet(tmp_path):
+    points, tets = box_mesh(2, 2, 2, 1.0, 1.0, 1.0)
+    bad = tets.copy()
+    bad[5, [1, 2]] = bad[5, [2, 1]]
+    bad[9, [0, 3]] = bad[9, [3, 0]]
+    ds = mesh_dataset(points, bad, {})
+    path = tmp_path / "inverted.nc"
+    write_netcdf_atomic(ds, path)
+    with pytest.raises(CdemInputError, match=r"inverted\.nc: 2 tets have non-positive volume .*first: tet 5"):
+        read_mesh(path)
+
+
+def test_read_mesh_rejects_degenerate_and_out_of_range(tmp_path):
+    points, tets = box_mesh(1, 1, 1, 1.0, 1.0, 1.0)
+    flat = tets.copy()
+    flat[3, 3] = flat[3, 0]
+    write_mesh(tmp_path / "flat.nc", points, flat)
+    with pytest.raises(CdemInputError, match=r"flat\.nc: 1 tets have non-positive volume"):
+        read_mesh(tmp_path / "flat.nc")
+    ds = mesh_dataset(points, tets)
+    ds["tet_node_connectivity"][2, 1] = len(points)
+    write_netcdf_atomic(ds, tmp_path / "far.nc")
+    with pytest.raises(CdemInputError, match=r"far\.nc: 1 tets have node indices outside .*first: tet 2"):
+        read_mesh(tmp_path / "far.nc")
+
+
+def test_read_mesh_rejects_other_kinds(tmp_path):
+    ds = mesh_dataset(*box_mesh(1, 1, 1, 1, 1, 1))
+    ds.attrs["cdem_kind"] = "run"
+    write_netcdf_atomic(ds, tmp_path / "run.nc")
+    with pytest.raises(CdemInputError, match=r"run\.nc is a 'run' dataset, expected 'mesh'"):
+        read_mesh(tmp_path / "run.nc")
+
+
+def test_mesh_from_config():
+    cfg = load_config(overrides=["mesh.element_size=2.5e-3", "scene.diameter=0.02"])
+    points, tets, info = mesh_from_config(cfg)
+    assert info["diameter"] == 0.02 and points[:, 2].max() == pytest.approx(0.02)
+    assert (tet_volumes(points, tets) > 0).all()
