@@ -15,6 +15,7 @@ import numpy as np
 import xarray as xr
 
 import cdem
+from cdem.config import config_json
 
 
 class CdemInputError(ValueError):
@@ -105,8 +106,6 @@ def provenance_attrs(cfg=None, kind="run"):
     ``config`` (canonical JSON) is included when ``cfg`` is given.  All values
     are str/int/float.  Meshes should append ", UGRID-1.0" to ``Conventions``.
     """
-    from cdem.config import config_json
-
     attrs = {
         "Conventions": "CF-1.10",
         "cdem_kind": str(kind),

@@ -3,6 +3,10 @@
 A mesh is a pair ``(points, tets)``: ``points`` (n, 3) float64 coordinates in m,
 ``tets`` (m, 4) int64 node indices (0-based), every tet positively oriented
 (``tet_volumes > 0``).  Files are UGRID-1.0 netCDF (``cdem_kind = "mesh"``).
+
+Size versus count for the 10 mm sphere (gmsh 4.15, settings of :func:`_gmsh_sphere`):
+h = 1.0 mm gives about 2,600 tets, 0.6 mm about 11,400, and the paper's 79,901
+tets need h = 0.31 mm; gmsh's mean edge comes out at about 1.3 h.
 """
 from __future__ import annotations
 
