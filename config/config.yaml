@@ -1,0 +1,43 @@
+# Default study: the paper's six impact velocities over its full 150.67 us, at a
+# mesh resolution that runs the whole pipeline in minutes on 2 cores.
+# Every key not given here takes its default (the paper's values, MODEL.md
+# section 8; the full list with ranges is src/cdem/config.schema.json).
+# Override on the command line, e.g.
+#   snakemake --config 'numerics={local_damping: 0.02}'
+# or stack a file: snakemake --configfile config/paper.yaml
+
+material:
+  density: 3200.0                # kg/m3
+  youngs_modulus: 60.0e9         # Pa
+  poisson_ratio: 0.25
+  cohesion: 36.0e6               # Pa
+  tensile_strength: 12.0e6       # Pa
+  friction_angle: 40.0           # deg
+  dilation_angle: 10.0           # deg
+  tensile_fracture_energy: 100.0 # Pa m
+  shear_fracture_energy: 500.0   # Pa m
+  rate_exponent_tensile: 0.3333  # e2; 0 switches the rate effect off
+  rate_exponent_shear: 0.3333    # e1
+
+scene:
+  diameter: 0.010                # m
+  velocities: [25, 50, 75, 100, 125, 150]   # m/s, one run each
+  duration: 150.67e-6            # s
+  output_interval: 0.5e-6        # s, sampling of the time histories
+  wall_friction: 0.839           # tan(40 deg)
+
+mesh:
+  element_size: 0.0012           # m; default resolution (to be set by the convergence study)
+  target_tets: null              # e.g. 79901 for the paper's mesh (config/paper.yaml)
+  seed: 0
+
+numerics:
+  spring_stiffness_factor: 10.0  # alpha
+  time_step_factor: 0.5
+  local_damping: 0.05            # c_d
+  fracture: true
+
+# Settings of the workflow itself (workflow/schemas/workflow.schema.yaml).
+workflow:
+  results: results               # where every output, log and benchmark goes
+  threads_per_run: 1             # numba threads per simulation; 1 runs two velocities side by side on 2 cores

@@ -1,0 +1,348 @@
+"""Figs. 6-12 of the study (MODEL.md section 7), drawn from the datasets alone.
+
+:func:`make_figures` reads the summary, run and fragments datasets written by
+``cdem summary``, ``cdem run`` and ``cdem fragments`` and writes each figure as
+PNG (150 dpi) and PDF into one directory; it never reruns physics.
+
+Conventions shared by all figures: one colour per impact velocity, from a fixed
+mapping of 25-150 m/s onto a colormap (:func:`velocity_color`), so a velocity
+has the same colour everywhere; the paper's numbers (Liu et al. 2022, MODEL.md
+section 6, stored as ``paper_*`` in the summary) are drawn as star/diamond
+markers labelled "Liu et al. 2022" beside ours; sizes in mm, times in µs.
+
+matplotlib is imported inside the functions (Agg canvas, no pyplot state), so
+importing this module is cheap (the workflow imports it for FIGURE_NAMES).
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+#: Output base names, in order (the workflow's targets are NAME.png and NAME.pdf).
+FIGURE_NAMES = (
+    "fig06_grading",
+    "fig07_d50",
+    "fig08_fracture_degree",
+    "fig09_damage_degree",
+    "fig10_degrees_vs_velocity",
+    "fig11_damage_factors",
+    "fig12_energy",
+)
+FORMATS = ("png", "pdf")
+DPI = 150
+PAPER_LABEL = "Liu et al. 2022"
+
+#: The velocity range the colours span (m/s); velocities outside take the end colours.
+VELOCITY_RANGE = (25.0, 150.0)
+_CMAP = "plasma"
+_CMAP_SPAN = (0.0, 0.85)  # skip plasma's pale yellow end (poor contrast on white)
+
+# Paper marker styles (ours: filled circles/triangles/squares on lines).
+_PAPER_STYLE = dict(markersize=13, markeredgecolor="black", markeredgewidth=1.0, linestyle="none",
+                    zorder=5)
+_PAPER_MARKERS = ("*", "D")  # first and second quantity of a figure
+
+# Energy histories of Fig. 12: (variable, label, colour, line style).
+_ENERGY_STYLES = (
+    ("kinetic_energy", "kinetic (nodal)", "tab:blue", "-"),
+    ("kinetic_energy_block", "kinetic (block, eq. 7)", "tab:blue", ":"),
+    ("element_strain_energy", "element strain", "tab:orange", "-"),
+    ("spring_strain_energy", "spring strain", "tab:green", "-"),
+    ("spring_fracture_energy", "spring fracture", "tab:red", "-"),
+    ("friction_energy", "friction", "tab:purple", "-"),
+    ("damping_energy", "damping", "tab:brown", "-"),
+    ("wall_strain_energy", "wall strain", "tab:pink", "-"),
+    ("wall_friction_energy", "wall friction", "tab:olive", "-"),
+)
+
+# The paper's three stages (MODEL.md section 6), in µs.
+_STAGES = ((0.0, 5.0, "contact"), (5.0, 20.0, "damage,\nbreaking"), (20.0, None, "fragments flying"))
+
+
+def velocity_color(velocity):
+    """RGBA colour of an impact velocity (m/s): a fixed position on the colormap."""
+    import matplotlib
+
+    lo, hi = VELOCITY_RANGE
+    t = min(max((float(velocity) - lo) / (hi - lo), 0.0), 1.0)
+    a, b = _CMAP_SPAN
+    return matplotlib.colormaps[_CMAP](a + (b - a) * t)
+
+
+def _vlabel(velocity):
+    return f"{float(velocity):g} m/s"
+
+
+def _new_figure(width=6.4, height=4.6, **subplots):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(**subplots)
+    return fig, axes
+
+
+def _save(fig, outdir, name):
+    """Write `fig` as NAME.png and NAME.pdf in `outdir`, each via a temporary file + rename."""
+    written = []
+    for ext in FORMATS:
+        path = Path(outdir) / f"{name}.{ext}"
+        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+        metadata = {"CreationDate": None} if ext == "pdf" else None  # reproducible PDFs
+        try:
+            fig.savefig(tmp, format=ext, dpi=DPI, metadata=metadata)
+            os.replace(tmp, path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        written.append(path)
+    return written
+
+
+def _paper_handle(marker, label):
+    from matplotlib.lines import Line2D
+
+    return Line2D([], [], marker=marker, color="white", label=label, **_PAPER_STYLE)
+
+
+def _series_handle(marker, linestyle, label):
+    from matplotlib.lines import Line2D
+
+    return Line2D([], [], marker=marker, linestyle=linestyle, color="0.3", markerfacecolor="0.5",
+                  label=label)
+
+
+def _velocity_handles(velocities):
+    from matplotlib.lines import Line2D
+
+    return [Line2D([], [], marker="o", linestyle="none", color=velocity_color(v), label=_vlabel(v))
+            for v in velocities]
+
+
+def _by_velocity(datasets):
+    return sorted(datasets, key=lambda ds: float(ds["impact_velocity"].values))
+
+
+def _finite(x, y):
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    keep = np.isfinite(x) & np.isfinite(y)
+    return x[keep], y[keep]
+
+
+# ---------------------------------------------------------------------------
+# The figures
+# ---------------------------------------------------------------------------
+def fig_grading(summary, fragments):
+    """Fig. 6: grading curves, mass passing (%) vs equivalent diameter (mm, log)."""
+    fig, ax = _new_figure()
+    for ds in _by_velocity(fragments):
+        v = float(ds["impact_velocity"].values)
+        size, passing = _finite(ds["grading_size"].values * 1e3, ds["grading_passing"].values * 100)
+        keep = size > 0
+        ax.plot(size[keep], passing[keep], color=velocity_color(v), marker=".", markersize=3,
+                label=_vlabel(v))
+    ax.axhline(50.0, color="0.6", linestyle=":", linewidth=1)
+    ax.text(0.01, 50.0, " D50", transform=ax.get_yaxis_transform(), va="bottom", color="0.4")
+    handles, labels = ax.get_legend_handles_labels()
+    if "paper_d50" in summary:
+        for v, d in zip(summary["impact_velocity"].values, summary["paper_d50"].values):
+            if np.isfinite(d):
+                ax.plot([d * 1e3], [50.0], marker="*", color=velocity_color(v), **_PAPER_STYLE)
+        handles.append(_paper_handle("*", f"{PAPER_LABEL}, D50"))
+    ax.set_xscale("log")
+    ax.set_ylim(0, 102)
+    ax.set_xlabel("Equivalent diameter (mm)")
+    ax.set_ylabel("Mass passing (%)")
+    ax.set_title("Fig. 6  Grading curves")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(handles=handles, loc="upper left", fontsize="small")
+    return fig
+
+
+def _vs_velocity(ax, summary, series, scale, paper=True):
+    """Plot summary variables vs velocity: ours as coloured markers on grey lines, paper stars."""
+    velocities = summary["impact_velocity"].values
+    colors = [velocity_color(v) for v in velocities]
+    handles = []
+    for k, (name, label, marker, linestyle) in enumerate(series):
+        x, y = _finite(velocities, summary[name].values * scale)
+        ax.plot(x, y, color="0.5", linestyle=linestyle, zorder=2)
+        keep = np.isfinite(np.asarray(summary[name].values, float))
+        ax.scatter(x, y, c=[c for c, ok in zip(colors, keep) if ok], marker=marker, s=50,
+                   edgecolors="0.2", zorder=3)
+        handles.append(_series_handle(marker, linestyle, label))
+        pname = f"paper_{name}"
+        if paper and pname in summary:
+            pmarker = _PAPER_MARKERS[k % len(_PAPER_MARKERS)]
+            pv = np.asarray(summary[pname].values, float) * scale
+            for v, p in zip(velocities, pv):
+                if np.isfinite(p):
+                    ax.plot([v], [p], marker=pmarker, color=velocity_color(v), **_PAPER_STYLE)
+            if np.isfinite(pv).any():
+                handles.append(_paper_handle(pmarker, f"{PAPER_LABEL}, {label}"))
+    ax.set_xlabel("Impact velocity (m/s)")
+    ax.grid(True, alpha=0.3)
+    return handles
+
+
+def fig_d50(summary):
+    """Fig. 7: D50 (mm) vs impact velocity."""
+    fig, ax = _new_figure()
+    handles = _vs_velocity(ax, summary, [("d50", "D50 (equivalent diameter)", "o", "-")], 1e3)
+    if "d50_sieve" in summary:
+        handles += _vs_velocity(ax, summary, [("d50_sieve", "D50 (sieve size)", "s", "--")], 1e3,
+                                paper=False)
+    ax.set_yscale("log")
+    ax.set_ylabel("D50 (mm)")
+    ax.set_title("Fig. 7  Median fragment size D50")
+    ax.legend(handles=handles + _velocity_handles(summary["impact_velocity"].values),
+              fontsize="small", loc="best")
+    return fig
+
+
+def _stages(ax, t_end_us):
+    """Shade the paper's three stages where the runs reach them."""
+    for k, (a, b, label) in enumerate(_STAGES):
+        if a >= t_end_us:
+            break
+        b = t_end_us if b is None else min(b, t_end_us)
+        if k % 2 == 0:
+            ax.axvspan(a, b, color="0.93", zorder=0)
+        ax.text((a + b) / 2, 0.98, label, transform=ax.get_xaxis_transform(), ha="center",
+                va="top", fontsize="x-small", color="0.45")
+
+
+def fig_degree_history(summary, runs, name, title, ylabel):
+    """Figs. 8-9: a degree (%) vs time (µs), one curve per velocity; paper finals as stars."""
+    fig, ax = _new_figure()
+    t_end = 0.0
+    for ds in _by_velocity(runs):
+        v = float(ds["impact_velocity"].values)
+        t, y = _finite(ds["time"].values * 1e6, ds[name].values * 100)
+        ax.plot(t, y, color=velocity_color(v), label=_vlabel(v))
+        if t.size:
+            t_end = max(t_end, float(t[-1]))
+    handles, _ = ax.get_legend_handles_labels()
+    pname = f"paper_{name}"
+    if pname in summary and t_end > 0:
+        pv = np.asarray(summary[pname].values, float) * 100
+        for v, p in zip(summary["impact_velocity"].values, pv):
+            if np.isfinite(p):
+                ax.plot([t_end], [p], marker="*", color=velocity_color(v), clip_on=False,
+                        **_PAPER_STYLE)
+        if np.isfinite(pv).any():
+            handles.append(_paper_handle("*", f"{PAPER_LABEL}, final value"))
+    _stages(ax, t_end)
+    ax.set_xlim(0, t_end if t_end > 0 else None)
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("Time (µs)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(handles=handles, fontsize="small", loc="center right")
+    return fig
+
+
+def fig_degrees_vs_velocity(summary):
+    """Fig. 10: final fracture and damage degree (%) vs impact velocity."""
+    fig, ax = _new_figure()
+    handles = _vs_velocity(ax, summary, [
+        ("fracture_degree", "fracture degree $D_f$", "o", "-"),
+        ("damage_degree", "damage degree $D_d$", "^", "--"),
+    ], 100.0)
+    ax.set_ylim(bottom=0)
+    ax.set_ylabel("Final degree (%)")
+    ax.set_title("Fig. 10  Fracture and damage degree")
+    ax.legend(handles=handles + _velocity_handles(summary["impact_velocity"].values),
+              fontsize="small", loc="upper left")
+    return fig
+
+
+def fig_damage_factors(summary):
+    """Fig. 11: mean tensile and shear damage factors F_AT, F_AC vs impact velocity."""
+    fig, ax = _new_figure()
+    handles = _vs_velocity(ax, summary, [
+        ("mean_tensile_damage", "tensile $F_{AT}$", "o", "-"),
+        ("mean_shear_damage", "shear $F_{AC}$", "s", "--"),
+    ], 1.0)
+    ax.set_ylim(bottom=0)
+    ax.set_ylabel("Mean damage factor (1)")
+    ax.set_title("Fig. 11  Mean damage factors of the fragments")
+    ax.legend(handles=handles + _velocity_handles(summary["impact_velocity"].values),
+              fontsize="small", loc="upper left")
+    return fig
+
+
+def fig_energy(runs):
+    """Fig. 12: energies / E0 vs time (µs), one panel per velocity, residual included."""
+    runs = _by_velocity(runs)
+    n = max(len(runs), 1)
+    ncols = min(3, n)
+    nrows = math.ceil(n / ncols)
+    fig, axes = _new_figure(width=4.0 * ncols, height=3.1 * nrows + 1.0, nrows=nrows,
+                            ncols=ncols, sharex=True, sharey=True, squeeze=False)
+    flat = axes.ravel()
+    for ax, ds in zip(flat, runs):
+        v = float(ds["impact_velocity"].values)
+        e0 = float(ds["initial_kinetic_energy"].values)
+        t = ds["time"].values * 1e6
+        for name, label, color, style in _ENERGY_STYLES:
+            if name in ds:
+                ax.plot(t, ds[name].values / e0, color=color, linestyle=style, label=label)
+        if "energy_residual" in ds:
+            ax.plot(t, ds["energy_residual"].values / e0, color="black", linestyle="--",
+                    linewidth=1.0, label="residual")
+        ax.set_title(_vlabel(v), color=velocity_color(v), fontweight="bold")
+        for side in ax.spines.values():
+            side.set_edgecolor(velocity_color(v))
+        ax.axhline(0.0, color="0.7", linewidth=0.6)
+        ax.grid(True, alpha=0.3)
+    for ax in flat[len(runs):]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("Time (µs)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("Energy / $E_0$ (1)")
+    if runs:
+        handles, labels = flat[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncol=5, fontsize="small")
+    fig.suptitle("Fig. 12  Energy histories normalised by the initial kinetic energy $E_0$")
+    return fig
+
+
+def make_figures(summary_path, run_paths, fragment_paths, outdir):
+    """Draw Figs. 6-12 from the datasets and write NAME.png and NAME.pdf to `outdir`.
+
+    Returns the list of paths written (in FIGURE_NAMES order, PNG before PDF).
+    Raises cdem.io.CdemInputError naming a file that is missing or of the wrong kind.
+    """
+    from cdem.io import open_cdem_dataset
+
+    summary = open_cdem_dataset(summary_path, "summary")
+    runs = [open_cdem_dataset(p, "run") for p in run_paths]
+    fragments = [open_cdem_dataset(p, "fragments") for p in fragment_paths]
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+
+    builders = {
+        "fig06_grading": lambda: fig_grading(summary, fragments),
+        "fig07_d50": lambda: fig_d50(summary),
+        "fig08_fracture_degree": lambda: fig_degree_history(
+            summary, runs, "fracture_degree", "Fig. 8  Fracture degree $D_f$",
+            "Fracture degree $D_f$ (%)"),
+        "fig09_damage_degree": lambda: fig_degree_history(
+            summary, runs, "damage_degree", "Fig. 9  Damage degree $D_d$",
+            "Damage degree $D_d$ (%)"),
+        "fig10_degrees_vs_velocity": lambda: fig_degrees_vs_velocity(summary),
+        "fig11_damage_factors": lambda: fig_damage_factors(summary),
+        "fig12_energy": lambda: fig_energy(runs),
+    }
+    written = []
+    for name in FIGURE_NAMES:
+        fig = builders[name]()
+        written += _save(fig, outdir, name)
+    return written

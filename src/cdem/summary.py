@@ -1,0 +1,346 @@
+"""The study summary: one dataset over impact velocity (what `cdem summary` writes).
+
+:func:`build_summary` reads the run datasets (``cdem run``) and the fragments
+datasets (``cdem fragments``) of one study and collects, per impact velocity,
+the final fracture and damage degrees, D50, the mean damage factors, the
+fragment statistics, the final value of every energy normalised by the initial
+kinetic energy, the worst energy-balance residual and the cost of the run.
+Beside them it stores the numbers the paper reports (MODEL.md section 6) as
+``paper_<name>`` variables (NaN where the paper gives none), so that a figure or
+a user compares like with like from one file.
+
+It only reads datasets; it never reruns physics.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+PAPER_CITATION = (
+    "Liu, Feng, Lin (2022), Analysis of 3D brittle particle impact crushing "
+    "characteristics based on CDEM, Chinese Journal of Computational Mechanics 39(3)"
+)
+
+#: Energies of a run dataset (J, over `time`), in the order the figures list them.
+ENERGY_NAMES = (
+    "kinetic_energy",
+    "kinetic_energy_block",
+    "element_strain_energy",
+    "spring_strain_energy",
+    "spring_fracture_energy",
+    "friction_energy",
+    "damping_energy",
+    "wall_strain_energy",
+    "wall_friction_energy",
+)
+
+ENERGY_LONG_NAMES = {
+    "kinetic_energy": "kinetic energy (nodal)",
+    "kinetic_energy_block": "kinetic energy (block centroid, eq. 7)",
+    "element_strain_energy": "element strain energy",
+    "spring_strain_energy": "spring strain energy",
+    "spring_fracture_energy": "spring fracture energy",
+    "friction_energy": "friction energy",
+    "damping_energy": "damping energy",
+    "wall_strain_energy": "wall strain energy",
+    "wall_friction_energy": "wall friction energy",
+}
+
+#: Variables a run dataset must have for the summary.
+RUN_REQUIRED = ENERGY_NAMES + (
+    "energy_residual",
+    "fracture_degree",
+    "damage_degree",
+    "wall_force",
+    "initial_kinetic_energy",
+    "impact_velocity",
+    "time_step",
+    "n_steps",
+    "n_tets",
+    "wall_time",
+)
+
+#: Variables a fragments dataset must have for the summary.
+FRAGMENTS_REQUIRED = (
+    "d50",
+    "d50_sieve",
+    "fragment_count",
+    "largest_fragment_mass_fraction",
+    "mean_tensile_damage",
+    "mean_shear_damage",
+    "impact_velocity",
+)
+
+#: The paper's numbers (MODEL.md section 6), SI / fractions: {name: {velocity: value}}.
+PAPER_VALUES = {
+    "d50": {100.0: 3.19e-3, 150.0: 0.84e-3},
+    "fracture_degree": {25.0: 0.0001, 150.0: 0.4804},
+    "damage_degree": {25.0: 0.0318, 150.0: 0.6119},
+    "mean_tensile_damage": {25.0: 0.02, 150.0: 0.59},
+    "mean_shear_damage": {25.0: 0.01, 150.0: 0.55},
+}
+
+#: The paper's qualitative behaviour per velocity (MODEL.md section 6).
+PAPER_BEHAVIOUR = {
+    25.0: "rebound, local cracks",
+    50.0: "rebound, local cracks",
+    75.0: "cracking, incomplete",
+    100.0: "breaking",
+    125.0: "breaking",
+    150.0: "pulverised",
+}
+
+# Velocities closer than this (m/s) are the same velocity.
+_VELOCITY_TOL = 1e-6
+
+# (units, long_name) of the summary variables.
+_META = {
+    "d50": ("m", "equivalent diameter at 50 % mass passing (D50)"),
+    "d50_sieve": ("m", "sieve size at 50 % mass passing"),
+    "fracture_degree": ("1", "final fracture degree D_f (eq. 16)"),
+    "damage_degree": ("1", "final damage degree D_d (eq. 17)"),
+    "mean_tensile_damage": ("1", "mean tensile damage factor F_AT (eq. 18)"),
+    "mean_shear_damage": ("1", "mean shear damage factor F_AC (eq. 19)"),
+    "fragment_count": ("1", "number of fragments"),
+    "largest_fragment_mass_fraction": ("1", "mass of largest fragment / total mass"),
+    "energy_residual_fraction": ("1", "final energy residual / initial kinetic energy"),
+    "max_abs_energy_residual_fraction": (
+        "1", "maximum over time of |energy residual| / initial kinetic energy"),
+    "initial_kinetic_energy": ("J", "initial kinetic energy E0"),
+    "max_wall_force": ("N", "maximum over time of the wall contact force"),
+    "final_time": ("s", "simulated time at the last output"),
+    "wall_time": ("s", "wall-clock time of the run"),
+    "n_tets": ("1", "number of tetrahedra"),
+    "n_steps": ("1", "number of time steps"),
+    "time_step": ("s", "time step"),
+}
+for _name in ENERGY_NAMES:
+    _META[f"{_name}_fraction"] = ("1", f"final {ENERGY_LONG_NAMES[_name]} / initial kinetic energy")
+
+
+class SummaryInputError(ValueError):
+    """Runs and fragments that do not make one study (the message names the file)."""
+
+
+def _open(path, kind, required):
+    """Load a cdem dataset of `kind`, checking that it has the `required` variables."""
+    from cdem.io import open_cdem_dataset
+
+    ds = open_cdem_dataset(path, kind)
+    missing = [name for name in required if name not in ds.variables]
+    if missing:
+        raise SummaryInputError(f"{path}: {kind} dataset lacks variable(s) {', '.join(missing)}")
+    return ds
+
+
+def _config(ds, path):
+    """The resolved config (dict) from a dataset's `config` attribute."""
+    text = ds.attrs.get("config")
+    if text is None:
+        raise SummaryInputError(f"{path}: no 'config' attribute (not written by cdem run?)")
+    try:
+        cfg = json.loads(text)
+    except ValueError as exc:
+        raise SummaryInputError(f"{path}: 'config' attribute is not JSON ({exc})") from None
+    if not isinstance(cfg, dict):
+        raise SummaryInputError(f"{path}: 'config' attribute is not a mapping")
+    return cfg
+
+
+def _without_velocities(cfg):
+    """Copy of a config without scene.velocities (the one key runs of a study may differ in)."""
+    cfg = json.loads(json.dumps(cfg))
+    if isinstance(cfg.get("scene"), dict):
+        cfg["scene"].pop("velocities", None)
+    cfg.pop("workflow", None)
+    return cfg
+
+
+def _flatten(cfg, prefix=""):
+    out = {}
+    for key, value in cfg.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def _config_differences(a, b):
+    """Dotted keys whose values differ between configs `a` and `b`, with both values."""
+    fa, fb = _flatten(a), _flatten(b)
+    keys = sorted(set(fa) | set(fb))
+    return [f"{k}: {fa.get(k, '<missing>')!r} vs {fb.get(k, '<missing>')!r}"
+            for k in keys if fa.get(k, "<missing>") != fb.get(k, "<missing>")]
+
+
+def _scalar(ds, name):
+    value = np.asarray(ds[name].values)
+    if value.size != 1:
+        source = ds.encoding.get("source", "dataset")
+        raise SummaryInputError(f"{source}: variable {name} is not a scalar (shape {value.shape})")
+    return value.reshape(()).item()
+
+
+def _final(ds, name):
+    """Last value over `time` of a time history."""
+    var = ds[name]
+    return float(var.isel(time=-1).values) if "time" in var.dims else float(var.values)
+
+
+def _run_row(ds, path):
+    e0 = float(_scalar(ds, "initial_kinetic_energy"))
+    if not (math.isfinite(e0) and e0 > 0):
+        raise SummaryInputError(f"{path}: initial_kinetic_energy = {e0} is not positive")
+    row = {
+        "fracture_degree": _final(ds, "fracture_degree"),
+        "damage_degree": _final(ds, "damage_degree"),
+        "energy_residual_fraction": _final(ds, "energy_residual") / e0,
+        "max_abs_energy_residual_fraction":
+            float(np.nanmax(np.abs(np.asarray(ds["energy_residual"].values, float)))) / e0,
+        "initial_kinetic_energy": e0,
+        "max_wall_force": float(np.nanmax(np.asarray(ds["wall_force"].values, float))),
+        "final_time": float(ds["time"].values[-1]) if "time" in ds.variables else math.nan,
+        "wall_time": float(_scalar(ds, "wall_time")),
+        "n_tets": int(_scalar(ds, "n_tets")),
+        "n_steps": int(_scalar(ds, "n_steps")),
+        "time_step": float(_scalar(ds, "time_step")),
+    }
+    for name in ENERGY_NAMES:
+        row[f"{name}_fraction"] = _final(ds, name) / e0
+    return row
+
+
+def _fragments_row(ds):
+    return {
+        "d50": float(_scalar(ds, "d50")),
+        "d50_sieve": float(_scalar(ds, "d50_sieve")),
+        "fragment_count": int(_scalar(ds, "fragment_count")),
+        "largest_fragment_mass_fraction": float(_scalar(ds, "largest_fragment_mass_fraction")),
+        "mean_tensile_damage": float(_scalar(ds, "mean_tensile_damage")),
+        "mean_shear_damage": float(_scalar(ds, "mean_shear_damage")),
+    }
+
+
+def paper_value(name, velocity):
+    """The paper's value of `name` at `velocity` (m/s), NaN where it gives none."""
+    for v, value in PAPER_VALUES.get(name, {}).items():
+        if abs(v - velocity) <= _VELOCITY_TOL:
+            return value
+    return math.nan
+
+
+def build_summary(run_paths, fragment_paths):
+    """The summary dataset of one study (dimension `impact_velocity`, sorted).
+
+    ``run_paths[i]`` and ``fragment_paths[i]`` are the run and fragments files of
+    one velocity.  Raises :class:`SummaryInputError` (or
+    :class:`cdem.io.CdemInputError` for unreadable / wrong-kind files), naming
+    the file, when the lists differ in length, a file lacks a variable, the runs
+    differ in config other than the velocity, two runs share a velocity, or a
+    fragments file does not belong to its run.
+    """
+    from cdem.io import provenance_attrs
+
+    run_paths = [str(p) for p in run_paths]
+    fragment_paths = [str(p) for p in fragment_paths]
+    if not run_paths:
+        raise SummaryInputError("no run files given")
+    if len(run_paths) != len(fragment_paths):
+        raise SummaryInputError(
+            f"{len(run_paths)} run files but {len(fragment_paths)} fragments files; "
+            "give one fragments file per run, in the same order")
+
+    rows = []
+    first_cfg = first_path = None
+    for run_path, frag_path in zip(run_paths, fragment_paths):
+        run = _open(run_path, "run", RUN_REQUIRED)
+        frag = _open(frag_path, "fragments", FRAGMENTS_REQUIRED)
+        cfg = _config(run, run_path)
+        velocity = float(_scalar(run, "impact_velocity"))
+        if first_cfg is None:
+            first_cfg, first_path = cfg, run_path
+        else:
+            diff = _config_differences(_without_velocities(first_cfg), _without_velocities(cfg))
+            if diff:
+                raise SummaryInputError(
+                    f"{run_path}: config differs from {first_path} in more than the velocity: "
+                    + "; ".join(diff))
+        frag_velocity = float(_scalar(frag, "impact_velocity"))
+        if abs(frag_velocity - velocity) > _VELOCITY_TOL:
+            raise SummaryInputError(
+                f"{frag_path}: fragments at impact_velocity {frag_velocity:g} m/s, but its run "
+                f"{run_path} is at {velocity:g} m/s")
+        if "config" in frag.attrs:
+            diff = _config_differences(cfg, _config(frag, frag_path))
+            if diff:
+                raise SummaryInputError(
+                    f"{frag_path}: config differs from its run {run_path}: " + "; ".join(diff))
+        for other in rows:
+            if abs(other["impact_velocity"] - velocity) <= _VELOCITY_TOL:
+                raise SummaryInputError(
+                    f"{run_path}: impact_velocity {velocity:g} m/s already given by {other['run']}")
+        row = {"impact_velocity": velocity, "run": Path(run_path).name,
+               "fragments": Path(frag_path).name}
+        row.update(_run_row(run, run_path))
+        row.update(_fragments_row(frag))
+        rows.append(row)
+        run.close()
+        frag.close()
+
+    rows.sort(key=lambda r: r["impact_velocity"])
+    velocities = np.array([r["impact_velocity"] for r in rows], dtype=float)
+    dim = ("impact_velocity",)
+    data_vars = {}
+    for name, (units, long_name) in _META.items():
+        values = np.array([r[name] for r in rows])
+        data_vars[name] = xr.Variable(dim, values, {"units": units, "long_name": long_name})
+    for name in PAPER_VALUES:
+        units, long_name = _META[name]
+        values = np.array([paper_value(name, v) for v in velocities], dtype=float)
+        data_vars[f"paper_{name}"] = xr.Variable(
+            dim, values, {"units": units, "long_name": f"{long_name}, Liu et al. 2022",
+                          "comment": "NaN where the paper reports no value",
+                          "references": PAPER_CITATION})
+    behaviour = []
+    for v in velocities:
+        match = [text for pv, text in PAPER_BEHAVIOUR.items() if abs(pv - v) <= _VELOCITY_TOL]
+        behaviour.append(match[0] if match else "")
+    data_vars["paper_behaviour"] = xr.Variable(
+        dim, np.array(behaviour, dtype=object),
+        {"long_name": "behaviour the paper reports, Liu et al. 2022",
+         "comment": "empty where the paper reports none", "references": PAPER_CITATION})
+    data_vars["run_file"] = xr.Variable(
+        dim, np.array([r["run"] for r in rows], dtype=object), {"long_name": "run file name"})
+    data_vars["fragments_file"] = xr.Variable(
+        dim, np.array([r["fragments"] for r in rows], dtype=object),
+        {"long_name": "fragments file name"})
+    coords = {"impact_velocity": xr.Variable(dim, velocities,
+                                             {"units": "m s-1", "long_name": "impact velocity",
+                                              "standard_name": "speed"})}
+
+    study_cfg = json.loads(json.dumps(first_cfg))
+    if isinstance(study_cfg.get("scene"), dict):
+        study_cfg["scene"]["velocities"] = [float(v) for v in velocities]
+    attrs = provenance_attrs(study_cfg, kind="summary")
+    attrs.update(
+        title="CDEM impact crushing of a brittle sphere: study summary",
+        references=PAPER_CITATION,
+        comment=("Final values at the end of each run; energies normalised by the initial "
+                 "kinetic energy E0. paper_* variables: the values Liu et al. 2022 report "
+                 "(NaN where none)."),
+    )
+    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+
+def write_summary(run_paths, fragment_paths, out_path):
+    """Build the summary (:func:`build_summary`) and write it atomically to `out_path`."""
+    from cdem.io import write_netcdf_atomic
+
+    ds = build_summary(run_paths, fragment_paths)
+    return write_netcdf_atomic(ds, out_path)

@@ -1,0 +1,18 @@
+# Fragments, grading curve and damage factors of each run.
+
+
+rule fragments:
+    input:
+        run=RUN,
+    output:
+        fragments=FRAGMENTS,
+    params:
+        code=CODE_VERSION,
+    log:
+        logfile("fragments", "v{velocity}.log"),
+    benchmark:
+        benchfile("fragments", "v{velocity}.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem fragments {input.run} -o {output.fragments} > {log} 2>&1"

@@ -1,0 +1,20 @@
+# One dataset over impact_velocity: D50, degrees, damage factors, energies.
+
+
+rule summary:
+    input:
+        runs=ALL_RUNS,
+        fragments=ALL_FRAGMENTS,
+    output:
+        summary=SUMMARY,
+    params:
+        code=CODE_VERSION,
+    log:
+        logfile("summary.log"),
+    benchmark:
+        benchfile("summary.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem summary --runs {input.runs} --fragments {input.fragments}"
+        " -o {output.summary} > {log} 2>&1"
