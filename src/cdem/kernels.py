@@ -168,7 +168,6 @@ def spring_forces(
             b = spring_b[s]
             kn = k_normal[s]
             ks = shear_ratio * kn
-            area = spring_area[s]
             # relative displacement increment of B w.r.t. A, split into normal / shear
             dux = (v[0, b] - v[0, a]) * dt
             duy = (v[1, b] - v[1, a]) * dt
@@ -181,44 +180,49 @@ def spring_forces(
             sx = fs[0, s]
             sy = fs[1, s]
             sz = fs[2, s]
-            s_old = math.sqrt(sx * sx + sy * sy + sz * sz)
-            # carry the old shear force into the current face plane (objectivity)
-            if s_old > 0.0:
-                sn = sx * nx + sy * ny + sz * nz
-                sx -= sn * nx
-                sy -= sn * ny
-                sz -= sn * nz
-                rescale = s_old / max(math.sqrt(sx * sx + sy * sy + sz * sz), 1e-300)
-                sx *= rescale
-                sy *= rescale
-                sz *= rescale
-            # elastic trial forces, eq. (2)
-            sx -= ks * dsx
-            sy -= ks * dsy
-            sz -= ks * dsz
-            s_trial = math.sqrt(sx * sx + sy * sy + sz * sz)
+            s_old2 = sx * sx + sy * sy + sz * sz
+            # carry the old shear force into the current face plane (objectivity; the
+            # magnitude lost, |Fs| θ²/2 per step, is negligible at θ = ω dt ~ 1e-4)
+            sn = sx * nx + sy * ny + sz * nz
+            sx -= sn * nx + ks * dsx  # elastic trial shear force, eq. (2)
+            sy -= sn * ny + ks * dsy
+            sz -= sn * nz + ks * dsz
+            s2 = sx * sx + sy * sy + sz * sz
             was_broken = broken[s] != 0
             yielded = False
             slip_friction = 0.0
-            s_new = s_trial
+            s_trial = 0.0
+            s_new = 0.0
             if was_broken:
                 # contact of a broken interface: compression where the pair overlaps
                 # along the normal, Coulomb friction |Fs| <= Fn tan(phi)
                 gap = (x[0, b] - x[0, a]) * nx + (x[1, b] - x[1, a]) * ny + (x[2, b] - x[2, a]) * nz
                 n_force = max(0.0, -kn * gap)
                 limit = tan_phi * n_force
-                if s_trial > limit:
+                if s2 > limit * limit:
                     yielded = True
+                    s_trial = math.sqrt(s2)
                     s_new = limit
             else:
                 n_force = fn_old - kn * dun
-                if fracture:
+                area = spring_area[s]
+                # the rate factor of eq. (5) is >= 1: below the static strengths nothing yields
+                if fracture and (
+                    u_pn[s] > 0.0
+                    or u_ps[s] > 0.0
+                    or -n_force > tensile_strength * area
+                    or s2 > (max(0.0, n_force * tan_phi + cohesion * area)) ** 2
+                ):
+                    s_trial = math.sqrt(s2)
+                    s_new = s_trial
                     kn_area = kn / area  # Pa/m
                     ks_area = ks / area
                     inv_rate = 1.0 / (dt * spring_length[s]) if dt > 0.0 else 0.0
                     # ---- tension cut-off with linear softening, eq. (3); peak by eq. (5)
                     if u_pn[s] > 0.0:
                         st_peak = peak_t[s]
+                    elif -n_force <= tensile_strength * area or e_t == 0.0:
+                        st_peak = tensile_strength
                     else:
                         st_peak = tensile_strength * (1.0 + max(dun, 0.0) * inv_rate) ** e_t
                     gft = gf_t * st_peak / tensile_strength if rate_gf and tensile_strength > 0.0 else gf_t
@@ -243,6 +247,8 @@ def spring_forces(
                     # ---- Mohr-Coulomb shear with linear softening of c, eq. (4)
                     if u_ps[s] > 0.0:
                         c_peak = peak_c[s]
+                    elif s_trial <= n_force * tan_phi + cohesion * area or e_s == 0.0:
+                        c_peak = cohesion
                     else:
                         c_peak = cohesion * (1.0 + math.sqrt(dsx * dsx + dsy * dsy + dsz * dsz) * inv_rate) ** e_s
                     gfs = gf_s * c_peak / cohesion if rate_gf and cohesion > 0.0 else gf_s
@@ -287,7 +293,7 @@ def spring_forces(
             gz = n_force * nz + sz
             if yielded:
                 # work dissipated in this step: E_old - E_new - (F_old + F_new).du / 2
-                e_old = 0.5 * fn_old * fn_old / kn + 0.5 * s_old * s_old / ks
+                e_old = 0.5 * fn_old * fn_old / kn + 0.5 * s_old2 / ks
                 e_new = 0.5 * n_force * n_force / kn + 0.5 * s_new * s_new / ks
                 work = 0.5 * ((force[0, s] + gx) * dux + (force[1, s] + gy) * duy + (force[2, s] + gz) * duz)
                 w = e_old - e_new - work

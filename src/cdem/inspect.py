@@ -1,0 +1,77 @@
+"""Readable summaries of the datasets cdem writes (``cdem inspect FILE``)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import xarray as xr
+
+
+def _provenance(ds: xr.Dataset) -> list[str]:
+    lines = [f"  cdem version : {ds.attrs.get('cdem_version', '?')}", f"  git commit   : {ds.attrs.get('git_commit', '?')}"]
+    if "config" in ds.attrs:
+        cfg = json.loads(ds.attrs["config"])
+        n = cfg.get("numerics", {})
+        lines.append(
+            "  numerics     : " + ", ".join(f"{k}={v}" for k, v in sorted(n.items()))
+        )
+    return lines
+
+
+def _run(ds: xr.Dataset) -> list[str]:
+    e0 = float(ds.initial_kinetic_energy)
+    lines = [
+        f"  impact velocity {float(ds.impact_velocity):g} m/s, {int(ds.n_tets)} tets, "
+        f"{int(ds.n_steps)} steps of {float(ds.time_step):.3e} s to t = {1e6 * float(ds.time[-1]):.2f} us, "
+        f"solver {float(ds.wall_time):.1f} s",
+        f"  final fracture degree {100 * float(ds.fracture_degree[-1]):.2f} %, damage degree "
+        f"{100 * float(ds.damage_degree[-1]):.2f} %, peak wall force {1e-3 * float(ds.wall_force.max()):.2f} kN",
+        f"  energies at the end, fraction of E0 = {e0:.4g} J:",
+    ]
+    for name in ("kinetic_energy", "element_strain_energy", "spring_strain_energy", "spring_fracture_energy",
+                 "friction_energy", "damping_energy", "wall_strain_energy", "wall_friction_energy"):
+        lines.append(f"    {name:24s} {float(ds[name][-1]) / e0:8.4f}")
+    lines.append(f"  max |energy residual| {100 * float(np.abs(ds.energy_residual).max()) / e0:.3f} % of E0")
+    return lines
+
+
+def _fragments(ds: xr.Dataset) -> list[str]:
+    return [
+        f"  {int(ds.fragment_count)} fragments, D50 = {1e3 * float(ds.d50):.3f} mm, largest fragment "
+        f"{100 * float(ds.largest_fragment_mass_fraction):.1f} % of the mass",
+        f"  mean tensile damage F_AT = {float(ds.mean_tensile_damage):.3f}, mean shear damage F_AC = "
+        f"{float(ds.mean_shear_damage):.3f}",
+    ]
+
+
+def _mesh(ds: xr.Dataset) -> list[str]:
+    a = ds.attrs
+    return [f"  {ds.sizes['tet']} tets, {ds.sizes['node']} nodes, element size {a.get('element_size', '?')} m, "
+            f"mean edge {a.get('mean_edge_length', '?')} m, min quality {a.get('min_quality', '?')}"]
+
+
+def _summary(ds: xr.Dataset) -> list[str]:
+    lines = ["  v (m/s)   D50 (mm)   D_f (%)   D_d (%)   F_AT    F_AC   fragments"]
+    for v in ds.impact_velocity.values:
+        r = ds.sel(impact_velocity=v)
+        lines.append(
+            f"  {float(v):7g}  {1e3 * float(r.d50):9.3f}  {100 * float(r.fracture_degree):8.2f}  "
+            f"{100 * float(r.damage_degree):8.2f}  {float(r.mean_tensile_damage):6.3f}  "
+            f"{float(r.mean_shear_damage):6.3f}  {int(r.fragment_count):9d}"
+        )
+    return lines
+
+
+def describe(ds: xr.Dataset, path="") -> str:
+    kind = ds.attrs.get("cdem_kind", "?")
+    dims = ", ".join(f"{k}={v}" for k, v in ds.sizes.items())
+    lines = [f"{path}: cdem {kind} dataset", f"  dimensions   : {dims}"]
+    lines += _provenance(ds)
+    body = {"run": _run, "fragments": _fragments, "mesh": _mesh, "summary": _summary}.get(kind)
+    if body is not None:
+        try:
+            lines += body(ds)
+        except (KeyError, AttributeError) as exc:
+            lines.append(f"  (incomplete {kind} dataset: missing {exc})")
+    lines.append("  variables    : " + ", ".join(sorted(ds.data_vars)))
+    return "\n".join(lines)
