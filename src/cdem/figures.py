@@ -34,6 +34,7 @@ FIGURE_NAMES = (
 FORMATS = ("png", "pdf")
 DPI = 150
 PAPER_LABEL = "Liu et al. 2022"
+PAPER_DURATION_US = 150.67  # the paper's simulated time, at which it reports its final values
 
 #: The velocity range the colours span (m/s); velocities outside take the end colours.
 VELOCITY_RANGE = (25.0, 150.0)
@@ -116,13 +117,6 @@ def _series_handle(marker, linestyle, label):
                   label=label)
 
 
-def _velocity_handles(velocities):
-    from matplotlib.lines import Line2D
-
-    return [Line2D([], [], marker="o", linestyle="none", color=velocity_color(v), label=_vlabel(v))
-            for v in velocities]
-
-
 def _by_velocity(datasets):
     return sorted(datasets, key=lambda ds: float(ds["impact_velocity"].values))
 
@@ -199,8 +193,7 @@ def fig_d50(summary):
     ax.set_yscale("log")
     ax.set_ylabel("D50 (mm)")
     ax.set_title("Fig. 7  Median fragment size D50")
-    ax.legend(handles=handles + _velocity_handles(summary["impact_velocity"].values),
-              fontsize="small", loc="best")
+    ax.legend(handles=handles, fontsize="small", loc="best")
     return fig
 
 
@@ -229,13 +222,15 @@ def fig_degree_history(summary, runs, name, title, ylabel):
     handles, _ = ax.get_legend_handles_labels()
     pname = f"paper_{name}"
     if pname in summary and t_end > 0:
+        # The paper's values are at the end of its runs, 150.67 us; drawn at our end
+        # time if ours are shorter (the legend says which time they belong to).
         pv = np.asarray(summary[pname].values, float) * 100
         for v, p in zip(summary["impact_velocity"].values, pv):
             if np.isfinite(p):
-                ax.plot([t_end], [p], marker="*", color=velocity_color(v), clip_on=False,
-                        **_PAPER_STYLE)
+                ax.plot([min(t_end, PAPER_DURATION_US)], [p], marker="*", color=velocity_color(v),
+                        clip_on=False, **_PAPER_STYLE)
         if np.isfinite(pv).any():
-            handles.append(_paper_handle("*", f"{PAPER_LABEL}, final value"))
+            handles.append(_paper_handle("*", f"{PAPER_LABEL}, at {PAPER_DURATION_US:g} µs"))
     _stages(ax, t_end)
     ax.set_xlim(0, t_end if t_end > 0 else None)
     ax.set_ylim(bottom=0)
@@ -257,8 +252,7 @@ def fig_degrees_vs_velocity(summary):
     ax.set_ylim(bottom=0)
     ax.set_ylabel("Final degree (%)")
     ax.set_title("Fig. 10  Fracture and damage degree")
-    ax.legend(handles=handles + _velocity_handles(summary["impact_velocity"].values),
-              fontsize="small", loc="upper left")
+    ax.legend(handles=handles, fontsize="small", loc="best")
     return fig
 
 
@@ -272,8 +266,7 @@ def fig_damage_factors(summary):
     ax.set_ylim(bottom=0)
     ax.set_ylabel("Mean damage factor (1)")
     ax.set_title("Fig. 11  Mean damage factors of the fragments")
-    ax.legend(handles=handles + _velocity_handles(summary["impact_velocity"].values),
-              fontsize="small", loc="upper left")
+    ax.legend(handles=handles, fontsize="small", loc="best")
     return fig
 
 

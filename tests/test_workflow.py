@@ -1,0 +1,236 @@
+"""The Snakemake workflow: dry run, lint, config validation, rerun triggers, end to end."""
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SNAKEMAKE = shutil.which("snakemake")
+pytestmark = pytest.mark.skipif(SNAKEMAKE is None, reason="snakemake is not installed")
+
+FIGURES = ("fig06_grading", "fig07_d50", "fig08_fracture_degree", "fig09_damage_degree",
+           "fig10_degrees_vs_velocity", "fig11_damage_factors", "fig12_energy")
+
+
+def snakemake(*args, timeout=120, check=True):
+    """Run the snakemake CLI in the repository root; return the completed process."""
+    proc = subprocess.run([SNAKEMAKE, *args], cwd=REPO, capture_output=True, text=True,
+                          timeout=timeout)
+    if check and proc.returncode != 0:
+        pytest.fail(f"snakemake {' '.join(args)} failed ({proc.returncode}):\n"
+                    f"{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
+    return proc
+
+
+def results_config(path):
+    return f"workflow={{results: {path}}}"
+
+
+def job_counts(output):
+    """{rule: count} from the 'Job stats' table of a (dry) run."""
+    counts = {}
+    table = output.split("Job stats:", 1)[1] if "Job stats:" in output else ""
+    for line in table.splitlines()[3:]:
+        m = re.match(r"^(\w+)\s+(\d+)$", line.strip())
+        if not m:
+            break
+        counts[m.group(1)] = int(m.group(2))
+    return counts
+
+
+def test_dry_run_default_config(tmp_path):
+    proc = snakemake("-n", "--config", results_config(tmp_path / "results"))
+    out = proc.stdout + proc.stderr
+    counts = job_counts(out)
+    assert counts["simulate"] == 6, out
+    assert counts["fragments"] == 6
+    for rule in ("warm_numba", "mesh", "summary", "figures", "all"):
+        assert counts[rule] == 1, rule
+    for v in ("25", "50", "75", "100", "125", "150"):
+        assert f"runs/v{v}.nc" in out
+    assert not (tmp_path / "results").exists()
+
+
+def test_dry_run_paper_config(tmp_path):
+    proc = snakemake("-n", "--configfile", "config/paper.yaml",
+                     "--config", results_config(tmp_path / "results"))
+    assert job_counts(proc.stdout + proc.stderr)["simulate"] == 6
+
+
+def test_lint():
+    proc = snakemake("--lint", check=False)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out
+    assert "good condition" in out
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("numerics={time_step_factor: 2}", "numerics.time_step_factor"),
+        ("material={poisson_ratio: 0.5}", "material.poisson_ratio"),
+        ("numerics={time_step_factr: 0.5}", "numerics.time_step_factr"),
+        ("scene={velocities: [50, -1]}", "scene.velocities[1]"),
+        ("scene={duration: 1.0e-6, output_interval: 2.0e-6}", "scene.output_interval"),
+        ("mesh={seed: 1.5}", "mesh.seed"),
+        ("workflow={threads_per_run: 0}", "threads_per_run"),
+        ("workflow={result: out}", "result"),
+    ],
+)
+def test_bad_config_value_stops_before_any_job(tmp_path, override, key):
+    results = tmp_path / "results"
+    proc = snakemake("--cores", "1", "--config", override, results_config(results), check=False)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0, out
+    assert key in out, out
+    assert not results.exists()  # no job ran
+
+
+def test_bad_config_file_names_the_key(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("mesh:\n  element_size: -0.001\n")
+    results = tmp_path / "results"
+    proc = snakemake("--cores", "1", "--configfile", str(bad), "--config",
+                     results_config(results), check=False)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0
+    assert "mesh.element_size" in out, out
+    assert not results.exists()
+
+
+def test_numbers_from_the_command_line_and_yaml12_floats(tmp_path):
+    # --config nests values as strings and YAML 1.1 reads 60.0e9 as a string;
+    # the workflow reads both as numbers, like cdem does.
+    snakemake("-n", "--config", "material={youngs_modulus: 60.0e9, density: 2700}",
+              "numerics={time_step_factor: 0.7, fracture: false}",
+              results_config(tmp_path / "results"))
+
+
+def test_velocity_labels(tmp_path):
+    proc = snakemake("-n", "--config", "scene={velocities: [62.5, 100.0, 25]}",
+                     results_config(tmp_path / "results"))
+    out = proc.stdout + proc.stderr
+    assert "runs/v62.5.nc" in out and "runs/v100.nc" in out and "runs/v25.nc" in out
+    assert "v100.0" not in out
+    proc = snakemake("-n", "--config", "scene={velocities: [100, 100.0]}",
+                     results_config(tmp_path / "results"), check=False)
+    assert proc.returncode != 0
+    assert "scene.velocities" in proc.stdout + proc.stderr
+
+
+# ---------------------------------------------------------------------------
+# End to end on config/test.yaml (tiny mesh, 2 velocities, 3 us).
+# ---------------------------------------------------------------------------
+RUN_VARIABLES = {
+    "kinetic_energy": "J", "kinetic_energy_block": "J", "element_strain_energy": "J",
+    "spring_strain_energy": "J", "spring_fracture_energy": "J", "friction_energy": "J",
+    "damping_energy": "J", "wall_strain_energy": "J", "wall_friction_energy": "J",
+    "energy_residual": "J", "fracture_degree": "1", "damage_degree": "1", "wall_force": "N",
+    "initial_kinetic_energy": "J", "impact_velocity": "m s-1", "time_step": "s", "wall_time": "s",
+}
+FRAGMENT_VARIABLES = {
+    "fragment_mass": "kg", "fragment_equivalent_diameter": "m", "fragment_sieve_size": "m",
+    "grading_size": "m", "grading_passing": "1", "d50": "m", "d50_sieve": "m",
+    "fragment_count": "1", "largest_fragment_mass_fraction": "1",
+    "mean_tensile_damage": "1", "mean_shear_damage": "1", "impact_velocity": "m s-1",
+}
+SUMMARY_VARIABLES = {
+    "d50": "m", "d50_sieve": "m", "fracture_degree": "1", "damage_degree": "1",
+    "mean_tensile_damage": "1", "mean_shear_damage": "1", "fragment_count": "1",
+    "largest_fragment_mass_fraction": "1", "max_abs_energy_residual_fraction": "1",
+    "wall_time": "s", "n_tets": "1", "n_steps": "1", "time_step": "s", "paper_d50": "m",
+    **{f"{name}_fraction": "1" for name in RUN_VARIABLES if name.endswith("_energy")
+       and name not in ("initial_kinetic_energy",)},
+    "kinetic_energy_block_fraction": "1",
+}
+
+
+def _check_provenance(ds, kind):
+    assert ds.attrs["cdem_kind"] == kind
+    assert ds.attrs["cdem_version"]
+    assert ds.attrs["git_commit"]
+    return json.loads(ds.attrs["config"])
+
+
+def _check_units(ds, expected, path):
+    for name, units in expected.items():
+        assert name in ds.variables, f"{path}: no {name}"
+        assert ds[name].attrs.get("units") == units, f"{path}: {name} units"
+        assert ds[name].attrs.get("long_name"), f"{path}: {name} long_name"
+
+
+@pytest.fixture(scope="module")
+def e2e(tmp_path_factory):
+    pytest.importorskip("cdem.solver", reason="the solver (cdem.solver) is not there yet")
+    pytest.importorskip("cdem.cli", reason="the cdem CLI (cdem.cli) is not there yet")
+    if shutil.which("cdem") is None:
+        pytest.skip("the cdem console script is not installed (pip install -e .)")
+    results = tmp_path_factory.mktemp("e2e") / "results"
+    args = ("--configfile", "config/test.yaml", "--config", results_config(results))
+    proc = snakemake("--cores", "2", *args, timeout=300)
+    return results, args, proc
+
+
+def test_end_to_end_outputs(e2e):
+    from cdem.io import open_cdem_dataset
+
+    results, _, _ = e2e
+    mesh = open_cdem_dataset(results / "mesh" / "mesh.nc", "mesh")
+    cfg = _check_provenance(mesh, "mesh")
+    assert cfg["mesh"]["element_size"] == 0.003
+
+    for v in (50, 150):
+        run = open_cdem_dataset(results / "runs" / f"v{v}.nc", "run")
+        cfg = _check_provenance(run, "run")
+        assert cfg["scene"]["velocities"] == [float(v)]
+        assert cfg["scene"]["duration"] == 3.0e-6
+        _check_units(run, RUN_VARIABLES, f"runs/v{v}.nc")
+        assert run["time"].attrs["units"] == "s"
+        assert float(run["impact_velocity"]) == v
+        assert float(run["time"][-1]) == pytest.approx(3.0e-6, rel=0.02)
+
+        frag = open_cdem_dataset(results / "fragments" / f"v{v}.nc", "fragments")
+        _check_provenance(frag, "fragments")
+        _check_units(frag, FRAGMENT_VARIABLES, f"fragments/v{v}.nc")
+        assert float(frag["impact_velocity"]) == v
+
+    summary = open_cdem_dataset(results / "summary.nc", "summary")
+    cfg = _check_provenance(summary, "summary")
+    assert cfg["scene"]["velocities"] == [50.0, 150.0]
+    assert list(summary["impact_velocity"].values) == [50.0, 150.0]
+    assert summary["impact_velocity"].attrs["units"] == "m s-1"
+    _check_units(summary, SUMMARY_VARIABLES, "summary.nc")
+
+    for name in FIGURES:
+        for ext, magic in (("png", b"\x89PNG"), ("pdf", b"%PDF")):
+            path = results / "figures" / f"{name}.{ext}"
+            assert path.read_bytes().startswith(magic), path
+            assert path.stat().st_size > 5000, path
+
+    assert (results / "config.resolved.yaml").is_file()
+    for rule in ("mesh", "warm_numba", "summary", "figures", "simulate/v50", "fragments/v150"):
+        assert (results / "logs" / f"{rule}.log").is_file(), rule
+        assert (results / "benchmarks" / f"{rule}.tsv").is_file(), rule
+    assert "wrote" in (results / "logs" / "simulate" / "v150.log").read_text()
+
+
+def test_end_to_end_rerun_triggers(e2e):
+    results, args, _ = e2e
+    # Nothing changed: nothing to do (the params are stable between invocations).
+    proc = snakemake("-n", *args)
+    assert "Nothing to be done" in proc.stdout + proc.stderr
+    # A new velocity runs only itself (and the summary, figures and study record).
+    config = (*args[:3], "scene={velocities: [50, 100, 150]}", *args[3:])
+    proc = snakemake("-n", *config)
+    counts = job_counts(proc.stdout + proc.stderr)
+    assert counts.get("simulate") == 1 and "mesh" not in counts, counts
+    assert "runs/v100.nc" in proc.stdout + proc.stderr
+    # A physics parameter reruns every simulation.
+    config = (*args[:3], "numerics={local_damping: 0.02}", *args[3:])
+    counts = job_counts(snakemake("-n", *config).stdout)
+    assert counts.get("simulate") == 2 and counts.get("figures") == 1, counts
