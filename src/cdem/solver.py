@@ -211,6 +211,10 @@ class Simulation:
 
         Uses the block energies and mid-step velocities of the last recorded step.
         """
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging state is reported by _check_blowup
+            return self._statistics()
+
+    def _statistics(self) -> dict:
         b = self.blocks
         area = b.spring_area
         ke_node = 0.5 * self.mass * np.einsum("ij,ij->j", self.v_mid, self.v_mid)

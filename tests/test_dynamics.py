@@ -1,0 +1,214 @@
+"""Whole-model dynamics against analytic references (MODEL.md §2, §4, §6)."""
+import math
+
+import numpy as np
+import pytest
+
+from cdem import kernels
+from cdem.mesh import box_mesh, sphere_mesh
+from cdem.solver import Parameters, Simulation, SimulationDiverged, impact_simulation
+from cdem.topology import build_blocks
+
+ELASTIC = dict(fracture=False, local_damping=0.0)
+
+
+@pytest.fixture(scope="module")
+def coarse_sphere():
+    points, tets, _ = sphere_mesh(0.01, element_size=1.5e-3)
+    return points, tets
+
+
+def rotation(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+
+
+def test_prescribed_rigid_rotation_carries_no_stress():
+    """Blocks moved by an exact finite rotation: zero strain energy and zero force (objectivity)."""
+    points, tets = box_mesh(2, 2, 2, 1e-3, 1e-3, 1e-3)
+    blocks = build_blocks(points, tets)
+    p = Parameters()
+    sim = Simulation(blocks, p, wall=False)
+    x = rotation([1, 2, 3], 1.0) @ blocks.x0 + np.array([[1e-3], [2e-3], [-5e-4]])
+    kernels.block_forces(x, blocks.grad, blocks.volume, p.lame_lambda, p.shear_modulus, sim.f_block, sim.w_block, True)
+    scale = p.youngs_modulus * 1e-3 * 1e-3  # force of a unit strain on a 1 mm block, N
+    assert np.abs(sim.f_block).max() < 1e-9 * scale
+    assert sim.w_block.sum() < 1e-20
+
+
+def test_free_rigid_motion_gains_no_strain_energy():
+    """A cluster translating and spinning at 1e4 rad/s for 100 µs stores no strain energy."""
+    points, tets = box_mesh(1, 1, 1, 1e-3, 1e-3, 1e-3)
+    blocks = build_blocks(points, tets)
+    sim = Simulation(blocks, Parameters(**ELASTIC), wall=False)
+    omega = np.array([3e3, -4e3, 8.66e3])  # |omega| = 1e4 rad/s
+    centre = blocks.x0.mean(axis=1, keepdims=True)
+    sim.v[:] = np.array([[10.0], [-5.0], [2.0]]) + np.cross(omega, (blocks.x0 - centre).T).T
+    hist = sim.run(100e-6, 5e-6)
+    e0 = sim.initial_kinetic_energy
+    strain = hist["element_strain_energy"] + hist["spring_strain_energy"]
+    assert strain.max() < 1e-6 * e0
+    # the springs carry only the centripetal forces that hold the split nodes together
+    # (of order m ω² r per node), far below their strength σt A_c
+    centripetal = (sim.mass * np.linalg.norm(omega) ** 2 * np.linalg.norm(blocks.x0 - centre, axis=0)).max()
+    assert np.abs(sim.spring_force).max() < 3 * centripetal
+    assert np.abs(sim.spring_force).max() < 1e-2 * Parameters().tensile_strength * blocks.spring_area.min()
+    assert hist["kinetic_energy"][-1] == pytest.approx(e0, rel=1e-6)
+
+
+def pulse_speed(alpha):
+    """Speed of the right-going peak of a velocity pulse in a free bar of split tets."""
+    n_cells, d = 80, 1e-3
+    points, tets = box_mesh(n_cells, 1, 1, n_cells * d, d, d)
+    blocks = build_blocks(points, tets)
+    sim = Simulation(blocks, Parameters(**ELASTIC, spring_stiffness_factor=alpha), wall=False)
+    x = blocks.x0[0]
+    # a d'Alembert pulse: v = f(x - c t) with the matching strain is approximated by
+    # a symmetric velocity bump, which splits into two halves travelling at +/- c
+    sim.v[0] = 1.0 * np.exp(-(((x - 20e-3) / 3e-3) ** 2))
+    times, peaks = [], []
+    bins = np.arange(0, n_cells * d + d / 2, d / 2)
+    centres = 0.5 * (bins[1:] + bins[:-1])
+    while sim.time < 12e-6:
+        sim.step(max(1, int(0.5e-6 / sim.dt)))
+        if sim.time < 3e-6:
+            continue
+        idx = np.clip(np.digitize(sim.x[0], bins) - 1, 0, centres.size - 1)
+        vx = np.bincount(idx, weights=sim.v[0], minlength=centres.size)
+        vx /= np.maximum(np.bincount(idx, minlength=centres.size), 1)
+        right = centres > 20e-3 + 2e-3
+        i = np.flatnonzero(right)[np.argmax(vx[right])]
+        y0, y1, y2 = vx[i - 1], vx[i], vx[i + 1]  # parabolic peak interpolation
+        shift = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
+        times.append(sim.time)
+        peaks.append(centres[i] + shift * d / 2)
+    return np.polyfit(times, peaks, 1)[0]
+
+
+def series_bar_modulus(blocks, p, alpha):
+    """Young's modulus of a bar with interfaces in series with the blocks (uniaxial stress).
+
+    Each face (area A, unit normal n, x-component n_x) adds the compliance of its
+    springs: normal traction σ n_x² opens it by σ n_x²/kn, shear traction
+    σ n_x (1 − n_x²)^½ slides it by that over ks, so the strain along the bar grows by
+    (A/V) σ [n_x⁴/kn + n_x² (1 − n_x²)/ks], with kn = α M/L, ks = kn G/M (MODEL.md §2).
+    """
+    x, f = blocks.x0, blocks.face_nodes
+    n = np.cross(x[:, f[1]] - x[:, f[0]], x[:, f[2]] - x[:, f[0]], axis=0)
+    nx = n[0] / np.linalg.norm(n, axis=0)
+    kn = alpha * p.p_wave_modulus / blocks.spring_length[::3]
+    ks = kn * p.shear_modulus / p.p_wave_modulus
+    compliance = (blocks.face_area / blocks.volume.sum() * (nx**4 / kn + nx**2 * (1 - nx**2) / ks)).sum()
+    return 1.0 / (1.0 / p.youngs_modulus + compliance)
+
+
+@pytest.mark.parametrize("alpha", [10.0, 100.0])
+def test_bar_wave_speed(alpha):
+    """Bar wave speed sqrt(E_eff/ρ), E_eff from E and the spring factor (series springs)."""
+    p = Parameters()
+    points, tets = box_mesh(80, 1, 1, 80e-3, 1e-3, 1e-3)
+    e_eff = series_bar_modulus(build_blocks(points, tets), p, alpha)
+    assert e_eff < p.youngs_modulus * (1 - 0.5 / alpha)  # the springs do soften the bar
+    assert pulse_speed(alpha) == pytest.approx(math.sqrt(e_eff / p.density), rel=0.03)
+
+
+def hertz(v, d=0.01, rho=3200.0, e=60e9, nu=0.25):
+    r = d / 2
+    m = rho * 4 / 3 * math.pi * r**3
+    es = e / (1 - nu**2)
+    delta = (15 * m * v**2 / (16 * es * math.sqrt(r))) ** 0.4
+    return 2.87 * (m**2 / (r * es**2 * v)) ** 0.2, 4 / 3 * es * math.sqrt(r) * delta**1.5
+
+
+def test_hertz_reference_numbers():
+    tc, fmax = hertz(25.0)
+    assert tc == pytest.approx(16.0e-6, rel=0.01) and fmax == pytest.approx(9.6e3, rel=0.01)  # MODEL.md §6
+
+
+def test_hertz_impact(coarse_sphere):
+    """Elastic sphere at 25 m/s: contact time, peak force and rebound energy vs Hertz."""
+    sim = impact_simulation(*coarse_sphere, Parameters(**ELASTIC), 25.0)
+    hist = sim.run(24e-6, 0.1e-6)
+    tc, fmax = hertz(25.0)
+    force, t = hist["wall_force"], hist["time"]
+    on = np.flatnonzero(force > 0)
+    contact = t[on[-1] + 1] - t[max(on[0] - 1, 0)]
+    e0 = sim.initial_kinetic_energy
+    assert contact == pytest.approx(tc, rel=0.10)
+    assert force.max() == pytest.approx(fmax, rel=0.15)
+    assert hist["kinetic_energy"][-1] == pytest.approx(e0, rel=0.01)  # elastic rebound
+    assert sim.v[2].mean() > 0.95 * 25.0  # moving up again
+    assert np.abs(hist["energy_residual"]).max() < 0.005 * e0
+
+
+def test_energy_balance_fracturing_impact():
+    """150 m/s with fracture and damping: the residual stays < 2 % of E0 at every output."""
+    points, tets, _ = sphere_mesh(0.01, element_size=2.0e-3)
+    sim = impact_simulation(points, tets, Parameters(), 150.0)
+    hist = sim.run(40e-6, 0.5e-6)
+    e0 = sim.initial_kinetic_energy
+    assert hist["fracture_degree"][-1] > 0.05  # it did fracture
+    assert hist["spring_fracture_energy"][-1] > 0.0 and hist["damping_energy"][-1] > 0.0
+    assert np.abs(hist["energy_residual"]).max() < 0.02 * e0
+    assert np.all(hist["damage_degree"] >= hist["fracture_degree"] - 1e-12)  # D_d >= D_f (MODEL.md §5)
+    assert np.all(np.diff(hist["fracture_degree"]) >= 0)
+
+
+def test_critical_time_step_bounds_the_true_one(coarse_sphere):
+    """The step estimate is below the exact limit 2/ω_max (power iteration on the model's K)."""
+    blocks = build_blocks(*coarse_sphere)
+    p = Parameters(**ELASTIC)
+    sim = Simulation(blocks, p)
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal(sim.x.shape)
+    eps = 1e-9
+    lam = 0.0
+    for _ in range(300):
+        u /= np.linalg.norm(u)
+        f = np.zeros_like(u)
+        kernels.block_forces(blocks.x0 + eps * u, blocks.grad, blocks.volume, p.lame_lambda, p.shear_modulus, f, sim.w_block, False)
+        sim.fn[:] = 0.0
+        sim.fs[:] = 0.0
+        kernels.spring_forces(
+            blocks.x0, eps * u, 1.0, blocks.face_nodes, blocks.spring_a, blocks.spring_b, blocks.spring_area,
+            blocks.spring_length, sim.k_normal, sim.shear_ratio, sim.fn, sim.fs, sim.u_pn, sim.u_ps, sim.peak_t,
+            sim.peak_c, sim.broken, sim.w_fracture, sim.w_friction, sim.spring_force, False, 1.0, 1.0, 0.0,
+            1.0, 1.0, 0.0, 0.0, False,
+        )
+        f += np.einsum("jn,ijn->in", blocks.node_sign * (blocks.node_spring >= 0), sim.spring_force[:, blocks.node_spring])
+        ku = -(f / eps) / sim.mass  # M^-1 K u
+        lam = float(np.sum(ku * u))
+        u = ku
+    dt_exact = 2.0 / math.sqrt(lam)
+    assert sim.dt_critical <= dt_exact
+    assert sim.dt_critical > 0.3 * dt_exact  # and not uselessly conservative
+
+
+def test_time_step_factor_above_limit_is_refused(coarse_sphere):
+    with pytest.raises(ValueError, match="time_step_factor = 1.2.*stability limit"):
+        impact_simulation(*coarse_sphere, Parameters(time_step_factor=1.2), 25.0)
+
+
+def test_divergence_is_detected(coarse_sphere):
+    """A step far above the critical one blows up; the run stops with a clear error."""
+    blocks = build_blocks(*coarse_sphere)
+    sim = Simulation(blocks, Parameters())
+    sim = Simulation(blocks, Parameters(), dt=3.0 * sim.dt_critical)
+    sim.v[2] = -25.0
+    with pytest.raises(SimulationDiverged, match="diverged at t = .* us"):
+        sim.run(20e-6, 0.5e-6)
+
+
+def test_runs_are_deterministic_across_thread_counts(coarse_sphere):
+    import numba
+
+    results = []
+    for threads in (1, 2):
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        sim = impact_simulation(*coarse_sphere, Parameters(), 150.0)
+        hist = sim.run(5e-6, 1e-6)
+        results.append((sim.x.copy(), hist["fracture_degree"].copy(), hist["damping_energy"].copy()))
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for a, b in zip(results[0], results[1]):
+        np.testing.assert_array_equal(a, b)
