@@ -42,8 +42,8 @@ _CMAP = "plasma"
 _CMAP_SPAN = (0.0, 0.85)  # skip plasma's pale yellow end (poor contrast on white)
 
 # Paper marker styles (ours: filled circles/triangles/squares on lines).
-_PAPER_STYLE = dict(markersize=13, markeredgecolor="black", markeredgewidth=1.0, linestyle="none",
-                    zorder=5)
+_PAPER_STYLE = dict(markeredgecolor="black", markeredgewidth=1.0, linestyle="none", zorder=5)
+_PAPER_SIZES = {"*": 14, "D": 8}  # similar visual weight
 _PAPER_MARKERS = ("*", "D")  # first and second quantity of a figure
 
 # Energy histories of Fig. 12: (variable, label, colour, line style).
@@ -60,7 +60,8 @@ _ENERGY_STYLES = (
 )
 
 # The paper's three stages (MODEL.md section 6), in µs.
-_STAGES = ((0.0, 5.0, "contact"), (5.0, 20.0, "damage,\nbreaking"), (20.0, None, "fragments flying"))
+_STAGES = ((0.0, 5.0, "I"), (5.0, 20.0, "II"), (20.0, None, "III"))
+_STAGES_LABEL = "paper's stages: I contact, II damage\nand breaking, III fragments flying"
 
 
 def velocity_color(velocity):
@@ -104,10 +105,15 @@ def _save(fig, outdir, name):
     return written
 
 
+def _paper(marker):
+    """Line2D style of a paper marker."""
+    return dict(marker=marker, markersize=_PAPER_SIZES.get(marker, 10), **_PAPER_STYLE)
+
+
 def _paper_handle(marker, label):
     from matplotlib.lines import Line2D
 
-    return Line2D([], [], marker=marker, color="white", label=label, **_PAPER_STYLE)
+    return Line2D([], [], color="white", label=label, **_paper(marker))
 
 
 def _series_handle(marker, linestyle, label):
@@ -145,7 +151,7 @@ def fig_grading(summary, fragments):
     if "paper_d50" in summary:
         for v, d in zip(summary["impact_velocity"].values, summary["paper_d50"].values):
             if np.isfinite(d):
-                ax.plot([d * 1e3], [50.0], marker="*", color=velocity_color(v), **_PAPER_STYLE)
+                ax.plot([d * 1e3], [50.0], color=velocity_color(v), **_paper("*"))
         handles.append(_paper_handle("*", f"{PAPER_LABEL}, D50"))
     ax.set_xscale("log")
     ax.set_ylim(0, 102)
@@ -175,7 +181,7 @@ def _vs_velocity(ax, summary, series, scale, paper=True):
             pv = np.asarray(summary[pname].values, float) * scale
             for v, p in zip(velocities, pv):
                 if np.isfinite(p):
-                    ax.plot([v], [p], marker=pmarker, color=velocity_color(v), **_PAPER_STYLE)
+                    ax.plot([v], [p], color=velocity_color(v), **_paper(pmarker))
             if np.isfinite(pv).any():
                 handles.append(_paper_handle(pmarker, f"{PAPER_LABEL}, {label}"))
     ax.set_xlabel("Impact velocity (m/s)")
@@ -190,7 +196,7 @@ def fig_d50(summary):
     if "d50_sieve" in summary:
         handles += _vs_velocity(ax, summary, [("d50_sieve", "D50 (sieve size)", "s", "--")], 1e3,
                                 paper=False)
-    ax.set_yscale("log")
+    ax.set_ylim(bottom=0)
     ax.set_ylabel("D50 (mm)")
     ax.set_title("Fig. 7  Median fragment size D50")
     ax.legend(handles=handles, fontsize="small", loc="best")
@@ -198,20 +204,28 @@ def fig_d50(summary):
 
 
 def _stages(ax, t_end_us):
-    """Shade the paper's three stages where the runs reach them."""
+    """Shade and number the paper's three stages where the runs reach them.
+
+    Returns a legend handle explaining the numbers (None if no stage is drawn).
+    """
+    from matplotlib.patches import Patch
+
+    drawn = False
     for k, (a, b, label) in enumerate(_STAGES):
         if a >= t_end_us:
             break
         b = t_end_us if b is None else min(b, t_end_us)
         if k % 2 == 0:
             ax.axvspan(a, b, color="0.93", zorder=0)
-        ax.text((a + b) / 2, 0.98, label, transform=ax.get_xaxis_transform(), ha="center",
-                va="top", fontsize="x-small", color="0.45")
+        ax.text((a + b) / 2, 0.985, label, transform=ax.get_xaxis_transform(), ha="center",
+                va="top", fontsize="x-small", color="0.4")
+        drawn = True
+    return Patch(facecolor="0.93", edgecolor="none", label=_STAGES_LABEL) if drawn else None
 
 
 def fig_degree_history(summary, runs, name, title, ylabel):
     """Figs. 8-9: a degree (%) vs time (µs), one curve per velocity; paper finals as stars."""
-    fig, ax = _new_figure()
+    fig, ax = _new_figure(width=8.4)
     t_end = 0.0
     for ds in _by_velocity(runs):
         v = float(ds["impact_velocity"].values)
@@ -227,18 +241,20 @@ def fig_degree_history(summary, runs, name, title, ylabel):
         pv = np.asarray(summary[pname].values, float) * 100
         for v, p in zip(summary["impact_velocity"].values, pv):
             if np.isfinite(p):
-                ax.plot([min(t_end, PAPER_DURATION_US)], [p], marker="*", color=velocity_color(v),
-                        clip_on=False, **_PAPER_STYLE)
+                ax.plot([min(t_end, PAPER_DURATION_US)], [p], color=velocity_color(v),
+                        clip_on=False, **_paper("*"))
         if np.isfinite(pv).any():
             handles.append(_paper_handle("*", f"{PAPER_LABEL}, at {PAPER_DURATION_US:g} µs"))
-    _stages(ax, t_end)
+    stages = _stages(ax, t_end)
+    if stages is not None:
+        handles.append(stages)
     ax.set_xlim(0, t_end if t_end > 0 else None)
     ax.set_ylim(bottom=0)
     ax.set_xlabel("Time (µs)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(handles=handles, fontsize="small", loc="center right")
+    fig.legend(handles=handles, fontsize="small", loc="outside right upper")
     return fig
 
 
