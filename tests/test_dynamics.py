@@ -170,12 +170,7 @@ def test_critical_time_step_bounds_the_true_one(coarse_sphere):
         kernels.block_forces(blocks.x0 + eps * u, blocks.grad, blocks.volume, p.lame_lambda, p.shear_modulus, f, sim.w_block, False)
         sim.fn[:] = 0.0
         sim.fs[:] = 0.0
-        kernels.spring_forces(
-            blocks.x0, eps * u, 1.0, blocks.face_nodes, blocks.spring_a, blocks.spring_b, blocks.spring_area,
-            blocks.spring_length, sim.k_normal, sim.shear_ratio, sim.fn, sim.fs, sim.u_pn, sim.u_ps, sim.peak_t,
-            sim.peak_c, sim.broken, sim.w_fracture, sim.w_friction, sim.spring_force, False, 1.0, 1.0, 0.0,
-            1.0, 1.0, 0.0, 0.0, False,
-        )
+        sim.update_springs(eps * u, 1.0)  # du = eps u
         f += np.einsum("jn,ijn->in", blocks.node_sign * (blocks.node_spring >= 0), sim.spring_force[:, blocks.node_spring])
         ku = -(f / eps) / sim.mass  # M^-1 K u
         lam = float(np.sum(ku * u))

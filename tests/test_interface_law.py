@@ -9,7 +9,6 @@ import math
 import numpy as np
 import pytest
 
-from cdem import kernels
 from cdem.solver import Parameters, Simulation
 from cdem.topology import build_blocks
 
@@ -30,20 +29,13 @@ def drive(sim, velocity, n_steps, dt):
     Returns the driver's work ∫ −F_B · du (trapezoid over steps) and the history of
     the total normal/shear force and damage factors.
     """
-    b, p = sim.blocks, sim.params
-    tan_phi = math.tan(math.radians(p.friction_angle))
+    b = sim.blocks
     b_nodes = np.arange(b.n_nodes) % b.n_tets == 1
     v = np.zeros_like(sim.v)
     v[:, b_nodes] = np.asarray(velocity)[:, None]
     work, f_old, hist = 0.0, np.zeros(3), []
     for _ in range(n_steps):
-        kernels.spring_forces(
-            sim.x, v, dt, b.face_nodes, b.spring_a, b.spring_b, b.spring_area, b.spring_length, sim.k_normal,
-            sim.shear_ratio, sim.fn, sim.fs, sim.u_pn, sim.u_ps, sim.peak_t, sim.peak_c, sim.broken,
-            sim.w_fracture, sim.w_friction, sim.spring_force, p.fracture, p.tensile_strength, p.cohesion, tan_phi,
-            p.tensile_fracture_energy, p.shear_fracture_energy, p.rate_exponent_tensile, p.rate_exponent_shear,
-            p.rate_scaled_fracture_energy,
-        )
+        sim.update_springs(v, dt)
         f_new = sim.spring_force.sum(axis=1)  # force of the springs on B
         work += -0.5 * (f_old + f_new) @ (np.asarray(velocity) * dt)
         f_old = f_new

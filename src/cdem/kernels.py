@@ -125,12 +125,86 @@ def block_forces(x, grad, volume, lam, mu, f, w_block, record):
 
 
 @nb.njit(**JIT)
-def spring_forces(
-    x, v, dt, face_nodes, spring_a, spring_b, spring_area, spring_length, k_normal,
-    shear_ratio, fn, fs, u_pn, u_ps, peak_t, peak_c, broken, w_fracture, w_friction,
+def face_normals(x, face_nodes, normal):
+    """Current outward unit normal of block A's face of every interface (A -> B)."""
+    nf = face_nodes.shape[1]
+    for f in prange(nf):
+        p0 = face_nodes[0, f]
+        p1 = face_nodes[1, f]
+        p2 = face_nodes[2, f]
+        ux = x[0, p1] - x[0, p0]
+        uy = x[1, p1] - x[1, p0]
+        uz = x[2, p1] - x[2, p0]
+        wx = x[0, p2] - x[0, p0]
+        wy = x[1, p2] - x[1, p0]
+        wz = x[2, p2] - x[2, p0]
+        nx = uy * wz - uz * wy
+        ny = uz * wx - ux * wz
+        nz = ux * wy - uy * wx
+        inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
+        normal[0, f] = nx * inv
+        normal[1, f] = ny * inv
+        normal[2, f] = nz * inv
+
+
+@nb.njit(**JIT)
+def elastic_springs(
+    v, dt, normal, spring_a, spring_b, spring_area, k_normal, shear_ratio, fn, fs, force, damaged, active,
+    fracture, tensile_strength, cohesion, tan_phi,
+):
+    """Elastic trial update, eq. (2), of every spring; flags the ones the full law needs.
+
+    Branch-free so that it vectorises.  A spring is ``active`` (handed to
+    :func:`spring_law`) if it is damaged or broken, or if its trial forces exceed the
+    static strengths σt0 A_c or Fn tan φ + c0 A_c (the rate factor of eq. 5 is >= 1, so
+    below them nothing can yield).  Inactive springs get their new forces here; active
+    ones keep their old state for :func:`spring_law`.
+    """
+    ns = spring_a.shape[0]
+    for s in prange(ns):
+        f = s // 3
+        nx = normal[0, f]
+        ny = normal[1, f]
+        nz = normal[2, f]
+        a = spring_a[s]
+        b = spring_b[s]
+        kn = k_normal[s]
+        ks = shear_ratio * kn
+        dux = (v[0, b] - v[0, a]) * dt
+        duy = (v[1, b] - v[1, a]) * dt
+        duz = (v[2, b] - v[2, a]) * dt
+        dun = dux * nx + duy * ny + duz * nz
+        sx = fs[0, s]
+        sy = fs[1, s]
+        sz = fs[2, s]
+        sn = sx * nx + sy * ny + sz * nz
+        sx -= sn * nx + ks * (dux - dun * nx)
+        sy -= sn * ny + ks * (duy - dun * ny)
+        sz -= sn * nz + ks * (duz - dun * nz)
+        n_force = fn[s] - kn * dun
+        area = spring_area[s]
+        limit = max(0.0, n_force * tan_phi + cohesion * area)
+        over = (-n_force > tensile_strength * area) | (sx * sx + sy * sy + sz * sz > limit * limit)
+        act = (damaged[s] != 0) | (fracture & over)
+        active[s] = act
+        keep = 1.0 if act else 0.0
+        new = 1.0 - keep
+        fn[s] = keep * fn[s] + new * n_force
+        fs[0, s] = keep * fs[0, s] + new * sx
+        fs[1, s] = keep * fs[1, s] + new * sy
+        fs[2, s] = keep * fs[2, s] + new * sz
+        force[0, s] = keep * force[0, s] + new * (n_force * nx + sx)
+        force[1, s] = keep * force[1, s] + new * (n_force * ny + sy)
+        force[2, s] = keep * force[2, s] + new * (n_force * nz + sz)
+
+
+@nb.njit(**JIT)
+def spring_law(
+    x, v, dt, normal, spring_a, spring_b, spring_area, spring_length, k_normal,
+    shear_ratio, fn, fs, u_pn, u_ps, peak_t, peak_c, broken, damaged, active, w_fracture, w_friction,
     force, fracture, tensile_strength, cohesion, tan_phi, gf_t, gf_s, e_t, e_s, rate_gf,
 ):
-    """Update the three springs of every interface and store their force on side B.
+    """Full interface law of the ``active`` springs; stores their force on side B.
 
     ``k_normal`` is kn·A_c (N/m) per spring, ks·A_c = shear_ratio·kn·A_c.  State per
     spring: normal force ``fn`` (compression positive), shear force ``fs`` (3, S),
@@ -143,27 +217,13 @@ def spring_forces(
     the rest (softening of σt and c, and the stored energy a breaking spring can no
     longer hold) is fracture work.
     """
-    nf = face_nodes.shape[1]
-    for f in prange(nf):
-        p0 = face_nodes[0, f]
-        p1 = face_nodes[1, f]
-        p2 = face_nodes[2, f]
-        # current outward unit normal of block A's face (A -> B)
-        ux = x[0, p1] - x[0, p0]
-        uy = x[1, p1] - x[1, p0]
-        uz = x[2, p1] - x[2, p0]
-        wx = x[0, p2] - x[0, p0]
-        wy = x[1, p2] - x[1, p0]
-        wz = x[2, p2] - x[2, p0]
-        nx = uy * wz - uz * wy
-        ny = uz * wx - ux * wz
-        nz = ux * wy - uy * wx
-        inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
-        nx *= inv
-        ny *= inv
-        nz *= inv
-        for i in range(3):
-            s = 3 * f + i
+    ns = spring_a.shape[0]
+    for s in prange(ns):
+        if active[s] != 0:
+            f = s // 3
+            nx = normal[0, f]
+            ny = normal[1, f]
+            nz = normal[2, f]
             a = spring_a[s]
             b = spring_b[s]
             kn = k_normal[s]
@@ -310,6 +370,7 @@ def spring_forces(
             force[0, s] = gx
             force[1, s] = gy
             force[2, s] = gz
+            damaged[s] = 1 if (u_pn[s] > 0.0 or u_ps[s] > 0.0 or broken[s] != 0) else 0
 
 
 @nb.njit(**JIT)

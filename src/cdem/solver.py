@@ -137,6 +137,10 @@ class Simulation:
         self.peak_t = np.zeros(ns)
         self.peak_c = np.zeros(ns)
         self.broken = np.zeros(ns, np.int8)
+        self.damaged = np.zeros(ns, np.int8)  # softening started or broken: the full law runs
+        self.active = np.zeros(ns, np.bool_)  # scratch: springs handed to kernels.spring_law
+        self.normal = np.zeros((3, b.n_faces))
+        self.tan_phi = math.tan(math.radians(p.friction_angle))
         self.w_fracture = np.zeros(ns)
         self.w_friction = np.zeros(ns)
         self.spring_force = np.zeros((3, ns))
@@ -169,17 +173,10 @@ class Simulation:
         """Advance ``n`` explicit steps; with ``record_last`` the last step stores the
         block strain energies and mid-step velocities used by :meth:`statistics`."""
         b, p = self.blocks, self.params
-        tan_phi = math.tan(math.radians(p.friction_angle))
         for i in range(n):
             record = record_last and i == n - 1
             kernels.block_forces(self.x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, record)
-            kernels.spring_forces(
-                self.x, self.v, self.dt, b.face_nodes, b.spring_a, b.spring_b, b.spring_area, b.spring_length,
-                self.k_normal, self.shear_ratio, self.fn, self.fs, self.u_pn, self.u_ps, self.peak_t, self.peak_c,
-                self.broken, self.w_fracture, self.w_friction, self.spring_force, p.fracture, p.tensile_strength,
-                p.cohesion, tan_phi, p.tensile_fracture_energy, p.shear_fracture_energy, p.rate_exponent_tensile,
-                p.rate_exponent_shear, p.rate_scaled_fracture_energy,
-            )
+            self.update_springs(self.v, self.dt)
             kernels.node_update(
                 self.x, self.v, self.dt, self.f_block, self.spring_force, b.node_spring, b.node_sign, self.mass,
                 self.k_wall, p.wall_friction, self.wall_fn, self.wall_ft, self.w_wall_friction, p.local_damping,
@@ -187,6 +184,24 @@ class Simulation:
             )
         self.n_steps += n
         self.time = self.n_steps * self.dt
+
+    def update_springs(self, v: np.ndarray, dt: float) -> None:
+        """Interface springs for the node velocities ``v`` over ``dt`` (eqs. 2-5):
+        face normals, the vectorised elastic trial, then the full law where needed."""
+        b, p = self.blocks, self.params
+        kernels.face_normals(self.x, b.face_nodes, self.normal)
+        kernels.elastic_springs(
+            v, dt, self.normal, b.spring_a, b.spring_b, b.spring_area, self.k_normal, self.shear_ratio, self.fn,
+            self.fs, self.spring_force, self.damaged, self.active, p.fracture, p.tensile_strength, p.cohesion,
+            self.tan_phi,
+        )
+        kernels.spring_law(
+            self.x, v, dt, self.normal, b.spring_a, b.spring_b, b.spring_area, b.spring_length, self.k_normal,
+            self.shear_ratio, self.fn, self.fs, self.u_pn, self.u_ps, self.peak_t, self.peak_c, self.broken,
+            self.damaged, self.active, self.w_fracture, self.w_friction, self.spring_force, p.fracture,
+            p.tensile_strength, p.cohesion, self.tan_phi, p.tensile_fracture_energy, p.shear_fracture_energy,
+            p.rate_exponent_tensile, p.rate_exponent_shear, p.rate_scaled_fracture_energy,
+        )
 
     # ------------------------------------------------------------------ statistics
     def damage_factors(self) -> tuple[np.ndarray, np.ndarray]:
