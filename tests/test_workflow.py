@@ -222,8 +222,10 @@ def test_end_to_end_outputs(e2e):
 def test_end_to_end_rerun_triggers(e2e):
     results, args, _ = e2e
     # Nothing changed: nothing to do (the params are stable between invocations).
+    # (Fails also if the cdem sources are edited while the test runs: code params.)
     proc = snakemake("-n", *args)
-    assert "Nothing to be done" in proc.stdout + proc.stderr
+    out = proc.stdout + proc.stderr
+    assert "Nothing to be done" in out, out[-3000:]
     # A new velocity runs only itself (and the summary, figures and study record).
     config = (*args[:3], "scene={velocities: [50, 100, 150]}", *args[3:])
     proc = snakemake("-n", *config)
