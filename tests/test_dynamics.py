@@ -52,8 +52,8 @@ def test_free_rigid_motion_gains_no_strain_energy():
     # the springs carry only the centripetal forces that hold the split nodes together
     # (of order m ω² r per node), far below their strength σt A_c
     centripetal = (sim.mass * np.linalg.norm(omega) ** 2 * np.linalg.norm(blocks.x0 - centre, axis=0)).max()
-    assert np.abs(sim.spring_force).max() < 3 * centripetal
-    assert np.abs(sim.spring_force).max() < 1e-2 * Parameters().tensile_strength * blocks.spring_area.min()
+    assert np.abs(sim.spring_force[:, :-1]).max() < 3 * centripetal
+    assert np.abs(sim.spring_force[:, :-1]).max() < 1e-2 * Parameters().tensile_strength * blocks.spring_area.min()
     assert hist["kinetic_energy"][-1] == pytest.approx(e0, rel=1e-6)
 
 
@@ -171,7 +171,7 @@ def test_critical_time_step_bounds_the_true_one(coarse_sphere):
         sim.fn[:] = 0.0
         sim.fs[:] = 0.0
         sim.update_springs(eps * u, 1.0)  # du = eps u
-        f += np.einsum("jn,ijn->in", blocks.node_sign * (blocks.node_spring >= 0), sim.spring_force[:, blocks.node_spring])
+        f += np.einsum("jn,ijn->in", blocks.node_sign, sim.spring_force[:, blocks.node_spring])
         ku = -(f / eps) / sim.mass  # M^-1 K u
         lam = float(np.sum(ku * u))
         u = ku

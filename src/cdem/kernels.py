@@ -386,28 +386,26 @@ def node_update(
     With ``record`` the mid-step velocity (v_old + v_new)/2 is stored in ``v_mid``.
     """
     nn = mass.shape[0]
-    nt = nn // 4
     for p in prange(nn):
         fx = f_block[0, p]
         fy = f_block[1, p]
         fz = f_block[2, p]
-        for j in range(3):
+        for j in range(3):  # gather: +force on side B, -force on side A (slot n_springs is 0)
             s = node_spring[j, p]
-            if s >= 0:
-                sg = node_sign[j, p]
-                fx += sg * force[0, s]
-                fy += sg * force[1, s]
-                fz += sg * force[2, s]
+            sg = node_sign[j, p]
+            fx += sg * force[0, s]
+            fy += sg * force[1, s]
+            fz += sg * force[2, s]
         vx = v[0, p]
         vy = v[1, p]
         vz = v[2, p]
         # rigid plane z = 0, normal +z
-        kw = k_wall[p % nt]
+        kw = k_wall[p]
         z = x[2, p]
         fnw = -kw * z if z < 0.0 else 0.0
         tx = wall_ft[0, p]
         ty = wall_ft[1, p]
-        if fnw > 0.0 or tx != 0.0 or ty != 0.0:
+        if fnw > 0.0 or tx != 0.0 or ty != 0.0:  # in contact, or releasing a tangential force
             t0x = tx
             t0y = ty
             if fnw > 0.0:  # incremental tangential spring while in contact
@@ -422,9 +420,9 @@ def node_update(
                 w_wall_friction[p] += 0.5 * (t0x * t0x + t0y * t0y - tx * tx - ty * ty) / kw - 0.5 * dt * (
                     (t0x + tx) * vx + (t0y + ty) * vy
                 ) * (1.0 if fnw > 0.0 else 0.0)
+            wall_ft[0, p] = tx
+            wall_ft[1, p] = ty
         wall_fn[p] = fnw
-        wall_ft[0, p] = tx
-        wall_ft[1, p] = ty
         fx += tx
         fy += ty
         fz += fnw

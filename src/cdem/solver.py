@@ -115,8 +115,8 @@ class Simulation:
         self.k_normal = p.spring_stiffness_factor * p.p_wave_modulus / b.spring_length * b.spring_area
         self.shear_ratio = p.shear_modulus / p.p_wave_modulus
         self.mass = np.tile(p.density * b.volume / 4.0, 4)
-        # rigid plane: penalty k_w = beta E h per node, h the block's smallest altitude
-        self.k_wall = (p.wall_stiffness_factor * p.youngs_modulus * b.h_min) if wall else np.zeros(b.n_tets)
+        # rigid plane: penalty k_w = beta E h_min of the node's block
+        self.k_wall = np.tile(p.wall_stiffness_factor * p.youngs_modulus * b.h_min if wall else np.zeros(b.n_tets), 4)  # per node
         self.dt_critical = self.critical_time_step()
         if not 0.0 < p.time_step_factor <= 1.0:
             raise ValueError(
@@ -143,7 +143,7 @@ class Simulation:
         self.tan_phi = math.tan(math.radians(p.friction_angle))
         self.w_fracture = np.zeros(ns)
         self.w_friction = np.zeros(ns)
-        self.spring_force = np.zeros((3, ns))
+        self.spring_force = np.zeros((3, ns + 1))  # force on side B; column ns stays 0 (no spring)
         self.wall_fn = np.zeros(nn)
         self.wall_ft = np.zeros((2, nn))
         self.w_wall_friction = np.zeros(nn)
@@ -162,7 +162,7 @@ class Simulation:
         b, p = self.blocks, self.params
         c_p = math.sqrt(p.p_wave_modulus / p.density)
         omega_block = np.tile(2.0 * c_p / b.h_min, 4)
-        k_node = np.tile(self.k_wall, 4).astype(float)
+        k_node = self.k_wall.copy()
         np.add.at(k_node, b.spring_a, 2.0 * self.k_normal)
         np.add.at(k_node, b.spring_b, 2.0 * self.k_normal)
         omega2 = omega_block**2 + k_node / self.mass
@@ -237,7 +237,7 @@ class Simulation:
         ke_block = 0.5 * self.params.density * b.volume * np.einsum("ij,ij->j", v_block, v_block)
         ks = self.shear_ratio * self.k_normal
         spring_strain = 0.5 * (self.fn**2 / self.k_normal + np.einsum("ij,ij->j", self.fs, self.fs) / ks)
-        kw = np.tile(self.k_wall, 4)
+        kw = self.k_wall
         with np.errstate(divide="ignore", invalid="ignore"):
             wall_strain = np.where(kw > 0, 0.5 * (self.wall_fn**2 + (self.wall_ft**2).sum(axis=0)) / kw, 0.0)
         f_dt, f_dc = self.damage_factors()

@@ -36,8 +36,8 @@ class Blocks:
     spring_b: np.ndarray  # (n_springs,) split node on side B
     spring_area: np.ndarray  # (n_springs,) tributary area A_c, m2
     spring_length: np.ndarray  # (n_springs,) characteristic length L of the two blocks, m
-    node_spring: np.ndarray  # (3, n_nodes) springs acting on each node, -1 = none
-    node_sign: np.ndarray  # (3, n_nodes) +1 if the node is side B of that spring, -1 if A
+    node_spring: np.ndarray  # (3, n_nodes) springs acting on each node; n_springs = none (a zero slot)
+    node_sign: np.ndarray  # (3, n_nodes) +1 if the node is side B of that spring, -1 if A, 0 none
 
     @property
     def n_nodes(self) -> int:
@@ -115,10 +115,10 @@ def build_blocks(points: np.ndarray, tets: np.ndarray) -> Blocks:
     # springs: vertex i of A's face (outward order) and the same mesh node in B
     verts = face_nodes_all[ta, ka]  # (nf, 3) mesh node ids
     corners_a = corner_idx[ka]  # (nf, 3) corner index in A
-    spring_a = (corners_a * n + ta[:, None]).reshape(-1)
+    spring_a = (corners_a * n + ta[:, None]).reshape(-1).astype(np.int32)
     tb_nodes = tets[tb]  # (nf, 4)
     corners_b = np.argmax(tb_nodes[:, None, :] == verts[:, :, None], axis=2)  # (nf, 3)
-    spring_b = (corners_b * n + tb[:, None]).reshape(-1)
+    spring_b = (corners_b * n + tb[:, None]).reshape(-1).astype(np.int32)
     face_nodes = np.ascontiguousarray(spring_a.reshape(nf, 3).T)
 
     face_area = area_all[ta, ka]
@@ -136,7 +136,7 @@ def build_blocks(points: np.ndarray, tets: np.ndarray) -> Blocks:
     node_ids, springs, signs = node_ids[order], springs[order], signs[order]
     start = np.searchsorted(node_ids, node_ids, side="left")
     slot = np.arange(node_ids.size) - start
-    node_spring = -np.ones((3, 4 * n), np.int64)
+    node_spring = np.full((3, 4 * n), ns, np.int32)
     node_sign = np.zeros((3, 4 * n), np.float64)
     node_spring[slot, node_ids] = springs
     node_sign[slot, node_ids] = signs
