@@ -198,6 +198,39 @@ def elastic_springs(
         force[2, s] = keep * force[2, s] + new * (n_force * nz + sz)
 
 
+@nb.njit(inline="always", cache=True)
+def pair_contact(x, a, b, nx, ny, nz, area, length, b0, b1, b2):
+    """Whether the node pair of a broken interface is in contact.
+
+    The pair touches only while the two crack faces still face each other: overlap
+    below the blocks' characteristic length, tangential offset below the tributary
+    patch size √A_c, and block B's face (nodes b0, b1, b2) within ~25° of parallel to
+    block A's.  A pair whose fragments have flown apart, passed through each other or
+    turned away exerts no force: the node-pair contact acts along A's normal only, so
+    it is not conservative once the faces rotate apart, and without these limits a
+    spinning fragment can pump energy into the model.  The contact force itself is
+    incremental (it builds up from zero with the approach after first touch), so a pair
+    that comes into contact already overlapped is not kicked apart.
+    """
+    dx = x[0, b] - x[0, a]
+    dy = x[1, b] - x[1, a]
+    dz = x[2, b] - x[2, a]
+    gap = dx * nx + dy * ny + dz * nz
+    tangential2 = dx * dx + dy * dy + dz * dz - gap * gap
+    if gap >= 0.0 or -gap >= length or tangential2 >= area:
+        return False
+    ux = x[0, b1] - x[0, b0]
+    uy = x[1, b1] - x[1, b0]
+    uz = x[2, b1] - x[2, b0]
+    wx = x[0, b2] - x[0, b0]
+    wy = x[1, b2] - x[1, b0]
+    wz = x[2, b2] - x[2, b0]
+    mx = uy * wz - uz * wy
+    my = uz * wx - ux * wz
+    mz = ux * wy - uy * wx
+    return mx * nx + my * ny + mz * nz >= 0.9 * math.sqrt(mx * mx + my * my + mz * mz)
+
+
 @nb.njit(**JIT)
 def spring_law(
     x, v, dt, normal, spring_a, spring_b, spring_area, spring_length, k_normal,
@@ -254,10 +287,13 @@ def spring_law(
             s_trial = 0.0
             s_new = 0.0
             if was_broken:
-                # contact of a broken interface: compression where the pair overlaps
+                # contact of a broken interface: compression while the pair overlaps
                 # along the normal, Coulomb friction |Fs| <= Fn tan(phi)
-                gap = (x[0, b] - x[0, a]) * nx + (x[1, b] - x[1, a]) * ny + (x[2, b] - x[2, a]) * nz
-                n_force = max(0.0, -kn * gap)
+                touching = pair_contact(
+                    x, a, b, nx, ny, nz, spring_area[s], spring_length[s],
+                    spring_b[3 * f], spring_b[3 * f + 1], spring_b[3 * f + 2],
+                )
+                n_force = max(0.0, fn_old - kn * dun) if touching else 0.0
                 limit = tan_phi * n_force
                 if s2 > limit * limit:
                     yielded = True
@@ -340,8 +376,11 @@ def spring_law(
                             peak_c[s] = c_peak
                         u_pn[s] += 1e-300
                         u_ps[s] += 1e-300
-                        gap = (x[0, b] - x[0, a]) * nx + (x[1, b] - x[1, a]) * ny + (x[2, b] - x[2, a]) * nz
-                        n_force = max(0.0, -kn * gap)
+                        touching = pair_contact(
+                            x, a, b, nx, ny, nz, area, spring_length[s],
+                            spring_b[3 * f], spring_b[3 * f + 1], spring_b[3 * f + 2],
+                        )
+                        n_force = max(0.0, n_force) if touching else 0.0
                         s_new = min(s_new, tan_phi * n_force)
             if yielded:
                 scale = s_new / s_trial if s_trial > 0.0 else 0.0
