@@ -142,17 +142,27 @@ def test_hertz_impact(coarse_sphere):
     assert np.abs(hist["energy_residual"]).max() < 0.005 * e0
 
 
-def test_energy_balance_fracturing_impact():
-    """150 m/s with fracture and damping: the residual stays < 2 % of E0 at every output."""
-    points, tets, _ = sphere_mesh(0.01, element_size=2.0e-3)
-    sim = impact_simulation(points, tets, Parameters(), 150.0)
-    hist = sim.run(40e-6, 0.5e-6)
+@pytest.fixture(scope="module")
+def default_like_sphere():
+    points, tets, _ = sphere_mesh(0.01, element_size=1.2e-3)
+    return points, tets
+
+
+@pytest.mark.parametrize("velocity", [125.0, 150.0])
+def test_energy_balance_fracturing_impact(default_like_sphere, velocity):
+    """Full 150.67 µs with fracture and damping: residual < 2 % of E0 at every output.
+
+    125 m/s once lost 17 % when spinning fragments kicked node-pair contacts (regression).
+    """
+    sim = impact_simulation(*default_like_sphere, Parameters(), velocity)
+    hist = sim.run(150.67e-6, 0.5e-6)
     e0 = sim.initial_kinetic_energy
     assert hist["fracture_degree"][-1] > 0.05  # it did fracture
     assert hist["spring_fracture_energy"][-1] > 0.0 and hist["damping_energy"][-1] > 0.0
     assert np.abs(hist["energy_residual"]).max() < 0.02 * e0
     assert np.all(hist["damage_degree"] >= hist["fracture_degree"] - 1e-12)  # D_d >= D_f (MODEL.md §5)
     assert np.all(np.diff(hist["fracture_degree"]) >= 0)
+    assert np.linalg.norm(sim.v, axis=0).max() < 3 * velocity  # no runaway fragments
 
 
 def test_critical_time_step_bounds_the_true_one(coarse_sphere):
