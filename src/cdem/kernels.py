@@ -149,16 +149,17 @@ def face_normals(x, face_nodes, normal):
 
 @nb.njit(**JIT)
 def elastic_springs(
-    v, dt, normal, spring_a, spring_b, spring_area, k_normal, shear_ratio, fn, fs, force, damaged, active,
-    fracture, tensile_strength, cohesion, tan_phi,
+    v, dt, normal, spring_a, spring_b, spring_area, k_normal, shear_ratio, fn, fs, force, broken, strength_t,
+    strength_c, active, fracture, tan_phi,
 ):
     """Elastic trial update, eq. (2), of every spring; flags the ones the full law needs.
 
     Branch-free so that it vectorises.  A spring is ``active`` (handed to
-    :func:`spring_law`) if it is damaged or broken, or if its trial forces exceed the
-    static strengths σt0 A_c or Fn tan φ + c0 A_c (the rate factor of eq. 5 is >= 1, so
-    below them nothing can yield).  Inactive springs get their new forces here; active
-    ones keep their old state for :func:`spring_law`.
+    :func:`spring_law`) if it is broken, or if its trial forces exceed its current
+    strengths ``strength_t`` A_c (tension) or Fn tan φ + ``strength_c`` A_c (shear):
+    σt0 and c0 while undamaged (the rate factor of eq. 5 is >= 1, so below them nothing
+    can yield), the softened σt and c once damaged.  Inactive springs get their new
+    forces here; active ones keep their old state for :func:`spring_law`.
     """
     ns = spring_a.shape[0]
     for s in prange(ns):
@@ -183,9 +184,9 @@ def elastic_springs(
         sz -= sn * nz + ks * (duz - dun * nz)
         n_force = fn[s] - kn * dun
         area = spring_area[s]
-        limit = max(0.0, n_force * tan_phi + cohesion * area)
-        over = (-n_force > tensile_strength * area) | (sx * sx + sy * sy + sz * sz > limit * limit)
-        act = (damaged[s] != 0) | (fracture & over)
+        limit = max(0.0, n_force * tan_phi + strength_c[s] * area)
+        over = (-n_force > strength_t[s] * area) | (sx * sx + sy * sy + sz * sz > limit * limit)
+        act = (broken[s] != 0) | (fracture & over)
         active[s] = act
         keep = 1.0 if act else 0.0
         new = 1.0 - keep
@@ -196,6 +197,16 @@ def elastic_springs(
         force[0, s] = keep * force[0, s] + new * (n_force * nx + sx)
         force[1, s] = keep * force[1, s] + new * (n_force * ny + sy)
         force[2, s] = keep * force[2, s] + new * (n_force * nz + sz)
+
+
+@nb.njit(inline="always", cache=True)
+def pair_apart(x, a, b, normal, f, area, length):
+    """The cheap half of :func:`pair_contact`: the pair is certainly not touching."""
+    dx = x[0, b] - x[0, a]
+    dy = x[1, b] - x[1, a]
+    dz = x[2, b] - x[2, a]
+    gap = dx * normal[0, f] + dy * normal[1, f] + dz * normal[2, f]
+    return gap >= 0.0 or -gap >= length or dx * dx + dy * dy + dz * dz - gap * gap >= area
 
 
 @nb.njit(inline="always", cache=True)
@@ -234,7 +245,7 @@ def pair_contact(x, a, b, nx, ny, nz, area, length, b0, b1, b2):
 @nb.njit(**JIT)
 def spring_law(
     x, v, dt, normal, spring_a, spring_b, spring_area, spring_length, k_normal,
-    shear_ratio, fn, fs, u_pn, u_ps, peak_t, peak_c, broken, damaged, active, w_fracture, w_friction,
+    shear_ratio, fn, fs, u_pn, u_ps, peak_t, peak_c, broken, strength_t, strength_c, active, w_fracture, w_friction,
     force, fracture, tensile_strength, cohesion, tan_phi, gf_t, gf_s, e_t, e_s, rate_gf,
 ):
     """Full interface law of the ``active`` springs; stores their force on side B.
@@ -252,7 +263,16 @@ def spring_law(
     """
     ns = spring_a.shape[0]
     for s in prange(ns):
-        if active[s] != 0:
+        # a broken pair that is apart and carries no force stays so: nothing to do
+        idle = (
+            broken[s] != 0
+            and fn[s] == 0.0
+            and fs[0, s] == 0.0
+            and fs[1, s] == 0.0
+            and fs[2, s] == 0.0
+            and pair_apart(x, spring_a[s], spring_b[s], normal, s // 3, spring_area[s], spring_length[s])
+        )
+        if active[s] != 0 and not idle:
             f = s // 3
             nx = normal[0, f]
             ny = normal[1, f]
@@ -367,6 +387,11 @@ def spring_law(
                         s_new = max(0.0, n_force * tan_phi + c_new * area)
                         slip_friction = max(0.0, n_force) * tan_phi * dus
                         u_ps[s] += max(dus, 1e-300)
+                    # current strengths for the elastic pass's check (static while undamaged)
+                    if u_pn[s] > 0.0:
+                        strength_t[s] = max(0.0, st_peak - h_t * u_pn[s]) if gft > 0.0 else st_peak
+                    if u_ps[s] > 0.0:
+                        strength_c[s] = max(0.0, c_peak - h_s * u_ps[s]) if gfs > 0.0 else c_peak
                     if broken[s] != 0:
                         # just broken: both strengths are zero (F_dt = F_dc = 1) and the
                         # interface becomes a contact of the node pair
@@ -409,7 +434,6 @@ def spring_law(
             force[0, s] = gx
             force[1, s] = gy
             force[2, s] = gz
-            damaged[s] = 1 if (u_pn[s] > 0.0 or u_ps[s] > 0.0 or broken[s] != 0) else 0
 
 
 @nb.njit(**JIT)

@@ -137,7 +137,8 @@ class Simulation:
         self.peak_t = np.zeros(ns)
         self.peak_c = np.zeros(ns)
         self.broken = np.zeros(ns, np.int8)
-        self.damaged = np.zeros(ns, np.int8)  # softening started or broken: the full law runs
+        self.strength_t = np.full(ns, p.tensile_strength)  # current σt (static σt0 while undamaged), Pa
+        self.strength_c = np.full(ns, p.cohesion)  # current c, Pa
         self.active = np.zeros(ns, np.bool_)  # scratch: springs handed to kernels.spring_law
         self.normal = np.zeros((3, b.n_faces))
         self.tan_phi = math.tan(math.radians(p.friction_angle))
@@ -192,13 +193,13 @@ class Simulation:
         kernels.face_normals(self.x, b.face_nodes, self.normal)
         kernels.elastic_springs(
             v, dt, self.normal, b.spring_a, b.spring_b, b.spring_area, self.k_normal, self.shear_ratio, self.fn,
-            self.fs, self.spring_force, self.damaged, self.active, p.fracture, p.tensile_strength, p.cohesion,
+            self.fs, self.spring_force, self.broken, self.strength_t, self.strength_c, self.active, p.fracture,
             self.tan_phi,
         )
         kernels.spring_law(
             self.x, v, dt, self.normal, b.spring_a, b.spring_b, b.spring_area, b.spring_length, self.k_normal,
             self.shear_ratio, self.fn, self.fs, self.u_pn, self.u_ps, self.peak_t, self.peak_c, self.broken,
-            self.damaged, self.active, self.w_fracture, self.w_friction, self.spring_force, p.fracture,
+            self.strength_t, self.strength_c, self.active, self.w_fracture, self.w_friction, self.spring_force, p.fracture,
             p.tensile_strength, p.cohesion, self.tan_phi, p.tensile_fracture_energy, p.shear_fracture_energy,
             p.rate_exponent_tensile, p.rate_exponent_shear, p.rate_scaled_fracture_energy,
         )
