@@ -55,6 +55,7 @@ DEFAULTS = {
         "wall_stiffness_factor": 1.0,
         "rate_scaled_fracture_energy": False,
         "blowup_energy_factor": 10.0,
+        "checkpoint_interval": 10.0e-6,  # s of simulated time; null = no checkpoints
     },
 }
 
