@@ -353,11 +353,12 @@ def read_mesh(path):
     degenerate), giving their count and the first bad tet.
     """
     ds = open_cdem_dataset(path, "mesh")
-    try:
-        points = np.column_stack([ds[f"node_{a}"].values for a in "xyz"]).astype(np.float64)
-        tets = ds["tet_node_connectivity"].values.astype(np.int64)
-    except KeyError as exc:
-        raise CdemInputError(f"{path}: mesh variable {exc} missing") from None
+    missing = [name for name in ("node_x", "node_y", "node_z", "tet_node_connectivity")
+               if name not in ds.variables]
+    if missing:
+        raise CdemInputError(f"{path}: mesh variable(s) missing: {', '.join(missing)}")
+    points = np.column_stack([ds[f"node_{a}"].values for a in "xyz"]).astype(np.float64)
+    tets = ds["tet_node_connectivity"].values.astype(np.int64)
     start = int(ds["tet_node_connectivity"].attrs.get("start_index", 0))
     tets = tets - start
     if tets.ndim != 2 or tets.shape[1] != 4 or len(tets) == 0:
