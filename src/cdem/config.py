@@ -59,7 +59,7 @@ DEFAULTS = {
     },
 }
 
-# Extra explanations appended to range errors, by dotted key.
+# Extra explanations appended to upper-bound range errors, by dotted key.
 _HINTS = {
     "numerics.time_step_factor": "the explicit scheme's stability limit; values above it are refused",
     "material.poisson_ratio": "0.5 is incompressible: the bulk modulus would be infinite",
@@ -159,7 +159,7 @@ def _message(err, schema):
     if rule is None:
         rule = err.message
     hint = _HINTS.get(key)
-    if hint and kind != "type":
+    if hint and kind in ("maximum", "exclusiveMaximum"):
         rule += f" ({hint})"
     return f"{key} = {_fmt(err.instance)}: {rule}"
 
