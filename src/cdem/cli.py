@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 
@@ -18,6 +19,19 @@ def _add_config(p):
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override one config key (repeatable)")
 
 
+def _check_output(path):
+    """Refuse an output path that can never be written, before any work is done."""
+    from .io import CdemInputError
+
+    if os.path.isdir(path):
+        raise CdemInputError(f"{path}: is a directory, expected an output file name")
+    parent = os.path.dirname(os.path.abspath(path))
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise CdemInputError(f"{path}: cannot create the output, {parent} is not a directory")
+
+
 def _threads(n):
     """Set numba's thread count before any kernel runs (Snakemake does not)."""
     if n is None:
@@ -31,6 +45,7 @@ def cmd_mesh(args):
     from .api import make_mesh
 
     cfg = _config(args)
+    _check_output(args.output)
     ds = make_mesh(cfg, args.output)
     print(f"wrote {args.output}: {ds.sizes['tet']} tets, {ds.sizes['node']} nodes", file=sys.stderr)
 
@@ -40,8 +55,13 @@ def cmd_run(args):
     from .io import CdemInputError
 
     cfg = _config(args)
+    if not (args.velocity > 0 and math.isfinite(args.velocity)):
+        raise CdemInputError(f"--velocity {args.velocity:g}: must be a finite number > 0 (m/s)")
+    if args.threads is not None and args.threads < 1:
+        raise CdemInputError(f"--threads {args.threads}: must be >= 1")
     if not os.path.isfile(args.mesh):
         raise CdemInputError(f"{args.mesh}: no such mesh file")
+    _check_output(args.output)
     _threads(args.threads)
     ds = simulate_file(cfg, args.mesh, args.velocity, args.output, progress=not args.quiet)
     e0 = float(ds.initial_kinetic_energy)
@@ -57,6 +77,7 @@ def cmd_run(args):
 def cmd_fragments(args):
     from .api import fragments_file
 
+    _check_output(args.output)
     ds = fragments_file(args.run, args.output)
     print(f"wrote {args.output}: {int(ds.fragment_count)} fragments, D50 = {1e3 * float(ds.d50):.3f} mm", file=sys.stderr)
 
@@ -64,6 +85,7 @@ def cmd_fragments(args):
 def cmd_summary(args):
     from .summary import write_summary
 
+    _check_output(args.output)
     write_summary(args.runs, args.fragments, args.output)
     print(f"wrote {args.output}", file=sys.stderr)
 
@@ -135,6 +157,10 @@ def main(argv=None) -> int:
         args.func(args)
     except (ConfigError, CdemInputError, SimulationDiverged, ValueError) as exc:
         print(f"cdem {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # unwritable output, permission denied, disk full...
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"cdem {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     return 0
 
