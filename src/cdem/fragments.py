@@ -280,11 +280,12 @@ def fragments_from_run(run_ds):
     `cdem_version`, `git_commit`; sets `cdem_kind = "fragments"` and `source_run`
     (the run's file name if xarray knows it, else ""; the caller may overwrite it).
     """
+    what = str(run_ds.encoding.get("source", "")) or "run dataset"
     missing = [name for name in RUN_VARIABLES if name not in run_ds.variables]
     if missing:
-        raise ValueError(f"run dataset lacks variable(s): {', '.join(missing)}")
+        raise ValueError(f"{what}: run dataset lacks variable(s): {', '.join(missing)}")
     if "config" not in run_ds.attrs:
-        raise ValueError("run dataset lacks attribute: config")
+        raise ValueError(f"{what}: run dataset lacks attribute: config")
     density = float(json.loads(run_ds.attrs["config"])["material"]["density"])
     a = {name: np.asarray(run_ds[name].values) for name in RUN_VARIABLES}
     n_tets = a["tet_volume"].size
