@@ -4,16 +4,19 @@ Workflow rules and the CLI are thin calls of these functions.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
 from .fragments import fragments_from_run, label_fragments
-from .io import open_cdem_dataset, provenance_attrs, write_netcdf_atomic
+from .config import config_json
+from .io import code_version, open_cdem_dataset, provenance_attrs, write_netcdf_atomic
 from .mesh import mesh_from_config, read_mesh, write_mesh
-from .solver import ENERGIES, Parameters, impact_simulation, print_progress
+from .solver import ENERGIES, Checkpoint, Parameters, impact_simulation, print_progress
 
 _ENERGY_LONG_NAMES = {
     "kinetic_energy": "kinetic energy of the nodes (W_EV)",
@@ -35,15 +38,34 @@ def make_mesh(cfg: dict, out_path) -> xr.Dataset:
     return xr.load_dataset(out_path)
 
 
-def run_impact(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float, progress=None) -> xr.Dataset:
-    """Simulate one impact at ``velocity`` (m/s) and return the run Dataset."""
+def run_impact(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float, progress=None,
+               checkpoint=None) -> xr.Dataset:
+    """Simulate one impact at ``velocity`` (m/s) and return the run Dataset.
+
+    ``checkpoint``: a :class:`cdem.solver.Checkpoint` to save to / resume from.
+    """
     if not (velocity > 0 and math.isfinite(velocity)):
         raise ValueError(f"impact velocity {velocity!r}: must be a finite number > 0 (m/s)")
     params = Parameters.from_config(cfg)
     sim = impact_simulation(points, tets, params, velocity)
     scene = cfg["scene"]
-    hist = sim.run(scene["duration"], scene["output_interval"], progress=progress)
+    hist = sim.run(scene["duration"], scene["output_interval"], progress=progress, checkpoint=checkpoint)
     return run_dataset(sim, hist, cfg, velocity)
+
+
+def checkpoint_for(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float, out_path) -> Checkpoint | None:
+    """The checkpoint of a run written to ``out_path``: ``.<name>.checkpoint.npz`` beside it,
+    keyed by the config, the mesh, the velocity and the code version."""
+    interval = cfg["numerics"].get("checkpoint_interval")
+    if not interval:
+        return None
+    out_path = Path(out_path)
+    digest = hashlib.sha1()
+    for part in (config_json(cfg), repr(float(velocity)), code_version()):
+        digest.update(part.encode() + b"\0")
+    digest.update(np.ascontiguousarray(points, np.float64).tobytes())
+    digest.update(np.ascontiguousarray(tets, np.int64).tobytes())
+    return Checkpoint(out_path.with_name(f".{out_path.name}.checkpoint.npz"), interval, digest.hexdigest())
 
 
 def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
@@ -96,12 +118,16 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
 
 
 def simulate_file(cfg: dict, mesh_path, velocity: float, out_path, progress=True) -> xr.Dataset:
-    """Read a mesh file, run one impact, write the run dataset atomically."""
+    """Read a mesh file, run one impact (resuming from a checkpoint if one matches),
+    write the run dataset atomically, then drop the checkpoint."""
     points, tets, _ = read_mesh(mesh_path)
     callback = print_progress() if progress is True else (progress or None)
-    ds = run_impact(cfg, points, tets, float(velocity), progress=callback)
+    checkpoint = checkpoint_for(cfg, points, tets, velocity, out_path)
+    ds = run_impact(cfg, points, tets, float(velocity), progress=callback, checkpoint=checkpoint)
     ds.attrs["source_mesh"] = str(mesh_path)
     write_netcdf_atomic(ds, out_path)
+    if checkpoint is not None:
+        checkpoint.remove()
     return ds
 
 

@@ -264,32 +264,47 @@ class Simulation:
         return float(0.5 * (self.mass * (self.v**2).sum(axis=0)).sum())
 
     # ------------------------------------------------------------------ loop
-    def run(self, duration: float, output_interval: float, progress=None) -> dict:
+    # state that carries over from step to step (all else is recomputed every step)
+    STATE = (
+        "x", "v", "fn", "fs", "u_pn", "u_ps", "peak_t", "peak_c", "broken", "strength_t", "strength_c",
+        "w_fracture", "w_friction", "spring_force", "wall_fn", "wall_ft", "w_wall_friction", "w_damping",
+    )
+
+    def run(self, duration: float, output_interval: float, progress=None, checkpoint=None) -> dict:
         """Integrate to ``duration``, sampling statistics every ``output_interval``.
 
         Returns a dict of numpy arrays over the output times (including t = 0).  Raises
         :class:`SimulationDiverged` when the state becomes non-finite or the total
         energy exceeds ``blowup_energy_factor`` × the initial kinetic energy.
-        ``progress(t, steps, wall)`` is called at every output time.
+        ``progress(t, steps, total, wall)`` is called at every output time.  With a
+        :class:`Checkpoint`, the full state is saved every ``checkpoint.interval`` of
+        simulated time and a run restarted with the same inputs resumes from the last
+        save; the result is bit-identical to an uninterrupted run.
         """
         if output_interval <= 0 or duration <= 0:
             raise ValueError("duration and output_interval must be > 0")
-        e0 = self.kinetic_energy_now()
-        self.initial_kinetic_energy = e0
         n_total = int(math.ceil(duration / self.dt - 1e-9))
         stride = max(1, int(round(output_interval / self.dt)))
-        samples = [0] + list(range(stride, n_total, stride)) + [n_total]
-        samples = sorted(set(samples))
-        rows, times = [], []
-        # t = 0: record without moving (statistics need block energies and v_mid)
-        self.v_mid[:] = self.v
-        p = self.params
-        kernels.block_forces(self.x, self.blocks.grad, self.blocks.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, True)
-        rows.append(self.statistics())
-        times.append(0.0)
+        samples = sorted(set([0] + list(range(stride, n_total, stride)) + [n_total]))
+        saved = checkpoint.load() if checkpoint is not None else None
+        if saved is not None:
+            self._restore(saved)
+            rows, times, e0, wall_before = saved["rows"], saved["times"], saved["e0"], saved["wall_time"]
+        else:
+            e0 = self.kinetic_energy_now()
+            # t = 0: record without moving (statistics need block energies and v_mid)
+            self.v_mid[:] = self.v
+            p = self.params
+            kernels.block_forces(self.x, self.blocks.grad, self.blocks.volume, p.lame_lambda, p.shear_modulus,
+                                 self.f_block, self.w_block, True)
+            rows, times, wall_before = [self.statistics()], [0.0], 0.0
+        self.initial_kinetic_energy = e0
         t_start = _time.perf_counter()
-        done = 0
-        for target in samples[1:]:
+        done = self.n_steps
+        last_save = self.time
+        for target in samples:
+            if target <= done:
+                continue
             self.step(target - done, record_last=True)
             done = target
             st = self.statistics()
@@ -298,11 +313,20 @@ class Simulation:
             times.append(self.time)
             if progress is not None:
                 progress(self.time, done, n_total, _time.perf_counter() - t_start)
-        self.wall_time = _time.perf_counter() - t_start
+            if checkpoint is not None and done < n_total and self.time - last_save >= checkpoint.interval - 0.5 * self.dt:
+                checkpoint.save(self, rows, times, e0, wall_before + _time.perf_counter() - t_start)
+                last_save = self.time
+        self.wall_time = wall_before + _time.perf_counter() - t_start
         hist = {k: np.array([r[k] for r in rows]) for k in rows[0]}
         hist["time"] = np.array(times)
         hist["energy_residual"] = e0 - hist.pop("total_energy")
         return hist
+
+    def _restore(self, saved: dict) -> None:
+        for name in self.STATE:
+            getattr(self, name)[...] = saved["state"][name]
+        self.n_steps = int(saved["n_steps"])
+        self.time = self.n_steps * self.dt
 
     def _check_blowup(self, st: dict, e0: float) -> None:
         total = st["total_energy"]
@@ -322,9 +346,75 @@ class Simulation:
             )
 
 
-def print_progress(stream=None, every: float = 2.0):
-    """A progress callback printing simulated time, step rate and ETA (plain lines)."""
+class Checkpoint:
+    """Full solver state on disk, written atomically every ``interval`` of simulated time.
+
+    ``key`` identifies the inputs (config, mesh, velocity, code); a saved state with
+    another key, or an unreadable file, is ignored (with a message) and the run starts
+    from t = 0.  :meth:`remove` after a successful run.
+    """
+
+    def __init__(self, path, interval: float, key: str, log=None):
+        from pathlib import Path
+
+        self.path, self.interval, self.key = Path(path), float(interval), str(key)
+        self.log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+
+    def save(self, sim: "Simulation", rows: list, times: list, e0: float, wall_time: float) -> None:
+        import os
+
+        keys = sorted(rows[0])
+        arrays = {f"state_{name}": getattr(sim, name) for name in sim.STATE}
+        arrays.update(
+            key=np.array(self.key), row_keys=np.array(keys), rows=np.array([[r[k] for k in keys] for r in rows]),
+            times=np.array(times), n_steps=np.array(sim.n_steps), e0=np.array(e0), wall_time=np.array(wall_time),
+        )
+        tmp = self.path.with_name(self.path.name + f".tmp-{os.getpid()}.npz")
+        try:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, self.path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+
+    def load(self) -> dict | None:
+        if not self.path.is_file():
+            return None
+        try:
+            with np.load(self.path, allow_pickle=False) as z:
+                data = {name: z[name] for name in z.files}
+        except Exception as exc:  # truncated or foreign file: start afresh
+            self.log(f"ignoring unreadable checkpoint {self.path} ({type(exc).__name__}); starting at t = 0")
+            return None
+        if str(data.get("key", "")) != self.key:
+            self.log(f"ignoring checkpoint {self.path}: it belongs to other inputs or code; starting at t = 0")
+            return None
+        keys = [str(k) for k in data["row_keys"]]
+        n_steps = int(data["n_steps"])
+        self.log(f"resuming from checkpoint {self.path} at step {n_steps}")
+        return {
+            "n_steps": n_steps, "e0": float(data["e0"]), "wall_time": float(data["wall_time"]),
+            "times": [float(t) for t in data["times"]],
+            "rows": [{k: float(v) for k, v in zip(keys, row)} for row in data["rows"]],
+            "state": {name[6:]: data[name] for name in data if name.startswith("state_")},
+        }
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def print_progress(stream=None, every: float | None = None):
+    """A progress callback: simulated time, step rate and ETA.
+
+    On a terminal a single self-updating bar (at most 10 updates/s); otherwise (a
+    Snakemake log) plain lines, one every ``every`` seconds (default 10) and at the end.
+    """
     stream = stream or sys.stderr
+    tty = hasattr(stream, "isatty") and stream.isatty()
+    every = (0.1 if tty else 10.0) if every is None else every
     last = [-math.inf]
 
     def callback(t, done, total, wall):
@@ -333,12 +423,13 @@ def print_progress(stream=None, every: float = 2.0):
         last[0] = wall
         rate = done / wall if wall > 0 else 0.0
         eta = (total - done) / rate if rate > 0 else float("nan")
-        print(
-            f"t = {t * 1e6:8.3f} us  step {done}/{total} ({100.0 * done / total:5.1f} %)  "
-            f"{rate:8.0f} steps/s  ETA {eta:6.1f} s",
-            file=stream,
-            flush=True,
-        )
+        frac = done / total
+        text = f"t = {t * 1e6:8.3f} us  step {done}/{total}  {rate:7.0f} steps/s  ETA {eta:6.1f} s"
+        if tty:
+            bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+            print(f"\r[{bar}] {100 * frac:5.1f} %  {text}", end="\n" if done >= total else "", file=stream, flush=True)
+        else:
+            print(f"{100 * frac:5.1f} %  {text}", file=stream, flush=True)
 
     return callback
 

@@ -1,0 +1,100 @@
+"""Interrupted runs: a run killed with SIGKILL resumes from its checkpoint and gives
+the same dataset as an uninterrupted run; outputs are never half-written."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from cdem.api import checkpoint_for, make_mesh, run_impact
+from cdem.config import load_config
+from cdem.mesh import read_mesh
+
+CONFIG = """
+mesh: {element_size: 2.0e-3}
+scene: {duration: 60.0e-6, output_interval: 1.0e-6}
+numerics: {checkpoint_interval: 2.0e-6}
+"""
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ckpt")
+    (d / "c.yaml").write_text(CONFIG)
+    cfg = load_config(d / "c.yaml")
+    make_mesh(cfg, d / "mesh.nc")
+    return d, cfg
+
+
+def cdem_run(d, out, **kw):
+    cmd = [sys.executable, "-m", "cdem.cli", "run", "--config", str(d / "c.yaml"), "--mesh", str(d / "mesh.nc"),
+           "--velocity", "150", "--threads", "1", "-o", str(out)]
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, **kw)
+
+
+def assert_same_data(a: xr.Dataset, b: xr.Dataset):
+    assert set(a.data_vars) == set(b.data_vars)
+    for name in a.data_vars:
+        if name == "wall_time":
+            continue
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+
+
+def test_sigkill_and_resume_gives_the_same_dataset(case):
+    d, cfg = case
+    ref = cdem_run(d, d / "ref.nc")
+    _, err = ref.communicate(timeout=300)
+    assert ref.returncode == 0, err
+    assert not list(d.glob(".ref.nc.checkpoint*")), "a finished run leaves no checkpoint"
+
+    out = d / "run.nc"
+    ckpt = d / ".run.nc.checkpoint.npz"
+    proc = cdem_run(d, out)
+    deadline = time.time() + 240
+    while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None, "the run ended before its first checkpoint; make the case longer"
+    time.sleep(0.3)  # let it run past the checkpoint
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    assert ckpt.exists()
+    assert not out.exists(), "a killed run must not leave an output that looks complete"
+
+    again = cdem_run(d, out)
+    _, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    assert "resuming from checkpoint" in err
+    assert not ckpt.exists()
+    assert_same_data(xr.load_dataset(d / "ref.nc"), xr.load_dataset(out))
+
+
+def test_checkpoint_of_other_inputs_or_corrupt_is_ignored(case, tmp_path):
+    d, cfg = case
+    points, tets, _ = read_mesh(d / "mesh.nc")
+    short = {**cfg, "scene": {**cfg["scene"], "duration": 6e-6}}
+    out = tmp_path / "r.nc"
+    ck = checkpoint_for(short, points, tets, 150.0, out)
+    ref = run_impact(short, points, tets, 150.0)
+
+    ck.path.write_bytes(b"not a checkpoint")  # truncated / corrupt
+    messages = []
+    ck.log = messages.append
+    ds = run_impact(short, points, tets, 150.0, checkpoint=ck)
+    assert any("unreadable checkpoint" in m for m in messages)
+    assert_same_data(ref, ds)
+
+    other = checkpoint_for({**short, "numerics": {**short["numerics"], "local_damping": 0.0}}, points, tets, 150.0, out)
+    assert other.path == ck.path and other.key != ck.key
+    messages.clear()
+    other.log = messages.append
+    ds = run_impact(short, points, tets, 150.0, checkpoint=other)  # writes a checkpoint keyed to ``other``
+    ck.log = messages.append
+    ds = run_impact(short, points, tets, 150.0, checkpoint=ck)  # ... which ``ck`` must not resume
+    assert any("belongs to other inputs" in m for m in messages)
+    assert_same_data(ref, ds)
