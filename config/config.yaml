@@ -27,7 +27,7 @@ scene:
   wall_friction: 0.839           # tan(40 deg)
 
 mesh:
-  element_size: 0.0012           # m; default resolution (to be set by the convergence study)
+  element_size: 0.0008           # m; ~5,100 tets, the default resolution (see README: speed vs accuracy)
   target_tets: null              # e.g. 79901 for the paper's mesh (config/paper.yaml)
   seed: 0
 
