@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import copy
 import math
 import os
 import platform
@@ -30,7 +31,7 @@ DURATION = 150.67e-6  # s, one full impact run
 OUTPUT_INTERVAL = 0.5e-6  # s, statistics sampling interval of a real run
 VELOCITY = 150.0  # m/s
 DIAMETER = 0.01  # m
-ADVANCE_STEPS = 300  # steps into the impact before timing
+ADVANCE_STEPS = 300  # default steps into the impact before timing (--advance)
 REPS = 3
 
 # reference figures on the 2-core development machine (ns per tet-step)
@@ -128,7 +129,7 @@ def _fmt_time(s: float) -> str:
 
 
 # ---------------------------------------------------------------------- throughput
-def bench_size(target: int, steps: int, threads: list[int]) -> dict:
+def bench_size(target: int, steps: int, threads: list[int], advance: int = 300) -> dict:
     import numba
     import numpy as np
 
@@ -147,12 +148,15 @@ def bench_size(target: int, steps: int, threads: list[int]) -> dict:
     k = max(1, int(round(OUTPUT_INTERVAL / dt)))
     chunks = _chunks(steps, k)
 
-    # into the middle of the impact (on the most threads available: just getting there)
+    # into the impact (on the most threads available: just getting there); every timing
+    # below starts from a copy of this state, so each thread count and repetition does
+    # exactly the same work
     numba.set_num_threads(max(threads))
     sim.step(1, record_last=True)  # loads/compiles the kernels
     sim.statistics()
-    sim.step(ADVANCE_STEPS - 1, record_last=True)
+    sim.step(advance - 1, record_last=True)
     sim.statistics()
+    snapshot = copy.deepcopy(sim)
     broken_before = int((sim.broken != 0).sum())
 
     res = {
@@ -164,7 +168,7 @@ def bench_size(target: int, steps: int, threads: list[int]) -> dict:
         "full_run_steps": full_steps,
         "output_interval_steps": k,
         "timed_steps": steps,
-        "advance_steps": ADVANCE_STEPS,
+        "advance_steps": advance,
         "mesh_s": t_mesh,
         "setup_s": t_setup,
         "threads": {},
@@ -172,8 +176,8 @@ def bench_size(target: int, steps: int, threads: list[int]) -> dict:
     }
     for nt in threads:
         numba.set_num_threads(nt)
-        _timed_run(sim, _chunks(min(steps, 2 * k), k))  # warm-up on this thread count
-        times = [_timed_run(sim, chunks) for _ in range(REPS)]
+        _timed_run(copy.deepcopy(snapshot), _chunks(min(steps, 2 * k), k))  # warm-up on this thread count
+        times = [_timed_run(copy.deepcopy(snapshot), chunks) for _ in range(REPS)]
         med = pystats.median(times)
         ns = med / (steps * n_tets) * 1e9
         res["threads"][str(nt)] = {
@@ -186,8 +190,8 @@ def bench_size(target: int, steps: int, threads: list[int]) -> dict:
 
     # per-kernel split on 1 thread (no statistics: kernels only)
     numba.set_num_threads(1)
-    _kernel_split(sim, _chunks(min(steps, 2 * k), k))  # warm-up
-    splits = [_kernel_split(sim, chunks) for _ in range(REPS)]
+    _kernel_split(copy.deepcopy(snapshot), _chunks(min(steps, 2 * k), k))  # warm-up
+    splits = [_kernel_split(copy.deepcopy(snapshot), chunks) for _ in range(REPS)]
     names = sorted(set().union(*splits))
     per_kernel = {n: pystats.median(sp.get(n, 0.0) for sp in splits) / (steps * n_tets) * 1e9 for n in names}
     groups = {"block": 0.0, "spring": 0.0, "node": 0.0}
@@ -314,6 +318,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 40000, 80000], help="target tet counts")
     ap.add_argument("--steps", type=int, default=200, help="timed steps per repetition")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="numba thread counts")
+    ap.add_argument("--advance", type=int, default=ADVANCE_STEPS,
+                    help="steps into the 150 m/s impact before timing (300: fracture onset; "
+                         "3000: fragmentation, about half the springs broken)")
     ap.add_argument("--quick", action="store_true", help="5k-tet smoke run")
     ap.add_argument("--no-compile", action="store_true", help="skip the compile-time subprocesses")
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
@@ -335,7 +342,7 @@ def main(argv=None) -> int:
     for n in sizes:
         t0 = time.perf_counter()
         print(f"  size {n} ...", flush=True)
-        r = bench_size(n, args.steps, threads)
+        r = bench_size(n, args.steps, threads, args.advance)
         print(f"  size {n}: {r['n_tets']} tets done in {time.perf_counter() - t0:.1f} s", flush=True)
         results.append(r)
     print_report(results, None, threads, flush=True)  # throughput first: a compile failure must not lose it

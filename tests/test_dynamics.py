@@ -217,3 +217,43 @@ def test_runs_are_deterministic_across_thread_counts(coarse_sphere):
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     for a, b in zip(results[0], results[1]):
         np.testing.assert_array_equal(a, b)
+
+
+def test_small_strain_blocks_fail_in_rotation_and_agree_when_small():
+    """Where the non-objective variant fails: a rotated block is stressed; for a small
+    deformation it agrees with the objective block (both are eq. 1)."""
+    points, tets = box_mesh(1, 1, 1, 1e-3, 1e-3, 1e-3)
+    blocks = build_blocks(points, tets)
+    p = Parameters()
+    f_obj, f_lin = np.zeros((3, blocks.n_nodes)), np.zeros((3, blocks.n_nodes))
+    w_obj, w_lin = np.zeros(blocks.n_tets), np.zeros(blocks.n_tets)
+    args = (blocks.grad, blocks.volume, p.lame_lambda, p.shear_modulus)
+    rotated = rotation([0, 0, 1], 0.1) @ blocks.x0
+    kernels.block_forces(rotated, *args, f_obj, w_obj, True)
+    kernels.block_forces_small_strain(rotated, *args, f_lin, w_lin, True)
+    assert w_obj.sum() < 1e-20
+    assert w_lin.sum() > 1e-6 * p.youngs_modulus * blocks.volume.sum()  # spurious strain ~ θ²/2
+    strain = np.array([[1.0, 0.3, 0.0], [0.3, -0.5, 0.2], [0.0, 0.2, 0.7]]) * 1e-6
+    stretched = blocks.x0 + strain @ blocks.x0
+    kernels.block_forces(stretched, *args, f_obj, w_obj, True)
+    kernels.block_forces_small_strain(stretched, *args, f_lin, w_lin, True)
+    np.testing.assert_allclose(f_lin, f_obj, rtol=0, atol=1e-5 * np.abs(f_obj).max())
+    assert w_lin.sum() == pytest.approx(w_obj.sum(), rel=1e-5)
+
+
+def test_cohesive_zone_is_reported_and_under_resolution_warned(tmp_path, capsys):
+    from cdem.api import make_mesh, simulate_file
+    from cdem.config import load_config
+
+    cfg = load_config(None, ["mesh.element_size=3e-3", "scene.duration=6e-6", "scene.output_interval=1e-6"])
+    make_mesh(cfg, tmp_path / "mesh.nc")
+    ds = simulate_file(cfg, tmp_path / "mesh.nc", 150.0, tmp_path / "run.nc", progress=False)
+    p = Parameters()
+    static = p.youngs_modulus * p.tensile_fracture_energy / p.tensile_strength**2  # Hillerborg length, 41.7 mm
+    assert float(ds.cohesive_zone_length_static) == pytest.approx(static) and static == pytest.approx(0.04167, rel=1e-3)
+    # the rate-enhanced strength (eq. 5) shortens the zone below the static one
+    assert 0 < float(ds.cohesive_zone_length) < static
+    resolution = float(ds.cohesive_zone_resolution)
+    assert resolution == pytest.approx(float(ds.cohesive_zone_length) / float(ds.element_length))
+    err = capsys.readouterr().err
+    assert ("under-resolved" in err) == (resolution < 1.0)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -91,6 +92,7 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
         "n_tets": (np.int64(b.n_tets), "1", "number of blocks (tetrahedra)"),
         "wall_time": (sim.wall_time, "s", "wall-clock time of the solver loop"),
     }
+    scalars.update(cohesive_zone(sim))
     for name, (val, units, long_name) in scalars.items():
         v[name] = ((), val, {"units": units, "long_name": long_name})
     # final state
@@ -117,6 +119,29 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
     return ds
 
 
+def cohesive_zone(sim) -> dict:
+    """Cohesive-zone (Hillerborg) length E·Gft/σ² of the run against its element length.
+
+    σ is the rate-enhanced peak strength of each spring that reached it (eq. 5), so at
+    high impact velocity the zone shrinks as (1 + ε̇)^(-2 e2).  A zone shorter than the
+    elements means the fractures are under-resolved.  Returns the dataset scalars.
+    """
+    p, b = sim.params, sim.blocks
+    peaks = sim.peak_t[sim.u_pn > 0]
+    gf = p.tensile_fracture_energy * (peaks / p.tensile_strength if p.rate_scaled_fracture_energy else 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zones = p.youngs_modulus * gf / peaks**2
+    zone = float(np.median(zones)) if zones.size else float("nan")
+    static = p.youngs_modulus * p.tensile_fracture_energy / p.tensile_strength**2 if p.tensile_strength > 0 else math.inf
+    element = float(np.median(b.spring_length))
+    return {
+        "cohesive_zone_length": (zone, "m", "median cohesive-zone length E Gft / sigma_peak^2 over the springs that reached their rate-enhanced tensile peak"),
+        "cohesive_zone_length_static": (static, "m", "cohesive-zone length E Gft / sigma_t0^2 at the static strength"),
+        "element_length": (element, "m", "median characteristic length L of the interface springs (mean block altitude)"),
+        "cohesive_zone_resolution": (zone / element, "1", "cohesive-zone length over element length (< 1: fractures under-resolved)"),
+    }
+
+
 def simulate_file(cfg: dict, mesh_path, velocity: float, out_path, progress=True) -> xr.Dataset:
     """Read a mesh file, run one impact (resuming from a checkpoint if one matches),
     write the run dataset atomically, then drop the checkpoint."""
@@ -125,6 +150,14 @@ def simulate_file(cfg: dict, mesh_path, velocity: float, out_path, progress=True
     checkpoint = checkpoint_for(cfg, points, tets, velocity, out_path)
     ds = run_impact(cfg, points, tets, float(velocity), progress=callback, checkpoint=checkpoint)
     ds.attrs["source_mesh"] = str(mesh_path)
+    resolution = float(ds.cohesive_zone_resolution)
+    if resolution < 1.0:
+        print(
+            f"warning: fractures are under-resolved: the cohesive zone (E Gft / sigma^2 with the rate-enhanced "
+            f"strength, median {1e3 * float(ds.cohesive_zone_length):.3f} mm) is {resolution:.2f} x the element "
+            f"length ({1e3 * float(ds.element_length):.3f} mm); refine the mesh for mesh-independent fracture",
+            file=sys.stderr,
+        )
     write_netcdf_atomic(ds, out_path)
     if checkpoint is not None:
         checkpoint.remove()

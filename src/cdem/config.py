@@ -56,6 +56,7 @@ DEFAULTS = {
         "rate_scaled_fracture_energy": False,
         "blowup_energy_factor": 10.0,
         "checkpoint_interval": 10.0e-6,  # s of simulated time; null = no checkpoints
+        "objective_stress": True,  # false: small-strain blocks without rotation (model study only)
     },
 }
 

@@ -125,6 +125,79 @@ def block_forces(x, grad, volume, lam, mu, f, w_block, record):
 
 
 @nb.njit(**JIT)
+def block_forces_small_strain(x, grad, volume, lam, mu, f, w_block, record):
+    """Non-objective variant of :func:`block_forces` for the model study (issue 4).
+
+    Small-strain linear elasticity, ε = sym(F) − I, σ = λ tr(ε) I + 2μ ε, f_k = −V σ ∇N_k:
+    eq. (1) without any rotation correction, so a rotating block is spuriously
+    stressed.  Selected by ``numerics.objective_stress: false``.
+    """
+    n = volume.shape[0]
+    for e in prange(n):
+        i1 = n + e
+        i2 = 2 * n + e
+        i3 = 3 * n + e
+        a1x = x[0, i1] - x[0, e]
+        a1y = x[1, i1] - x[1, e]
+        a1z = x[2, i1] - x[2, e]
+        a2x = x[0, i2] - x[0, e]
+        a2y = x[1, i2] - x[1, e]
+        a2z = x[2, i2] - x[2, e]
+        a3x = x[0, i3] - x[0, e]
+        a3y = x[1, i3] - x[1, e]
+        a3z = x[2, i3] - x[2, e]
+        g1x = grad[0, e]
+        g1y = grad[1, e]
+        g1z = grad[2, e]
+        g2x = grad[3, e]
+        g2y = grad[4, e]
+        g2z = grad[5, e]
+        g3x = grad[6, e]
+        g3y = grad[7, e]
+        g3z = grad[8, e]
+        e00 = a1x * g1x + a2x * g2x + a3x * g3x - 1.0
+        e11 = a1y * g1y + a2y * g2y + a3y * g3y - 1.0
+        e22 = a1z * g1z + a2z * g2z + a3z * g3z - 1.0
+        e01 = 0.5 * (a1x * g1y + a2x * g2y + a3x * g3y + a1y * g1x + a2y * g2x + a3y * g3x)
+        e02 = 0.5 * (a1x * g1z + a2x * g2z + a3x * g3z + a1z * g1x + a2z * g2x + a3z * g3x)
+        e12 = 0.5 * (a1y * g1z + a2y * g2z + a3y * g3z + a1z * g1y + a2z * g2y + a3z * g3y)
+        tr = e00 + e11 + e22
+        v = -volume[e]
+        s00 = v * (lam * tr + 2.0 * mu * e00)
+        s11 = v * (lam * tr + 2.0 * mu * e11)
+        s22 = v * (lam * tr + 2.0 * mu * e22)
+        s01 = v * 2.0 * mu * e01
+        s02 = v * 2.0 * mu * e02
+        s12 = v * 2.0 * mu * e12
+        f1x = s00 * g1x + s01 * g1y + s02 * g1z
+        f1y = s01 * g1x + s11 * g1y + s12 * g1z
+        f1z = s02 * g1x + s12 * g1y + s22 * g1z
+        f2x = s00 * g2x + s01 * g2y + s02 * g2z
+        f2y = s01 * g2x + s11 * g2y + s12 * g2z
+        f2z = s02 * g2x + s12 * g2y + s22 * g2z
+        f3x = s00 * g3x + s01 * g3y + s02 * g3z
+        f3y = s01 * g3x + s11 * g3y + s12 * g3z
+        f3z = s02 * g3x + s12 * g3y + s22 * g3z
+        f[0, e] = -(f1x + f2x + f3x)
+        f[1, e] = -(f1y + f2y + f3y)
+        f[2, e] = -(f1z + f2z + f3z)
+        f[0, i1] = f1x
+        f[1, i1] = f1y
+        f[2, i1] = f1z
+        f[0, i2] = f2x
+        f[1, i2] = f2y
+        f[2, i2] = f2z
+        f[0, i3] = f3x
+        f[1, i3] = f3y
+        f[2, i3] = f3z
+        if record:
+            w_block[e] = volume[e] * (
+                mu * (e00 * e00 + e11 * e11 + e22 * e22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12))
+                + 0.5 * lam * tr * tr
+            )
+
+
+@nb.njit(**JIT)
 def face_normals(x, face_nodes, normal):
     """Current outward unit normal of block A's face of every interface (A -> B)."""
     nf = face_nodes.shape[1]
@@ -248,7 +321,10 @@ def spring_law(
     shear_ratio, fn, fs, u_pn, u_ps, peak_t, peak_c, broken, strength_t, strength_c, active, w_fracture, w_friction,
     force, fracture, tensile_strength, cohesion, tan_phi, gf_t, gf_s, e_t, e_s, rate_gf,
 ):
-    """Full interface law of the ``active`` springs; stores their force on side B.
+    """Full interface law of the springs listed in ``active``; stores their force on side B.
+
+    (A compact index list, not a mask: the active springs cluster near the contact, and
+    a list keeps the threads' shares of work equal.)
 
     ``k_normal`` is kn·A_c (N/m) per spring, ks·A_c = shear_ratio·kn·A_c.  State per
     spring: normal force ``fn`` (compression positive), shear force ``fs`` (3, S),
@@ -261,8 +337,8 @@ def spring_law(
     the rest (softening of σt and c, and the stored energy a breaking spring can no
     longer hold) is fracture work.
     """
-    ns = spring_a.shape[0]
-    for s in prange(ns):
+    for j in prange(active.shape[0]):
+        s = active[j]
         # a broken pair that is apart and carries no force stays so: nothing to do
         idle = (
             broken[s] != 0
@@ -272,7 +348,7 @@ def spring_law(
             and fs[2, s] == 0.0
             and pair_apart(x, spring_a[s], spring_b[s], normal, s // 3, spring_area[s], spring_length[s])
         )
-        if active[s] != 0 and not idle:
+        if not idle:
             f = s // 3
             nx = normal[0, f]
             ny = normal[1, f]

@@ -55,6 +55,7 @@ class Parameters:
     wall_stiffness_factor: float = 1.0
     rate_scaled_fracture_energy: bool = False
     blowup_energy_factor: float = 10.0
+    objective_stress: bool = True
 
     @classmethod
     def from_config(cls, cfg: dict) -> "Parameters":
@@ -78,6 +79,7 @@ class Parameters:
             wall_stiffness_factor=float(nu.get("wall_stiffness_factor", 1.0)),
             rate_scaled_fracture_energy=bool(nu.get("rate_scaled_fracture_energy", False)),
             blowup_energy_factor=float(nu.get("blowup_energy_factor", 10.0)),
+            objective_stress=bool(nu.get("objective_stress", True)),
         )
 
     # elastic constants
@@ -174,9 +176,10 @@ class Simulation:
         """Advance ``n`` explicit steps; with ``record_last`` the last step stores the
         block strain energies and mid-step velocities used by :meth:`statistics`."""
         b, p = self.blocks, self.params
+        block_kernel = kernels.block_forces if p.objective_stress else kernels.block_forces_small_strain
         for i in range(n):
             record = record_last and i == n - 1
-            kernels.block_forces(self.x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, record)
+            block_kernel(self.x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, record)
             self.update_springs(self.v, self.dt)
             kernels.node_update(
                 self.x, self.v, self.dt, self.f_block, self.spring_force, b.node_spring, b.node_sign, self.mass,
@@ -199,7 +202,7 @@ class Simulation:
         kernels.spring_law(
             self.x, v, dt, self.normal, b.spring_a, b.spring_b, b.spring_area, b.spring_length, self.k_normal,
             self.shear_ratio, self.fn, self.fs, self.u_pn, self.u_ps, self.peak_t, self.peak_c, self.broken,
-            self.strength_t, self.strength_c, self.active, self.w_fracture, self.w_friction, self.spring_force, p.fracture,
+            self.strength_t, self.strength_c, np.flatnonzero(self.active).astype(np.int32), self.w_fracture, self.w_friction, self.spring_force, p.fracture,
             p.tensile_strength, p.cohesion, self.tan_phi, p.tensile_fracture_energy, p.shear_fracture_energy,
             p.rate_exponent_tensile, p.rate_exponent_shear, p.rate_scaled_fracture_energy,
         )
@@ -295,8 +298,9 @@ class Simulation:
             # t = 0: record without moving (statistics need block energies and v_mid)
             self.v_mid[:] = self.v
             p = self.params
-            kernels.block_forces(self.x, self.blocks.grad, self.blocks.volume, p.lame_lambda, p.shear_modulus,
-                                 self.f_block, self.w_block, True)
+            block_kernel = kernels.block_forces if p.objective_stress else kernels.block_forces_small_strain
+            block_kernel(self.x, self.blocks.grad, self.blocks.volume, p.lame_lambda, p.shear_modulus,
+                         self.f_block, self.w_block, True)
             rows, times, wall_before = [self.statistics()], [0.0], 0.0
         self.initial_kinetic_energy = e0
         t_start = _time.perf_counter()
