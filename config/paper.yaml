@@ -1,11 +1,13 @@
 # The paper's resolution (79,901 tets, mean edge ~0.38 mm).  Stack it on the
 # default study:
 #   snakemake --configfile config/paper.yaml
-# Much slower than the default (53x the tets, ~3x the steps): expect tens of
-# minutes per velocity on one core; profiles/slurm/ runs it on a cluster.
+# Much slower than the default (16x the tets, 2.6x the steps): measured 25-30 min
+# per velocity with 2 threads on a 2-core machine (benchmarks/README.md), so about
+# 3 h for the six velocities here; profiles/slurm/ runs them in parallel on a cluster.
 
 mesh:
   target_tets: 79901             # overrides mesh.element_size
 
 workflow:
   results: results/paper         # keep the default study's results apart
+  threads_per_run: 2             # two threads pay off above ~10k tets (1.9x at 80k)
