@@ -26,6 +26,59 @@ from numba import prange
 JIT = dict(cache=True, parallel=True, fastmath=False, boundscheck=False, error_model="numpy")
 
 
+@nb.njit(inline="always", cache=True)
+def deformation_gradient(x, grad, e, n):
+    """F = Σ_k (x_k − x_0) ⊗ ∇N_k of block ``e`` (constant over the tet), row-major."""
+    i1 = n + e
+    i2 = 2 * n + e
+    i3 = 3 * n + e
+    a1x = x[0, i1] - x[0, e]
+    a1y = x[1, i1] - x[1, e]
+    a1z = x[2, i1] - x[2, e]
+    a2x = x[0, i2] - x[0, e]
+    a2y = x[1, i2] - x[1, e]
+    a2z = x[2, i2] - x[2, e]
+    a3x = x[0, i3] - x[0, e]
+    a3y = x[1, i3] - x[1, e]
+    a3z = x[2, i3] - x[2, e]
+    return (
+        a1x * grad[0, e] + a2x * grad[3, e] + a3x * grad[6, e],
+        a1x * grad[1, e] + a2x * grad[4, e] + a3x * grad[7, e],
+        a1x * grad[2, e] + a2x * grad[5, e] + a3x * grad[8, e],
+        a1y * grad[0, e] + a2y * grad[3, e] + a3y * grad[6, e],
+        a1y * grad[1, e] + a2y * grad[4, e] + a3y * grad[7, e],
+        a1y * grad[2, e] + a2y * grad[5, e] + a3y * grad[8, e],
+        a1z * grad[0, e] + a2z * grad[3, e] + a3z * grad[6, e],
+        a1z * grad[1, e] + a2z * grad[4, e] + a3z * grad[7, e],
+        a1z * grad[2, e] + a2z * grad[5, e] + a3z * grad[8, e],
+    )
+
+
+@nb.njit(inline="always", cache=True)
+def nodal_forces(f, grad, e, n, p00, p01, p02, p10, p11, p12, p20, p21, p22):
+    """f_k = P ∇N_k on corners 1..3 of block ``e`` and f_0 = −(f_1 + f_2 + f_3).
+
+    P is the (first Piola–Kirchhoff) stress already multiplied by −V.
+    """
+    for k in range(1, 4):
+        gx = grad[3 * k - 3, e]
+        gy = grad[3 * k - 2, e]
+        gz = grad[3 * k - 1, e]
+        f[0, k * n + e] = p00 * gx + p01 * gy + p02 * gz
+        f[1, k * n + e] = p10 * gx + p11 * gy + p12 * gz
+        f[2, k * n + e] = p20 * gx + p21 * gy + p22 * gz
+    f[0, e] = -(f[0, n + e] + f[0, 2 * n + e] + f[0, 3 * n + e])
+    f[1, e] = -(f[1, n + e] + f[1, 2 * n + e] + f[1, 3 * n + e])
+    f[2, e] = -(f[2, n + e] + f[2, 2 * n + e] + f[2, 3 * n + e])
+
+
+@nb.njit(inline="always", cache=True)
+def strain_energy(volume, lam, mu, e00, e11, e22, e01, e02, e12):
+    """V (μ E:E + λ tr(E)²/2) of a symmetric strain."""
+    tr = e00 + e11 + e22
+    return volume * (mu * (e00 * e00 + e11 * e11 + e22 * e22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12)) + 0.5 * lam * tr * tr)
+
+
 @nb.njit(**JIT)
 def block_forces(x, grad, volume, lam, mu, f, w_block, record):
     """Elastic forces of constant-strain tets (eq. 1), written to ``f`` (3, 4n).
@@ -37,38 +90,7 @@ def block_forces(x, grad, volume, lam, mu, f, w_block, record):
     """
     n = volume.shape[0]
     for e in prange(n):
-        i1 = n + e
-        i2 = 2 * n + e
-        i3 = 3 * n + e
-        # edge vectors from corner 0
-        a1x = x[0, i1] - x[0, e]
-        a1y = x[1, i1] - x[1, e]
-        a1z = x[2, i1] - x[2, e]
-        a2x = x[0, i2] - x[0, e]
-        a2y = x[1, i2] - x[1, e]
-        a2z = x[2, i2] - x[2, e]
-        a3x = x[0, i3] - x[0, e]
-        a3y = x[1, i3] - x[1, e]
-        a3z = x[2, i3] - x[2, e]
-        g1x = grad[0, e]
-        g1y = grad[1, e]
-        g1z = grad[2, e]
-        g2x = grad[3, e]
-        g2y = grad[4, e]
-        g2z = grad[5, e]
-        g3x = grad[6, e]
-        g3y = grad[7, e]
-        g3z = grad[8, e]
-        # deformation gradient F_ij = sum_k a_k,i g_k,j
-        f00 = a1x * g1x + a2x * g2x + a3x * g3x
-        f01 = a1x * g1y + a2x * g2y + a3x * g3y
-        f02 = a1x * g1z + a2x * g2z + a3x * g3z
-        f10 = a1y * g1x + a2y * g2x + a3y * g3x
-        f11 = a1y * g1y + a2y * g2y + a3y * g3y
-        f12 = a1y * g1z + a2y * g2z + a3y * g3z
-        f20 = a1z * g1x + a2z * g2x + a3z * g3x
-        f21 = a1z * g1y + a2z * g2y + a3z * g3y
-        f22 = a1z * g1z + a2z * g2z + a3z * g3z
+        f00, f01, f02, f10, f11, f12, f20, f21, f22 = deformation_gradient(x, grad, e, n)
         # Green-Lagrange strain E = (F^T F - I) / 2
         e00 = 0.5 * (f00 * f00 + f10 * f10 + f20 * f20 - 1.0)
         e11 = 0.5 * (f01 * f01 + f11 * f11 + f21 * f21 - 1.0)
@@ -86,42 +108,20 @@ def block_forces(x, grad, volume, lam, mu, f, w_block, record):
         s12 = 2.0 * mu * e12
         # first Piola-Kirchhoff P = F S, times -V
         v = -volume[e]
-        p00 = v * (f00 * s00 + f01 * s01 + f02 * s02)
-        p01 = v * (f00 * s01 + f01 * s11 + f02 * s12)
-        p02 = v * (f00 * s02 + f01 * s12 + f02 * s22)
-        p10 = v * (f10 * s00 + f11 * s01 + f12 * s02)
-        p11 = v * (f10 * s01 + f11 * s11 + f12 * s12)
-        p12 = v * (f10 * s02 + f11 * s12 + f12 * s22)
-        p20 = v * (f20 * s00 + f21 * s01 + f22 * s02)
-        p21 = v * (f20 * s01 + f21 * s11 + f22 * s12)
-        p22 = v * (f20 * s02 + f21 * s12 + f22 * s22)
-        # f_k = -V P grad N_k, f_0 = -(f_1 + f_2 + f_3)
-        f1x = p00 * g1x + p01 * g1y + p02 * g1z
-        f1y = p10 * g1x + p11 * g1y + p12 * g1z
-        f1z = p20 * g1x + p21 * g1y + p22 * g1z
-        f2x = p00 * g2x + p01 * g2y + p02 * g2z
-        f2y = p10 * g2x + p11 * g2y + p12 * g2z
-        f2z = p20 * g2x + p21 * g2y + p22 * g2z
-        f3x = p00 * g3x + p01 * g3y + p02 * g3z
-        f3y = p10 * g3x + p11 * g3y + p12 * g3z
-        f3z = p20 * g3x + p21 * g3y + p22 * g3z
-        f[0, e] = -(f1x + f2x + f3x)
-        f[1, e] = -(f1y + f2y + f3y)
-        f[2, e] = -(f1z + f2z + f3z)
-        f[0, i1] = f1x
-        f[1, i1] = f1y
-        f[2, i1] = f1z
-        f[0, i2] = f2x
-        f[1, i2] = f2y
-        f[2, i2] = f2z
-        f[0, i3] = f3x
-        f[1, i3] = f3y
-        f[2, i3] = f3z
+        nodal_forces(
+            f, grad, e, n,
+            v * (f00 * s00 + f01 * s01 + f02 * s02),
+            v * (f00 * s01 + f01 * s11 + f02 * s12),
+            v * (f00 * s02 + f01 * s12 + f02 * s22),
+            v * (f10 * s00 + f11 * s01 + f12 * s02),
+            v * (f10 * s01 + f11 * s11 + f12 * s12),
+            v * (f10 * s02 + f11 * s12 + f12 * s22),
+            v * (f20 * s00 + f21 * s01 + f22 * s02),
+            v * (f20 * s01 + f21 * s11 + f22 * s12),
+            v * (f20 * s02 + f21 * s12 + f22 * s22),
+        )
         if record:
-            w_block[e] = volume[e] * (
-                mu * (e00 * e00 + e11 * e11 + e22 * e22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12))
-                + 0.5 * lam * tr * tr
-            )
+            w_block[e] = strain_energy(volume[e], lam, mu, e00, e11, e22, e01, e02, e12)
 
 
 @nb.njit(**JIT)
@@ -134,67 +134,26 @@ def block_forces_small_strain(x, grad, volume, lam, mu, f, w_block, record):
     """
     n = volume.shape[0]
     for e in prange(n):
-        i1 = n + e
-        i2 = 2 * n + e
-        i3 = 3 * n + e
-        a1x = x[0, i1] - x[0, e]
-        a1y = x[1, i1] - x[1, e]
-        a1z = x[2, i1] - x[2, e]
-        a2x = x[0, i2] - x[0, e]
-        a2y = x[1, i2] - x[1, e]
-        a2z = x[2, i2] - x[2, e]
-        a3x = x[0, i3] - x[0, e]
-        a3y = x[1, i3] - x[1, e]
-        a3z = x[2, i3] - x[2, e]
-        g1x = grad[0, e]
-        g1y = grad[1, e]
-        g1z = grad[2, e]
-        g2x = grad[3, e]
-        g2y = grad[4, e]
-        g2z = grad[5, e]
-        g3x = grad[6, e]
-        g3y = grad[7, e]
-        g3z = grad[8, e]
-        e00 = a1x * g1x + a2x * g2x + a3x * g3x - 1.0
-        e11 = a1y * g1y + a2y * g2y + a3y * g3y - 1.0
-        e22 = a1z * g1z + a2z * g2z + a3z * g3z - 1.0
-        e01 = 0.5 * (a1x * g1y + a2x * g2y + a3x * g3y + a1y * g1x + a2y * g2x + a3y * g3x)
-        e02 = 0.5 * (a1x * g1z + a2x * g2z + a3x * g3z + a1z * g1x + a2z * g2x + a3z * g3x)
-        e12 = 0.5 * (a1y * g1z + a2y * g2z + a3y * g3z + a1z * g1y + a2z * g2y + a3z * g3y)
+        f00, f01, f02, f10, f11, f12, f20, f21, f22 = deformation_gradient(x, grad, e, n)
+        e00 = f00 - 1.0
+        e11 = f11 - 1.0
+        e22 = f22 - 1.0
+        e01 = 0.5 * (f01 + f10)
+        e02 = 0.5 * (f02 + f20)
+        e12 = 0.5 * (f12 + f21)
         tr = e00 + e11 + e22
         v = -volume[e]
-        s00 = v * (lam * tr + 2.0 * mu * e00)
-        s11 = v * (lam * tr + 2.0 * mu * e11)
-        s22 = v * (lam * tr + 2.0 * mu * e22)
         s01 = v * 2.0 * mu * e01
         s02 = v * 2.0 * mu * e02
         s12 = v * 2.0 * mu * e12
-        f1x = s00 * g1x + s01 * g1y + s02 * g1z
-        f1y = s01 * g1x + s11 * g1y + s12 * g1z
-        f1z = s02 * g1x + s12 * g1y + s22 * g1z
-        f2x = s00 * g2x + s01 * g2y + s02 * g2z
-        f2y = s01 * g2x + s11 * g2y + s12 * g2z
-        f2z = s02 * g2x + s12 * g2y + s22 * g2z
-        f3x = s00 * g3x + s01 * g3y + s02 * g3z
-        f3y = s01 * g3x + s11 * g3y + s12 * g3z
-        f3z = s02 * g3x + s12 * g3y + s22 * g3z
-        f[0, e] = -(f1x + f2x + f3x)
-        f[1, e] = -(f1y + f2y + f3y)
-        f[2, e] = -(f1z + f2z + f3z)
-        f[0, i1] = f1x
-        f[1, i1] = f1y
-        f[2, i1] = f1z
-        f[0, i2] = f2x
-        f[1, i2] = f2y
-        f[2, i2] = f2z
-        f[0, i3] = f3x
-        f[1, i3] = f3y
-        f[2, i3] = f3z
+        nodal_forces(
+            f, grad, e, n,
+            v * (lam * tr + 2.0 * mu * e00), s01, s02,
+            s01, v * (lam * tr + 2.0 * mu * e11), s12,
+            s02, s12, v * (lam * tr + 2.0 * mu * e22),
+        )
         if record:
-            w_block[e] = volume[e] * (
-                mu * (e00 * e00 + e11 * e11 + e22 * e22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12))
-                + 0.5 * lam * tr * tr
-            )
+            w_block[e] = strain_energy(volume[e], lam, mu, e00, e11, e22, e01, e02, e12)
 
 
 @nb.njit(**JIT)
