@@ -13,6 +13,7 @@ import xarray as xr
 from cdem.api import checkpoint_for, make_mesh, run_impact
 from cdem.config import load_config
 from cdem.mesh import read_mesh
+from cdem.solver import Parameters, impact_simulation
 
 CONFIG = """
 mesh: {element_size: 2.0e-3}
@@ -98,3 +99,26 @@ def test_checkpoint_of_other_inputs_or_corrupt_is_ignored(case, tmp_path):
     ds = run_impact(short, points, tets, 150.0, checkpoint=ck)  # ... which ``ck`` must not resume
     assert any("belongs to other inputs" in m for m in messages)
     assert_same_data(ref, ds)
+
+
+def test_snapshots_at_requested_times_survive_a_resume(case, tmp_path):
+    """scene.snapshot_times stores the full state at those times; a resumed run keeps them."""
+    d, cfg = case
+    points, tets, _ = read_mesh(d / "mesh.nc")
+    snap_cfg = {**cfg, "scene": {**cfg["scene"], "duration": 8e-6, "snapshot_times": [0.0, 3e-6, 8e-6]}}
+    ref = run_impact(snap_cfg, points, tets, 150.0)
+    assert ref.sizes["snapshot"] == 3
+    np.testing.assert_allclose(ref.snapshot_time.values, [0.0, 3e-6, 8e-6], atol=float(ref.time_step))
+    # the last snapshot is the final state; the first is the undamaged initial state
+    np.testing.assert_array_equal(ref.snapshot_node_position[-1].values, ref.node_position.values)
+    np.testing.assert_array_equal(ref.snapshot_spring_broken[-1].values, ref.spring_broken.values)
+    assert ref.snapshot_spring_broken[0].values.sum() == 0 and (ref.snapshot_tet_fragment[0].values == 0).all()
+    assert ref.snapshot_spring_broken[1].values.sum() <= ref.snapshot_spring_broken[2].values.sum()
+    # interrupted after the 3 µs snapshot (a checkpoint at 4 µs), resumed: same snapshots
+    ck = checkpoint_for(snap_cfg, points, tets, 150.0, tmp_path / "r.nc")
+    ck.interval = 4e-6
+    sim = impact_simulation(points, tets, Parameters.from_config(snap_cfg), 150.0)
+    sim.run(4.2e-6, 1e-6, checkpoint=ck, snapshot_times=[0.0, 3e-6, 8e-6])  # stands for the killed run
+    assert ck.path.exists()
+    resumed = run_impact(snap_cfg, points, tets, 150.0, checkpoint=ck)
+    assert_same_data(ref, resumed)

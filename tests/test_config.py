@@ -39,6 +39,7 @@ def write(tmp_path, text, name="c.yaml"):
 def test_defaults_match_model_and_validate():
     expected = copy.deepcopy(MODEL_SECTION_8)
     expected["numerics"].update(EXTRA_NUMERICS)
+    expected["scene"]["snapshot_times"] = []  # extra key: state snapshots
     assert DEFAULTS == expected
     validate(DEFAULTS)
     assert load_config() == expected

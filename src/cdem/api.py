@@ -50,7 +50,8 @@ def run_impact(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float,
     params = Parameters.from_config(cfg)
     sim = impact_simulation(points, tets, params, velocity)
     scene = cfg["scene"]
-    hist = sim.run(scene["duration"], scene["output_interval"], progress=progress, checkpoint=checkpoint)
+    hist = sim.run(scene["duration"], scene["output_interval"], progress=progress, checkpoint=checkpoint,
+                   snapshot_times=scene.get("snapshot_times", ()))
     return run_dataset(sim, hist, cfg, velocity)
 
 
@@ -112,11 +113,39 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
         spring_broken=(("spring",), broken, {"units": "1", "long_name": "spring broken flag (1 = broken)"}),
         spring_normal_force=(("spring",), sim.fn, {"units": "N", "long_name": "final normal spring force (compression positive)"}),
     )
+    v.update(snapshot_variables(sim))
     ds = xr.Dataset(v, coords={"time": time})
     ds["time"].attrs.update(units="s", long_name="simulated time", standard_name="time")
     ds.attrs.update(provenance_attrs(cfg, kind="run"))
     ds.attrs["title"] = f"CDEM impact of a brittle sphere at {velocity:g} m/s"
     return ds
+
+
+def snapshot_variables(sim) -> dict:
+    """The full-state snapshots taken at ``scene.snapshot_times`` (dimension ``snapshot``)."""
+    snaps = getattr(sim, "snapshots", [])
+    if not snaps:
+        return {}
+    b = sim.blocks
+    damage = [sim.damage_factors(s) for s in snaps]
+    stack = lambda values: np.stack(values)  # noqa: E731
+    return {
+        "snapshot_time": (("snapshot",), np.array([float(s["time"]) for s in snaps]), {
+            "units": "s", "long_name": "simulated time of each full-state snapshot"}),
+        "snapshot_node_position": (("snapshot", "node", "xyz"), stack([s["x"].T for s in snaps]), {
+            "units": "m", "long_name": "position of the split nodes at each snapshot"}),
+        "snapshot_node_velocity": (("snapshot", "node", "xyz"), stack([s["v"].T for s in snaps]), {
+            "units": "m s-1", "long_name": "velocity of the split nodes at each snapshot"}),
+        "snapshot_spring_broken": (("snapshot", "spring"), stack([s["broken"].astype(np.int8) for s in snaps]), {
+            "units": "1", "long_name": "spring broken flag at each snapshot"}),
+        "snapshot_spring_tensile_damage": (("snapshot", "spring"), stack([d[0] for d in damage]), {
+            "units": "1", "long_name": "tensile damage factor F_dt at each snapshot (eq. 20)"}),
+        "snapshot_spring_shear_damage": (("snapshot", "spring"), stack([d[1] for d in damage]), {
+            "units": "1", "long_name": "shear damage factor F_dc at each snapshot (eq. 21)"}),
+        "snapshot_tet_fragment": (("snapshot", "tet"), stack([
+            label_fragments(b.n_tets, b.face_tets, s["broken"].astype(np.int8), b.volume) for s in snaps]), {
+            "units": "1", "long_name": "fragment id of each block at each snapshot (0 = largest)"}),
+    }
 
 
 def cohesive_zone(sim) -> dict:

@@ -40,6 +40,7 @@ DEFAULTS = {
         "velocities": [25.0, 50.0, 75.0, 100.0, 125.0, 150.0],  # m/s
         "duration": 150.67e-6,  # s
         "output_interval": 0.5e-6,  # s
+        "snapshot_times": [],  # s; extra full-state snapshots (the final state is always stored)
         "wall_friction": 0.839,  # tan(40 deg)
     },
     "mesh": {
@@ -199,6 +200,11 @@ def validate(cfg):
             msgs.append(
                 f"scene.output_interval = {_fmt(scene['output_interval'])}: must be <= "
                 f"scene.duration = {_fmt(scene['duration'])}"
+            )
+        late = [t for t in scene.get("snapshot_times", []) if t > scene.get("duration", math.inf)]
+        if late:
+            msgs.append(
+                f"scene.snapshot_times contains {_fmt(late[0])}: must be <= scene.duration = {_fmt(scene['duration'])}"
             )
     if msgs:
         raise ConfigError(msgs[0] if len(msgs) == 1 else "invalid config:\n" + "\n".join(msgs))

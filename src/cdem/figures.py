@@ -31,6 +31,10 @@ FIGURE_NAMES = (
     "fig11_damage_factors",
     "fig12_energy",
 )
+#: Figures the ensemble target redraws with mean +- spread bands (own directory).
+ENSEMBLE_FIGURE_NAMES = ("fig07_d50", "fig10_degrees_vs_velocity", "fig11_damage_factors")
+#: Figure of the model study (docs/model_needs.md).
+MODEL_STUDY_FIGURE_NAMES = ("model_study",)
 FORMATS = ("png", "pdf")
 DPI = 150
 PAPER_LABEL = "Liu et al. 2022"
@@ -355,3 +359,162 @@ def make_figures(summary_path, run_paths, fragment_paths, outdir):
         fig = builders[name]()
         written += _save(fig, outdir, name)
     return written
+
+
+# ---------------------------------------------------------------------------
+# Ensemble bands (Figs. 7, 10, 11 over a mesh ensemble) and the model study
+# ---------------------------------------------------------------------------
+_SERIES_COLORS = ("tab:blue", "tab:red")
+
+
+def _bands(ax, ens, series, scale):
+    """Mean line, mean +- spread*std band, min-max whiskers, members as faint points, paper markers."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    v = np.asarray(ens["impact_velocity"].values, float)
+    k_spread = float(ens.attrs.get("spread", 1.0))
+    n_members = int(ens.sizes.get("seed", 1))
+    handles = []
+    width = 0.012 * (v.max() - v.min() if v.size > 1 else 1.0)
+    for k, (name, label, marker, linestyle) in enumerate(series):
+        color = _SERIES_COLORS[k % len(_SERIES_COLORS)]
+        offset = (k - (len(series) - 1) / 2) * width  # members of two series side by side
+        mean = np.asarray(ens[f"{name}_mean"].values, float) * scale
+        std = np.asarray(ens[f"{name}_std"].values, float) * scale
+        ok = np.isfinite(mean)
+        ax.fill_between(v[ok], (mean - k_spread * std)[ok], (mean + k_spread * std)[ok],
+                        color=color, alpha=0.22, linewidth=0, zorder=1)
+        ax.plot(v[ok], mean[ok], color=color, linestyle=linestyle, marker=marker, markersize=6,
+                markeredgecolor="0.2", zorder=3)
+        if name in ens:
+            members = np.asarray(ens[name].values, float) * scale  # (seed, velocity)
+            for row in members:
+                x, y = _finite(v + offset, row)
+                ax.scatter(x, y, s=10, color=color, alpha=0.35, linewidths=0, zorder=2)
+        handles.append(Line2D([], [], color=color, linestyle=linestyle, marker=marker,
+                              markeredgecolor="0.2", label=f"{label}, mean of {n_members} meshes"))
+        handles.append(Patch(facecolor=color, alpha=0.22, label=f"mean $\\pm$ {k_spread:g} std"))
+        pname = f"paper_{name}"
+        if pname in ens:
+            pmarker = _PAPER_MARKERS[k % len(_PAPER_MARKERS)]
+            pv = np.asarray(ens[pname].values, float) * scale
+            keep = np.isfinite(pv)
+            if keep.any():
+                ax.plot(v[keep], pv[keep], color=color, **_paper(pmarker))
+                handles.append(Line2D([], [], color=color, label=f"{PAPER_LABEL}, {label}",
+                                      **_paper(pmarker)))
+    handles.append(Line2D([], [], linestyle="none", marker="o", markersize=4, color="0.4",
+                          alpha=0.5, label="ensemble members"))
+    ax.set_xlabel("Impact velocity (m/s)")
+    ax.grid(True, alpha=0.3)
+    return handles
+
+
+def fig_d50_bands(ens):
+    """Fig. 7 over the ensemble: D50 (mm), mean +- spread and members."""
+    fig, ax = _new_figure()
+    handles = _bands(ax, ens, [("d50", "D50", "o", "-")], 1e3)
+    ax.set_ylim(bottom=0)
+    ax.set_ylabel("D50 (mm)")
+    ax.set_title("Fig. 7  Median fragment size D50: mesh ensemble")
+    ax.legend(handles=handles, fontsize="small", loc="best")
+    return fig
+
+
+def fig_degrees_bands(ens):
+    """Fig. 10 over the ensemble: final D_f and D_d (%)."""
+    fig, ax = _new_figure()
+    handles = _bands(ax, ens, [("fracture_degree", "$D_f$", "o", "-"),
+                               ("damage_degree", "$D_d$", "^", "--")], 100.0)
+    ax.set_ylim(bottom=0)
+    ax.set_ylabel("Final degree (%)")
+    ax.set_title("Fig. 10  Fracture and damage degree: mesh ensemble")
+    ax.legend(handles=handles, fontsize="x-small", loc="upper left")
+    return fig
+
+
+def fig_damage_factors_bands(ens):
+    """Fig. 11 over the ensemble: F_AT and F_AC."""
+    fig, ax = _new_figure()
+    handles = _bands(ax, ens, [("mean_tensile_damage", "$F_{AT}$", "o", "-"),
+                               ("mean_shear_damage", "$F_{AC}$", "s", "--")], 1.0)
+    ax.set_ylim(bottom=0)
+    ax.set_ylabel("Mean damage factor (1)")
+    ax.set_title("Fig. 11  Mean damage factors: mesh ensemble")
+    ax.legend(handles=handles, fontsize="x-small", loc="upper left")
+    return fig
+
+
+def make_ensemble_figures(ensemble_path, outdir):
+    """Figs. 7, 10, 11 with ensemble bands from an ensemble dataset (cdem.ensemble)."""
+    from cdem.io import open_cdem_dataset
+
+    ens = open_cdem_dataset(ensemble_path, "ensemble")
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    builders = {
+        "fig07_d50": fig_d50_bands,
+        "fig10_degrees_vs_velocity": fig_degrees_bands,
+        "fig11_damage_factors": fig_damage_factors_bands,
+    }
+    written = []
+    for name in ENSEMBLE_FIGURE_NAMES:
+        written += _save(builders[name](ens), outdir, name)
+    return written
+
+
+#: Panels of the model-study figure: (quantity, label, scale).
+_MODEL_PANELS = (
+    ("d50", "D50 (mm)", 1e3),
+    ("fracture_degree", "fracture degree $D_f$ (%)", 100.0),
+    ("damage_degree", "damage degree $D_d$ (%)", 100.0),
+    ("friction_energy_fraction", "friction energy / $E_0$ (%)", 100.0),
+    ("damping_energy_fraction", "damping energy / $E_0$ (%)", 100.0),
+    ("spring_fracture_energy_fraction", "fracture energy / $E_0$ (%)", 100.0),
+    ("kinetic_energy_fraction", "kinetic energy / $E_0$ (%)", 100.0),
+    ("wall_friction_energy_fraction", "wall friction / $E_0$ (%)", 100.0),
+)
+
+
+def fig_model_study(ms):
+    """Each variant's value per mesh (points) and mean, against the baseline's ensemble band."""
+    panels = [p for p in _MODEL_PANELS if p[0] in ms]
+    ncols = 4
+    nrows = math.ceil(len(panels) / ncols)
+    fig, axes = _new_figure(width=13.0, height=2.9 * nrows + 0.6, nrows=nrows, ncols=ncols,
+                            squeeze=False)
+    variants = [str(v) for v in ms["variant"].values]
+    x = np.arange(len(variants))
+    for ax, (name, label, scale) in zip(axes.ravel(), panels):
+        vals = np.asarray(ms[name].values, float) * scale
+        if f"{name}_ensemble_mean" in ms:
+            m = float(ms[f"{name}_ensemble_mean"].values) * scale
+            sd = float(ms[f"{name}_ensemble_std"].values) * scale
+            ax.axhspan(m - sd, m + sd, color="tab:blue", alpha=0.18, linewidth=0)
+            ax.axhline(m, color="tab:blue", linewidth=0.8)
+        for i in range(len(variants)):
+            y = vals[i]
+            ax.scatter(np.full(y.shape, x[i]), y, s=14, color="0.35", alpha=0.7, zorder=3)
+            ax.plot([x[i] - 0.25, x[i] + 0.25], [np.nanmean(y)] * 2, color="tab:red", linewidth=2,
+                    zorder=4)
+        ax.set_xticks(x, variants, rotation=35, ha="right", fontsize="small")
+        ax.set_title(label, fontsize="medium")
+        ax.grid(True, axis="y", alpha=0.3)
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    v = ms.attrs.get("impact_velocity", float("nan"))
+    n = ms.attrs.get("ensemble_members", "?")
+    fig.suptitle(f"Model study at {float(v):g} m/s: points = meshes, red = mean over meshes, "
+                 f"blue band = ensemble mean $\\pm$ std of the baseline ({n} meshes)", fontsize="medium")
+    return fig
+
+
+def make_model_study_figures(model_study_path, outdir):
+    """The model-study figure (PNG and PDF) from the dataset of cdem.ensemble.build_model_study."""
+    import xarray as xr
+
+    ms = xr.load_dataset(model_study_path)
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    return _save(fig_model_study(ms), outdir, MODEL_STUDY_FIGURE_NAMES[0])

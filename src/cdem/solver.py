@@ -208,19 +208,22 @@ class Simulation:
         )
 
     # ------------------------------------------------------------------ statistics
-    def damage_factors(self) -> tuple[np.ndarray, np.ndarray]:
+    def damage_factors(self, state: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Tensile and shear damage factors per spring, eqs. (20)-(21).
 
         F_dt = 1 − σt/σt_peak = σt_peak u_pn / (2 Gft) (linear softening), likewise
-        F_dc; both are 1 on a broken spring.
+        F_dc; both are 1 on a broken spring.  Of the current state, or of a
+        :meth:`snapshot` given as ``state``.
         """
         p = self.params
-        gft = p.tensile_fracture_energy * (self.peak_t / p.tensile_strength if p.rate_scaled_fracture_energy else 1.0)
-        gfs = p.shear_fracture_energy * (self.peak_c / p.cohesion if p.rate_scaled_fracture_energy else 1.0)
+        g = (lambda name: state[name]) if state is not None else (lambda name: getattr(self, name))
+        peak_t, peak_c = g("peak_t"), g("peak_c")
+        gft = p.tensile_fracture_energy * (peak_t / p.tensile_strength if p.rate_scaled_fracture_energy else 1.0)
+        gfs = p.shear_fracture_energy * (peak_c / p.cohesion if p.rate_scaled_fracture_energy else 1.0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            f_dt = np.where(gft > 0, self.peak_t * self.u_pn / (2.0 * gft), 0.0)
-            f_dc = np.where(gfs > 0, self.peak_c * self.u_ps / (2.0 * gfs), 0.0)
-        broken = self.broken != 0
+            f_dt = np.where(gft > 0, peak_t * g("u_pn") / (2.0 * gft), 0.0)
+            f_dc = np.where(gfs > 0, peak_c * g("u_ps") / (2.0 * gfs), 0.0)
+        broken = g("broken") != 0
         f_dt = np.where(broken, 1.0, np.clip(f_dt, 0.0, 1.0))
         f_dc = np.where(broken, 1.0, np.clip(f_dc, 0.0, 1.0))
         return f_dt, f_dc
@@ -273,7 +276,16 @@ class Simulation:
         "w_fracture", "w_friction", "spring_force", "wall_fn", "wall_ft", "w_wall_friction", "w_damping",
     )
 
-    def run(self, duration: float, output_interval: float, progress=None, checkpoint=None) -> dict:
+    SNAPSHOT = ("x", "v", "broken", "u_pn", "u_ps", "peak_t", "peak_c")
+
+    def snapshot(self) -> dict:
+        """Copy of the state fields a full-state output needs, at the current step."""
+        snap = {name: getattr(self, name).copy() for name in self.SNAPSHOT}
+        snap["time"] = self.time
+        return snap
+
+    def run(self, duration: float, output_interval: float, progress=None, checkpoint=None,
+            snapshot_times=()) -> dict:
         """Integrate to ``duration``, sampling statistics every ``output_interval``.
 
         Returns a dict of numpy arrays over the output times (including t = 0).  Raises
@@ -282,17 +294,22 @@ class Simulation:
         ``progress(t, steps, total, wall)`` is called at every output time.  With a
         :class:`Checkpoint`, the full state is saved every ``checkpoint.interval`` of
         simulated time and a run restarted with the same inputs resumes from the last
-        save; the result is bit-identical to an uninterrupted run.
+        save; the result is bit-identical to an uninterrupted run.  At the first step at
+        or after each of ``snapshot_times`` the state is copied into ``self.snapshots``.
         """
         if output_interval <= 0 or duration <= 0:
             raise ValueError("duration and output_interval must be > 0")
         n_total = int(math.ceil(duration / self.dt - 1e-9))
         stride = max(1, int(round(output_interval / self.dt)))
-        samples = sorted(set([0] + list(range(stride, n_total, stride)) + [n_total]))
+        samples = set([0] + list(range(stride, n_total, stride)) + [n_total])
+        # the first step at or after each requested time (the same rule as for the duration)
+        snap_steps = {min(n_total, max(0, int(math.ceil(t / self.dt - 1e-9)))) for t in snapshot_times}
         saved = checkpoint.load() if checkpoint is not None else None
+        self.snapshots = []
         if saved is not None:
             self._restore(saved)
             rows, times, e0, wall_before = saved["rows"], saved["times"], saved["e0"], saved["wall_time"]
+            self.snapshots = saved["snapshots"]
         else:
             e0 = self.kinetic_energy_now()
             # t = 0: record without moving (statistics need block energies and v_mid)
@@ -302,22 +319,31 @@ class Simulation:
             block_kernel(self.x, self.blocks.grad, self.blocks.volume, p.lame_lambda, p.shear_modulus,
                          self.f_block, self.w_block, True)
             rows, times, wall_before = [self.statistics()], [0.0], 0.0
+            if 0 in snap_steps:
+                self.snapshots.append(self.snapshot())
         self.initial_kinetic_energy = e0
         t_start = _time.perf_counter()
         done = self.n_steps
         last_save = self.time
-        for target in samples:
+        for target in sorted(samples | snap_steps):
             if target <= done:
                 continue
-            self.step(target - done, record_last=True)
+            sample = target in samples
+            self.step(target - done, record_last=sample)
             done = target
+            if target in snap_steps:
+                self.snapshots.append(self.snapshot())
+            if not sample:
+                continue
             st = self.statistics()
             self._check_blowup(st, e0)
             rows.append(st)
             times.append(self.time)
             if progress is not None:
                 progress(self.time, done, n_total, _time.perf_counter() - t_start)
-            if checkpoint is not None and done < n_total and self.time - last_save >= checkpoint.interval - 0.5 * self.dt:
+            # checkpoint at the first output time within half an output interval of it being due
+            due = checkpoint is not None and self.time - last_save >= checkpoint.interval - 0.5 * stride * self.dt
+            if due and done < n_total:
                 checkpoint.save(self, rows, times, e0, wall_before + _time.perf_counter() - t_start)
                 last_save = self.time
         self.wall_time = wall_before + _time.perf_counter() - t_start
@@ -372,7 +398,10 @@ class Checkpoint:
         arrays.update(
             key=np.array(self.key), row_keys=np.array(keys), rows=np.array([[r[k] for k in keys] for r in rows]),
             times=np.array(times), n_steps=np.array(sim.n_steps), e0=np.array(e0), wall_time=np.array(wall_time),
+            snapshot_count=np.array(len(sim.snapshots)),
         )
+        for i, snap in enumerate(sim.snapshots):
+            arrays.update({f"snap{i}_{name}": np.asarray(value) for name, value in snap.items()})
         tmp = self.path.with_name(self.path.name + f".tmp-{os.getpid()}.npz")
         try:
             with open(tmp, "wb") as fh:
@@ -404,6 +433,10 @@ class Checkpoint:
             "times": [float(t) for t in data["times"]],
             "rows": [{k: float(v) for k, v in zip(keys, row)} for row in data["rows"]],
             "state": {name[6:]: data[name] for name in data if name.startswith("state_")},
+            "snapshots": [
+                {name[len(f"snap{i}_"):]: data[name] for name in data if name.startswith(f"snap{i}_")}
+                for i in range(int(data["snapshot_count"]))
+            ],
         }
 
     def remove(self) -> None:
