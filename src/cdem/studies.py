@@ -84,7 +84,8 @@ def _merge(defaults: dict, given: dict | None, where: str) -> dict:
         if isinstance(defaults[key], dict):
             if not isinstance(value, dict):
                 raise ValueError(f"{where}.{key}: must be a mapping")
-            unknown = set(value) - set(defaults[key])
+            known = set(ERROR_METRICS) if key == "tolerance" else set(defaults[key])
+            unknown = set(value) - known
             if unknown:
                 raise ValueError(f"{where}.{key}: unknown key(s) {sorted(unknown)}")
             out[key].update(value)
@@ -273,6 +274,7 @@ def run_metrics(run, fragments=None) -> dict:
         "element_length": float(run.element_length),
         "cohesive_zone_resolution": float(run.cohesive_zone_resolution),
         "d50": float(fragments.d50) if fragments is not None else math.nan,
+        "broken_area": float((run.spring_area * run.spring_broken).sum()) if "spring_broken" in run else math.nan,
         "n_fragments": int(fragments.sizes.get("fragment", 0)) if fragments is not None else -1,
     }
     out.update(contact_metrics(run.time.values, run.wall_force.values))
@@ -296,6 +298,7 @@ def absolute_error(value, reference):
 # metric -> (kind, reference) ; kind "relative" or "absolute"; reference "finest", "zero" or "hertz"
 ERROR_METRICS = {
     "d50": ("relative", "finest"),
+    "broken_area": ("relative", "finest"),
     "fracture_degree": ("absolute", "finest"),
     "damage_degree": ("absolute", "finest"),
     "energy_residual": ("absolute", "zero"),
@@ -538,7 +541,7 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
     hz = hertz({**base["material"], "diameter": base["scene"]["diameter"]}, study["study"]["elastic_velocity"])
     metrics = ["wall_time", "n_tets", "n_steps", "tet_steps", "ns_per_tet_step", "time_step", "critical_time_step", "d50", "n_fragments",
                "fracture_degree", "damage_degree", "energy_residual", "contact_time", "peak_force",
-               "rebound_energy", "cohesive_zone_length", "cohesive_zone_length_static", "element_length",
+               "broken_area", "rebound_energy", "cohesive_zone_length", "cohesive_zone_length_static", "element_length",
                "cohesive_zone_resolution"]
     col = {m: np.array([rows[n][m] for n in names]) for m in metrics}
     fracture = np.array([bool(cases[n]["fracture"]) for n in names])
@@ -557,7 +560,7 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
         err[m] = e
     units = {"wall_time": "s", "n_tets": "1", "n_steps": "1", "tet_steps": "1", "ns_per_tet_step": "ns", "time_step": "s", "critical_time_step": "s",
              "d50": "m", "n_fragments": "1", "fracture_degree": "1", "damage_degree": "1", "energy_residual": "1",
-             "contact_time": "s", "peak_force": "N", "rebound_energy": "1", "cohesive_zone_length": "m",
+             "contact_time": "s", "peak_force": "N", "broken_area": "m2", "rebound_energy": "1", "cohesive_zone_length": "m",
              "cohesive_zone_length_static": "m", "element_length": "m", "cohesive_zone_resolution": "1"}
     long = {
         "wall_time": "wall-clock time of the solver loop", "n_tets": "number of blocks (tetrahedra)",
@@ -569,13 +572,15 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
         "energy_residual": "largest |energy residual| over the outputs / E0",
         "contact_time": "contact time from the wall-force history", "peak_force": "peak wall force",
         "rebound_energy": "kinetic energy at the end / E0",
+        "broken_area": "broken interface area (sum of A_c over broken springs) at the end: D_f x total interface area",
         "cohesive_zone_length": "median cohesive-zone length E Gft / sigma_peak^2 (rate-enhanced strength)",
         "cohesive_zone_length_static": "cohesive-zone length at the static strength",
         "element_length": "median spring length L (mean block altitude)",
         "cohesive_zone_resolution": "cohesive-zone length over element length (< 1: under-resolved)",
     }
     err_long = {
-        "d50": "relative error of D50 against the finest run", "fracture_degree": "absolute error of D_f against the finest run",
+        "d50": "relative error of D50 against the finest run",
+        "broken_area": "relative error of the broken interface area against the finest run", "fracture_degree": "absolute error of D_f against the finest run",
         "damage_degree": "absolute error of D_d against the finest run", "energy_residual": "largest |energy residual| / E0 (exact: 0)",
         "contact_time": "relative error of the contact time against Hertz", "peak_force": "relative error of the peak force against Hertz",
     }
@@ -637,9 +642,12 @@ def convergence_figures(ds, paths):
     colors = {"resolution": "tab:blue", "stiffness": "tab:orange", "time_step": "tab:green", "elastic": "tab:purple"}
     markers = {"resolution": "o", "stiffness": "s", "time_step": "^", "elastic": "D"}
     panels = [("d50", "D50: |ΔD50| / D50_finest", True), ("fracture_degree", "D_f: |ΔD_f| (fraction)", True),
-              ("damage_degree", "D_d: |ΔD_d| (fraction)", True), ("energy_residual", "max |residual| / E0", True),
+              ("damage_degree", "D_d: |ΔD_d| (fraction)", True),
+              ("broken_area", "broken interface area: relative error", True),
+              ("energy_residual", "max |residual| / E0", True),
               ("contact_time", "Hertz contact time: relative error", True), ("peak_force", "Hertz peak force: relative error", True)]
-    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
+    fig, axes = plt.subplots(2, 4, figsize=(19, 8.5))
+    axes.ravel()[-1].axis("off")
     for ax, (m, title, logy) in zip(axes.ravel(), panels):
         e = ds[f"{m}_error"].values
         floor = None
