@@ -26,7 +26,7 @@ MODEL_SECTION_8 = {
     },
 }
 EXTRA_NUMERICS = {"wall_stiffness_factor": 1.0, "rate_scaled_fracture_energy": False,
-                  "blowup_energy_factor": 10.0, "checkpoint_interval": 10.0e-6,
+                  "blowup_energy_factor": 10.0, "max_energy_residual": 0.05, "checkpoint_interval": 10.0e-6,
                   "objective_stress": True}
 
 

@@ -205,6 +205,21 @@ def test_divergence_is_detected(coarse_sphere):
         sim.run(20e-6, 0.5e-6)
 
 
+def test_slow_drift_is_detected(coarse_sphere):
+    """1.4x the critical step drifts (residual ~20 % of E0 in 5 µs) without blowing up;
+    the residual check stops it."""
+    blocks = build_blocks(*coarse_sphere)
+    dt = 1.4 * Simulation(blocks, Parameters()).dt_critical
+    lenient = Simulation(blocks, Parameters(max_energy_residual=1e9), dt=dt)
+    lenient.v[2] = -25.0
+    hist = lenient.run(5e-6, 0.5e-6)  # no blow-up: the energy stays below 10 E0 ...
+    assert np.abs(hist["energy_residual"]).max() > 0.05 * lenient.initial_kinetic_energy  # ... but drifts
+    sim = Simulation(blocks, Parameters(), dt=dt)
+    sim.v[2] = -25.0
+    with pytest.raises(SimulationDiverged, match=r"energy residual .*numerics\.max_energy_residual = 0\.05.*1\.4 x the critical"):
+        sim.run(5e-6, 0.5e-6)
+
+
 def test_runs_are_deterministic_across_thread_counts(coarse_sphere):
     import numba
 

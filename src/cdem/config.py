@@ -56,6 +56,7 @@ DEFAULTS = {
         "wall_stiffness_factor": 1.0,
         "rate_scaled_fracture_energy": False,
         "blowup_energy_factor": 10.0,
+        "max_energy_residual": 0.05,  # |E0 - sum of energies| / E0 above which a run is declared diverged
         "checkpoint_interval": 10.0e-6,  # s of simulated time; null = no checkpoints
         "objective_stress": True,  # false: small-strain blocks without rotation (model study only)
     },

@@ -195,6 +195,76 @@ def set_args(overrides):
     return " ".join("--set '" + o.replace("'", "'\\''") + "'" for o in overrides)
 
 
+def _fill_defaults(cfg, defaults):
+    """cfg with the keys it lacks taken from `defaults` (recursively); returns (new cfg, filled keys)."""
+    out, filled = json.loads(json.dumps(cfg)), []
+    for section, values in defaults.items():
+        if not isinstance(values, dict):
+            continue
+        have = out.setdefault(section, {})
+        if not isinstance(have, dict):
+            continue
+        for key, value in values.items():
+            if key not in have:
+                have[key] = json.loads(json.dumps(value))
+                filled.append(f"{section}.{key}")
+    return out, filled
+
+
+def write_member_summary(run_paths, fragment_paths, out_path):
+    """``cdem summary`` of one ensemble member, tolerant of config keys added to cdem later.
+
+    A run written before a config key existed lacks it in its ``config``
+    attribute; such a key is filled with cdem's default (which is what the older
+    code did) before the runs are compared.  If any run needed it, the summary is
+    built from copies of the files whose ``config`` attribute is the filled one
+    (data untouched), and the summary's ``config_filled_defaults`` attribute names
+    the keys and files.  Any other config difference is still an error.
+    """
+    import os
+    import shutil
+    import tempfile
+
+    import netCDF4
+
+    import cdem.config
+    from cdem.summary import write_summary
+
+    notes = []
+    fixed = {}
+    for path in list(run_paths) + list(fragment_paths):
+        with netCDF4.Dataset(path) as nc:
+            text = nc.getncattr("config") if "config" in nc.ncattrs() else None
+        if text is None:
+            continue
+        cfg, filled = _fill_defaults(json.loads(text), cdem.config.DEFAULTS)
+        if filled:
+            fixed[path] = cdem.config.config_json(cfg)
+            notes.append(f"{os.path.basename(os.path.dirname(path))}/{os.path.basename(path)}: {', '.join(filled)}")
+    if not fixed:
+        write_summary(run_paths, fragment_paths, out_path)
+        return
+    with tempfile.TemporaryDirectory(prefix="cdem-member-") as tmp:
+        def copy(paths, sub):
+            out = []
+            os.makedirs(os.path.join(tmp, sub), exist_ok=True)
+            for path in paths:
+                if path in fixed:
+                    dst = os.path.join(tmp, sub, os.path.basename(path))
+                    shutil.copyfile(path, dst)
+                    with netCDF4.Dataset(dst, "a") as nc:
+                        nc.setncattr("config", fixed[path])
+                    out.append(dst)
+                else:
+                    out.append(path)
+            return out
+        write_summary(copy(run_paths, "runs"), copy(fragment_paths, "fragments"), out_path)
+    with netCDF4.Dataset(out_path, "a") as nc:
+        nc.setncattr("config_filled_defaults", "; ".join(notes))
+    print("filled config defaults (keys added to cdem after these files were written): "
+          + "; ".join(notes), file=sys.stderr)
+
+
 # ---------------------------------------------------------------------------
 # Statistics
 # ---------------------------------------------------------------------------
@@ -516,6 +586,10 @@ def model_study_markdown(ms):
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m cdem.ensemble", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("member-summary", help="cdem summary of one member (fills config keys added later)")
+    p.add_argument("--runs", nargs="+", required=True)
+    p.add_argument("--fragments", nargs="+", required=True)
+    p.add_argument("-o", "--output", required=True)
     p = sub.add_parser("summary", help="ensemble dataset from per-member summaries")
     p.add_argument("--members", nargs="+", required=True)
     p.add_argument("--seeds", nargs="+", type=int, required=True)
@@ -542,7 +616,10 @@ def main(argv=None):
     p.add_argument("--model-study")
     args = parser.parse_args(argv)
     try:
-        if args.command == "summary":
+        if args.command == "member-summary":
+            write_member_summary(args.runs, args.fragments, args.output)
+            print(f"wrote {args.output}", file=sys.stderr)
+        elif args.command == "summary":
             ens = write_ensemble(args.members, args.seeds, args.output, args.csv, args.spread)
             print(ensemble_table(ens).to_string(), file=sys.stderr)
         elif args.command == "contacts-table":

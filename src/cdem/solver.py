@@ -55,6 +55,7 @@ class Parameters:
     wall_stiffness_factor: float = 1.0
     rate_scaled_fracture_energy: bool = False
     blowup_energy_factor: float = 10.0
+    max_energy_residual: float = 0.05
     objective_stress: bool = True
 
     @classmethod
@@ -79,6 +80,7 @@ class Parameters:
             wall_stiffness_factor=float(nu.get("wall_stiffness_factor", 1.0)),
             rate_scaled_fracture_energy=bool(nu.get("rate_scaled_fracture_energy", False)),
             blowup_energy_factor=float(nu.get("blowup_energy_factor", 10.0)),
+            max_energy_residual=float(nu.get("max_energy_residual", 0.05)),
             objective_stress=bool(nu.get("objective_stress", True)),
         )
 
@@ -366,6 +368,14 @@ class Simulation:
                 f"run diverged at t = {self.time * 1e6:.3f} us (step {self.n_steps}): the state is not finite; "
                 f"lower numerics.time_step_factor (now {self.params.time_step_factor}) "
                 f"or numerics.spring_stiffness_factor (now {self.params.spring_stiffness_factor})"
+            )
+        residual = abs(e0 - total)
+        if e0 > 0 and residual > self.params.max_energy_residual * e0:
+            raise SimulationDiverged(
+                f"run diverged at t = {self.time * 1e6:.3f} us (step {self.n_steps}): the energy residual "
+                f"{residual:.4g} J is {100 * residual / e0:.3g} % of the initial kinetic energy (limit "
+                f"numerics.max_energy_residual = {self.params.max_energy_residual}); the explicit scheme is "
+                f"drifting: lower the time step (now {self.dt / self.dt_critical:.3g} x the critical estimate)"
             )
         if e0 > 0 and total > self.params.blowup_energy_factor * e0:
             raise SimulationDiverged(

@@ -176,7 +176,10 @@ def write_config_file(content_json, path, log):
 # change to a figure does not rerun ten minutes of simulations; the
 # post-processing rules carry cdem.io.code_version() (the whole package).
 # ---------------------------------------------------------------------------
-POSTPROCESSING_MODULES = ("fragments.py", "summary.py", "figures.py")
+POSTPROCESSING_MODULES = (
+    "fragments.py", "summary.py", "figures.py", "inspect.py",  # read results only
+    "studies.py", "ensemble.py", "diagnostics.py",  # studies: their own rules carry their hashes
+)
 
 
 def sim_code_version():
