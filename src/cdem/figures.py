@@ -430,7 +430,7 @@ def fig_degrees_bands(ens):
     ax.set_ylim(bottom=0)
     ax.set_ylabel("Final degree (%)")
     ax.set_title("Fig. 10  Fracture and damage degree: mesh ensemble")
-    ax.legend(handles=handles, fontsize="x-small", loc="upper left")
+    ax.legend(handles=handles, fontsize="x-small", loc="lower right")
     return fig
 
 
@@ -442,7 +442,7 @@ def fig_damage_factors_bands(ens):
     ax.set_ylim(bottom=0)
     ax.set_ylabel("Mean damage factor (1)")
     ax.set_title("Fig. 11  Mean damage factors: mesh ensemble")
-    ax.legend(handles=handles, fontsize="x-small", loc="upper left")
+    ax.legend(handles=handles, fontsize="x-small", loc="lower right")
     return fig
 
 

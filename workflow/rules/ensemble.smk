@@ -114,7 +114,9 @@ rule ensemble_member:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "cdem summary --runs {input.runs} --fragments {input.fragments}"
+        # cdem summary, with config keys added to cdem after a run was written
+        # filled with their defaults (cdem.ensemble.write_member_summary)
+        "python -m cdem.ensemble member-summary --runs {input.runs} --fragments {input.fragments}"
         " -o {output.summary} > {log} 2>&1"
 
 
