@@ -27,13 +27,13 @@ scene:
   wall_friction: 0.839           # tan(40 deg)
 
 mesh:
-  element_size: 0.0008           # m; ~5,100 tets, the default resolution (see README: speed vs accuracy)
+  element_size: 0.0006           # m; ~11,400 tets: the cheapest mesh within 10 % of the paper mesh's D50 (docs/convergence.md)
   target_tets: null              # e.g. 79901 for the paper's mesh (config/paper.yaml)
   seed: 0
 
 numerics:
   spring_stiffness_factor: 10.0  # alpha
-  time_step_factor: 0.5
+  time_step_factor: 0.8          # stable up to 1.4 (stability map); D50 within 4 % of 0.25 (docs/convergence.md)
   local_damping: 0.05            # c_d
   fracture: true
 
