@@ -179,6 +179,32 @@ def face_normals(x, face_nodes, normal):
         normal[2, f] = nz * inv
 
 
+@nb.njit(inline="always", cache=True)
+def trial_increment(v, dt, normal, spring_a, spring_b, fs, s, ks):
+    """Relative displacement increment Δu of spring ``s``'s node pair (B w.r.t. A) over
+    ``dt``, its normal part, and the elastic trial shear force of eq. (2), the old one
+    carried into the current face plane first (objectivity; the magnitude lost,
+    |Fs| θ²/2 per step, is negligible at θ = ω dt ~ 1e-4)."""
+    f = s // 3
+    nx = normal[0, f]
+    ny = normal[1, f]
+    nz = normal[2, f]
+    a = spring_a[s]
+    b = spring_b[s]
+    dux = (v[0, b] - v[0, a]) * dt
+    duy = (v[1, b] - v[1, a]) * dt
+    duz = (v[2, b] - v[2, a]) * dt
+    dun = dux * nx + duy * ny + duz * nz
+    sx = fs[0, s]
+    sy = fs[1, s]
+    sz = fs[2, s]
+    sn = sx * nx + sy * ny + sz * nz
+    sx -= sn * nx + ks * (dux - dun * nx)
+    sy -= sn * ny + ks * (duy - dun * ny)
+    sz -= sn * nz + ks * (duz - dun * nz)
+    return nx, ny, nz, dux, duy, duz, dun, sx, sy, sz
+
+
 @nb.njit(**JIT)
 def elastic_springs(
     v, dt, normal, spring_a, spring_b, spring_area, k_normal, shear_ratio, fn, fs, force, broken, strength_t,
@@ -195,25 +221,10 @@ def elastic_springs(
     """
     ns = spring_a.shape[0]
     for s in prange(ns):
-        f = s // 3
-        nx = normal[0, f]
-        ny = normal[1, f]
-        nz = normal[2, f]
-        a = spring_a[s]
-        b = spring_b[s]
         kn = k_normal[s]
-        ks = shear_ratio * kn
-        dux = (v[0, b] - v[0, a]) * dt
-        duy = (v[1, b] - v[1, a]) * dt
-        duz = (v[2, b] - v[2, a]) * dt
-        dun = dux * nx + duy * ny + duz * nz
-        sx = fs[0, s]
-        sy = fs[1, s]
-        sz = fs[2, s]
-        sn = sx * nx + sy * ny + sz * nz
-        sx -= sn * nx + ks * (dux - dun * nx)
-        sy -= sn * ny + ks * (duy - dun * ny)
-        sz -= sn * nz + ks * (duz - dun * nz)
+        nx, ny, nz, dux, duy, duz, dun, sx, sy, sz = trial_increment(
+            v, dt, normal, spring_a, spring_b, fs, s, shear_ratio * kn
+        )
         n_force = fn[s] - kn * dun
         area = spring_area[s]
         limit = max(0.0, n_force * tan_phi + strength_c[s] * area)
@@ -309,32 +320,16 @@ def spring_law(
         )
         if not idle:
             f = s // 3
-            nx = normal[0, f]
-            ny = normal[1, f]
-            nz = normal[2, f]
             a = spring_a[s]
             b = spring_b[s]
             kn = k_normal[s]
             ks = shear_ratio * kn
-            # relative displacement increment of B w.r.t. A, split into normal / shear
-            dux = (v[0, b] - v[0, a]) * dt
-            duy = (v[1, b] - v[1, a]) * dt
-            duz = (v[2, b] - v[2, a]) * dt
-            dun = dux * nx + duy * ny + duz * nz
-            dsx = dux - dun * nx
+            fn_old = fn[s]
+            s_old2 = fs[0, s] * fs[0, s] + fs[1, s] * fs[1, s] + fs[2, s] * fs[2, s]
+            nx, ny, nz, dux, duy, duz, dun, sx, sy, sz = trial_increment(v, dt, normal, spring_a, spring_b, fs, s, ks)
+            dsx = dux - dun * nx  # slip increment (for the shear rate of eq. 5)
             dsy = duy - dun * ny
             dsz = duz - dun * nz
-            fn_old = fn[s]
-            sx = fs[0, s]
-            sy = fs[1, s]
-            sz = fs[2, s]
-            s_old2 = sx * sx + sy * sy + sz * sz
-            # carry the old shear force into the current face plane (objectivity; the
-            # magnitude lost, |Fs| θ²/2 per step, is negligible at θ = ω dt ~ 1e-4)
-            sn = sx * nx + sy * ny + sz * nz
-            sx -= sn * nx + ks * dsx  # elastic trial shear force, eq. (2)
-            sy -= sn * ny + ks * dsy
-            sz -= sn * nz + ks * dsz
             s2 = sx * sx + sy * sy + sz * sz
             was_broken = broken[s] != 0
             yielded = False
