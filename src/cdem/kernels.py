@@ -244,7 +244,18 @@ def elastic_springs(
 
 @nb.njit(inline="always", cache=True)
 def pair_apart(x, a, b, normal, f, area, length):
-    """The cheap half of :func:`pair_contact`: the pair is certainly not touching."""
+    """The node pair of a broken interface is certainly not touching.
+
+    A pair touches only while the two crack faces still face each other: overlap
+    (negative gap along A's normal) below the blocks' characteristic length, tangential
+    offset below the tributary patch size √A_c, and the faces aligned
+    (:func:`faces_aligned`).  A pair whose fragments have flown apart, passed through
+    each other or turned away exerts no force: the node-pair contact acts along A's
+    normal only, so it is not conservative once the faces rotate apart, and without
+    these limits a spinning fragment can pump energy into the model.  The contact force
+    itself is incremental (it builds up from zero with the approach after first touch),
+    so a pair that comes into contact already overlapped is not kicked apart.
+    """
     dx = x[0, b] - x[0, a]
     dy = x[1, b] - x[1, a]
     dz = x[2, b] - x[2, a]
@@ -253,26 +264,8 @@ def pair_apart(x, a, b, normal, f, area, length):
 
 
 @nb.njit(inline="always", cache=True)
-def pair_contact(x, a, b, nx, ny, nz, area, length, b0, b1, b2):
-    """Whether the node pair of a broken interface is in contact.
-
-    The pair touches only while the two crack faces still face each other: overlap
-    below the blocks' characteristic length, tangential offset below the tributary
-    patch size √A_c, and block B's face (nodes b0, b1, b2) within ~25° of parallel to
-    block A's.  A pair whose fragments have flown apart, passed through each other or
-    turned away exerts no force: the node-pair contact acts along A's normal only, so
-    it is not conservative once the faces rotate apart, and without these limits a
-    spinning fragment can pump energy into the model.  The contact force itself is
-    incremental (it builds up from zero with the approach after first touch), so a pair
-    that comes into contact already overlapped is not kicked apart.
-    """
-    dx = x[0, b] - x[0, a]
-    dy = x[1, b] - x[1, a]
-    dz = x[2, b] - x[2, a]
-    gap = dx * nx + dy * ny + dz * nz
-    tangential2 = dx * dx + dy * dy + dz * dz - gap * gap
-    if gap >= 0.0 or -gap >= length or tangential2 >= area:
-        return False
+def faces_aligned(x, b0, b1, b2, nx, ny, nz):
+    """Block B's face (nodes b0, b1, b2) within ~25° of parallel to block A's (normal n)."""
     ux = x[0, b1] - x[0, b0]
     uy = x[1, b1] - x[1, b0]
     uz = x[2, b1] - x[2, b0]
@@ -339,9 +332,8 @@ def spring_law(
             if was_broken:
                 # contact of a broken interface: compression while the pair overlaps
                 # along the normal, Coulomb friction |Fs| <= Fn tan(phi)
-                touching = pair_contact(
-                    x, a, b, nx, ny, nz, spring_area[s], spring_length[s],
-                    spring_b[3 * f], spring_b[3 * f + 1], spring_b[3 * f + 2],
+                touching = not pair_apart(x, a, b, normal, f, spring_area[s], spring_length[s]) and faces_aligned(
+                    x, spring_b[3 * f], spring_b[3 * f + 1], spring_b[3 * f + 2], nx, ny, nz
                 )
                 n_force = max(0.0, fn_old - kn * dun) if touching else 0.0
                 limit = tan_phi * n_force
@@ -431,9 +423,8 @@ def spring_law(
                             peak_c[s] = c_peak
                         u_pn[s] += 1e-300
                         u_ps[s] += 1e-300
-                        touching = pair_contact(
-                            x, a, b, nx, ny, nz, area, spring_length[s],
-                            spring_b[3 * f], spring_b[3 * f + 1], spring_b[3 * f + 2],
+                        touching = not pair_apart(x, a, b, normal, f, area, spring_length[s]) and faces_aligned(
+                            x, spring_b[3 * f], spring_b[3 * f + 1], spring_b[3 * f + 2], nx, ny, nz
                         )
                         n_force = max(0.0, n_force) if touching else 0.0
                         s_new = min(s_new, tan_phi * n_force)
