@@ -9,7 +9,7 @@ import xarray as xr
 
 def _provenance(ds: xr.Dataset) -> list[str]:
     lines = [f"  cdem version : {ds.attrs.get('cdem_version', '?')}", f"  git commit   : {ds.attrs.get('git_commit', '?')}"]
-    if "config" in ds.attrs:
+    if "config" in ds.attrs and ds.attrs.get("cdem_kind") != "mesh":  # a mesh depends on the mesh section only
         cfg = json.loads(ds.attrs["config"])
         n = cfg.get("numerics", {})
         lines.append(
@@ -46,8 +46,9 @@ def _fragments(ds: xr.Dataset) -> list[str]:
 
 def _mesh(ds: xr.Dataset) -> list[str]:
     a = ds.attrs
-    return [f"  {ds.sizes['tet']} tets, {ds.sizes['node']} nodes, element size {a.get('element_size', '?')} m, "
-            f"mean edge {a.get('mean_edge_length', '?')} m, min quality {a.get('min_quality', '?')}"]
+    fmt = lambda key, scale=1.0: f"{scale * float(a[key]):.3g}" if key in a else "?"  # noqa: E731
+    return [f"  {ds.sizes['tet']} tets, {ds.sizes['node']} nodes, element size {fmt('element_size', 1e3)} mm, "
+            f"mean edge {fmt('mean_edge_length', 1e3)} mm, min quality {fmt('min_quality')}, seed {a.get('seed', '?')}"]
 
 
 def _summary(ds: xr.Dataset) -> list[str]:
