@@ -22,7 +22,6 @@ Command line (what the workflow's rules run)::
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
 import sys
@@ -54,11 +53,6 @@ ENSEMBLE_QUANTITIES = (
 )
 STATISTICS = ("mean", "std", "min", "max")
 
-#: Modules whose edits must not rerun the ensemble's simulations (post-processing
-#: and the study drivers); everything else in the package is the simulator.
-NON_SIMULATION_MODULES = ("fragments.py", "summary.py", "figures.py", "ensemble.py",
-                          "diagnostics.py", "studies.py", "inspect.py")
-
 
 class EnsembleInputError(ValueError):
     """A bad ensemble/model-study config or input file (the message names it)."""
@@ -67,24 +61,6 @@ class EnsembleInputError(ValueError):
 # ---------------------------------------------------------------------------
 # Workflow helpers
 # ---------------------------------------------------------------------------
-def simulation_code_version():
-    """Hash of the simulator's sources (the package minus NON_SIMULATION_MODULES).
-
-    A rerun trigger for the ensemble and model-study simulations: editing a
-    figure or a diagnostic does not rerun them.
-    """
-    import cdem
-
-    root = Path(cdem.__file__).resolve().parent
-    digest = hashlib.sha1()
-    for p in sorted(root.rglob("*")):
-        if (p.is_file() and p.suffix in (".py", ".json") and "__pycache__" not in p.parts
-                and p.relative_to(root).as_posix() not in NON_SIMULATION_MODULES):
-            digest.update(p.relative_to(root).as_posix().encode() + b"\0")
-            digest.update(p.read_bytes() + b"\0")
-    return f"{cdem.__version__}+{digest.hexdigest()[:12]}"
-
-
 def _read_yaml(path):
     import yaml
 
@@ -407,7 +383,6 @@ def build_model_study(labels, run_paths, fragment_paths, contact_paths, ensemble
     ensemble at the study velocity, ``Q_ensemble_mean``/``_std``; plus the
     interpenetration diagnostics ``contact_*``.
     """
-    from cdem.io import provenance_attrs
     from cdem.summary import build_summary
 
     n = len(labels)

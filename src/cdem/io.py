@@ -142,17 +142,30 @@ def open_cdem_dataset(path, kind):
     return ds
 
 
-def code_version():
-    """``cdem.__version__ + "+" + sha1[:12]`` of all .py/.json files of the cdem package.
+#: Modules that only read results or drive studies: editing them must not rerun the
+#: simulations (the workflow's rerun trigger is :func:`simulation_code_version`).
+NON_SIMULATION_MODULES = (
+    "fragments.py", "summary.py", "figures.py", "inspect.py", "studies.py", "ensemble.py", "diagnostics.py",
+)
+
+
+def code_version(exclude=()):
+    """``cdem.__version__ + "+" + sha1[:12]`` of the .py/.json files of the cdem package.
 
     Meant as a Snakemake param (rerun trigger): any edit of the installed
-    sources, including an editable install's, changes it.
+    sources, including an editable install's, changes it.  ``exclude``: file
+    names (relative to the package) left out of the hash.
     """
     root = Path(cdem.__file__).resolve().parent
     files = sorted(p for p in root.rglob("*") if p.suffix in (".py", ".json") and p.is_file()
-                   and "__pycache__" not in p.parts)
+                   and "__pycache__" not in p.parts and p.relative_to(root).as_posix() not in exclude)
     digest = hashlib.sha1()
     for p in files:
         digest.update(p.relative_to(root).as_posix().encode() + b"\0")
         digest.update(p.read_bytes() + b"\0")
     return f"{cdem.__version__}+{digest.hexdigest()[:12]}"
+
+
+def simulation_code_version():
+    """:func:`code_version` of the simulator alone (without :data:`NON_SIMULATION_MODULES`)."""
+    return code_version(exclude=NON_SIMULATION_MODULES)

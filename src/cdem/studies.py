@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import hashlib
 import json
 import math
 import sys
@@ -58,23 +57,6 @@ STABILITY_DEFAULTS = {
     "spring_stiffness_factors": [1.0, 10.0, 100.0],
     "velocities": [25.0, 150.0],
 }
-
-# Simulator sources whose change invalidates a study run (not the post-processing or
-# this module: editing a figure must not rerun an hour of simulations).
-SIMULATOR_SOURCES = ("kernels.py", "solver.py", "topology.py", "api.py", "mesh.py", "config.py",
-                     "config.schema.json", "cli.py", "io.py")
-
-
-def simulator_version() -> str:
-    """Short hash of the simulator's sources (a rerun trigger for the study runs)."""
-    root = Path(__file__).resolve().parent
-    digest = hashlib.sha1()
-    for name in SIMULATOR_SOURCES:
-        p = root / name
-        if p.is_file():
-            digest.update(name.encode() + b"\0" + p.read_bytes() + b"\0")
-    return digest.hexdigest()[:12]
-
 
 def _merge(defaults: dict, given: dict | None, where: str) -> dict:
     out = copy.deepcopy(defaults)

@@ -2,7 +2,6 @@
 # labels, output paths and code versions.  No rules in this file (lint: helpers
 # and rules live in separate files).
 
-import hashlib
 import json
 import os
 import re
@@ -15,7 +14,7 @@ from snakemake.utils import min_version, validate
 import cdem
 import cdem.config
 import cdem.figures
-from cdem.io import code_version
+from cdem.io import code_version, simulation_code_version
 
 min_version("9.0")
 
@@ -176,28 +175,7 @@ def write_config_file(content_json, path, log):
 # change to a figure does not rerun ten minutes of simulations; the
 # post-processing rules carry cdem.io.code_version() (the whole package).
 # ---------------------------------------------------------------------------
-POSTPROCESSING_MODULES = (
-    "fragments.py", "summary.py", "figures.py", "inspect.py",  # read results only
-    "studies.py", "ensemble.py", "diagnostics.py",  # studies: their own rules carry their hashes
-)
-
-
-def sim_code_version():
-    root = Path(cdem.__file__).resolve().parent
-    digest = hashlib.sha1()
-    for p in sorted(root.rglob("*")):
-        if (
-            p.is_file()
-            and p.suffix in (".py", ".json")
-            and "__pycache__" not in p.parts
-            and p.relative_to(root).as_posix() not in POSTPROCESSING_MODULES
-        ):
-            digest.update(p.relative_to(root).as_posix().encode() + b"\0")
-            digest.update(p.read_bytes() + b"\0")
-    return f"{cdem.__version__}+{digest.hexdigest()[:12]}"
-
-
-SIM_CODE_VERSION = sim_code_version()
+SIM_CODE_VERSION = simulation_code_version()
 CODE_VERSION = code_version()
 
 

@@ -4,13 +4,14 @@
 # (and Hertz for the elastic case), the Pareto front and the cheapest setting
 # within tolerance.  Not part of `all`.  Results, docs: docs/convergence.md.
 
+import cdem.io
 import cdem.studies
 
 CONV = cdem.studies.load_convergence_config("config/convergence.yaml")
 CONV_CASES = cdem.studies.convergence_cases(CONV)
 CONV_REFERENCE = cdem.studies.reference_case(CONV)
 CONV_RES = CONV["results"] or res("convergence")
-CONV_CODE = cdem.studies.simulator_version()
+CONV_CODE = cdem.io.simulation_code_version()
 CONV_CASE_REGEX = "|".join(re.escape(name) for name in CONV_CASES)
 CONV_TETS_REGEX = "|".join(str(c["target_tets"]) for c in CONV_CASES.values())
 CONV_FRACTURE_CASES = [name for name, c in CONV_CASES.items() if c["fracture"]]

@@ -3,17 +3,18 @@
 # ensemble dataset over (seed, impact_velocity) and Figs. 7, 10, 11 with
 # mean +- std bands under <results>/ensemble/.  Not part of `rule all`:
 #   snakemake ensemble --cores 2
-# The simulations carry a hash of the simulator only (cdem.ensemble
+# The simulations carry a hash of the simulator only (cdem.io
 # .simulation_code_version): editing figures or diagnostics reruns no run.
 
 import cdem.ensemble
+import cdem.io
 
 ENSEMBLE_CONFIG_FILE = "config/ensemble.yaml"
 ENSEMBLE = cdem.ensemble.load_ensemble_config(ENSEMBLE_CONFIG_FILE, list(VELOCITIES.values()))
 ENSEMBLE_SEEDS = [str(s) for s in ENSEMBLE["seeds"]]
 ENSEMBLE_VELOCITIES = {velocity_label(v): v for v in ENSEMBLE["velocities"]}
 ENSEMBLE_SET = cdem.ensemble.set_args(ENSEMBLE["set"])
-ENSEMBLE_SIM_CODE = cdem.ensemble.simulation_code_version()
+ENSEMBLE_SIM_CODE = cdem.io.simulation_code_version()
 
 ENSEMBLE_MESH = res("ensemble", "seed{seed}", "mesh.nc")
 ENSEMBLE_RUN = res("ensemble", "seed{seed}", "runs", "v{velocity}.nc")

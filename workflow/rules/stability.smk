@@ -5,6 +5,7 @@
 # refuses them by design), each classified by the solver's own blow-up
 # detection.  Not part of `all`.  See docs/convergence.md.
 
+import cdem.io
 import cdem.studies
 
 STAB = cdem.studies.load_stability_config("config/stability.yaml")
@@ -46,7 +47,7 @@ rule stability_mesh:
         mesh=os.path.join(STAB_RES, "mesh", "mesh.nc"),
     params:
         tets=STAB["target_tets"],
-        code=cdem.studies.simulator_version(),
+        code=cdem.io.simulation_code_version(),
     log:
         os.path.join(STAB_RES, "logs", "mesh.log"),
     benchmark:
@@ -63,7 +64,7 @@ rule stability_warm:
         mesh=os.path.join(STAB_RES, "warmup", "mesh.nc"),
         run=os.path.join(STAB_RES, "warmup", "run.nc"),
     params:
-        code=cdem.studies.simulator_version(),
+        code=cdem.io.simulation_code_version(),
     threads: 1
     log:
         os.path.join(STAB_RES, "logs", "warm.log"),
@@ -93,7 +94,7 @@ rule stability_cell:
         factors=" ".join(str(f) for f in STAB["time_step_factors"]),
         duration=STAB["duration"],
         interval=STAB["output_interval"],
-        code=cdem.studies.simulator_version(),
+        code=cdem.io.simulation_code_version(),
     threads: int(STAB["threads_per_run"])
     log:
         os.path.join(STAB_RES, "logs", "cells", "{cell}.log"),
