@@ -156,23 +156,24 @@ def block_forces_small_strain(x, grad, volume, lam, mu, f, w_block, record):
             w_block[e] = strain_energy(volume[e], lam, mu, e00, e11, e22, e01, e02, e12)
 
 
+@nb.njit(inline="always", cache=True)
+def face_cross(x, p0, p1, p2):
+    """(x1 − x0) × (x2 − x0) of the face (p0, p1, p2): twice its area times its normal."""
+    ux = x[0, p1] - x[0, p0]
+    uy = x[1, p1] - x[1, p0]
+    uz = x[2, p1] - x[2, p0]
+    wx = x[0, p2] - x[0, p0]
+    wy = x[1, p2] - x[1, p0]
+    wz = x[2, p2] - x[2, p0]
+    return uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
+
+
 @nb.njit(**JIT)
 def face_normals(x, face_nodes, normal):
     """Current outward unit normal of block A's face of every interface (A -> B)."""
     nf = face_nodes.shape[1]
     for f in prange(nf):
-        p0 = face_nodes[0, f]
-        p1 = face_nodes[1, f]
-        p2 = face_nodes[2, f]
-        ux = x[0, p1] - x[0, p0]
-        uy = x[1, p1] - x[1, p0]
-        uz = x[2, p1] - x[2, p0]
-        wx = x[0, p2] - x[0, p0]
-        wy = x[1, p2] - x[1, p0]
-        wz = x[2, p2] - x[2, p0]
-        nx = uy * wz - uz * wy
-        ny = uz * wx - ux * wz
-        nz = ux * wy - uy * wx
+        nx, ny, nz = face_cross(x, face_nodes[0, f], face_nodes[1, f], face_nodes[2, f])
         inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
         normal[0, f] = nx * inv
         normal[1, f] = ny * inv
@@ -266,15 +267,7 @@ def pair_apart(x, a, b, normal, f, area, length):
 @nb.njit(inline="always", cache=True)
 def faces_aligned(x, b0, b1, b2, nx, ny, nz):
     """Block B's face (nodes b0, b1, b2) within ~25° of parallel to block A's (normal n)."""
-    ux = x[0, b1] - x[0, b0]
-    uy = x[1, b1] - x[1, b0]
-    uz = x[2, b1] - x[2, b0]
-    wx = x[0, b2] - x[0, b0]
-    wy = x[1, b2] - x[1, b0]
-    wz = x[2, b2] - x[2, b0]
-    mx = uy * wz - uz * wy
-    my = uz * wx - ux * wz
-    mz = ux * wy - uy * wx
+    mx, my, mz = face_cross(x, b0, b1, b2)
     return mx * nx + my * ny + mz * nz >= 0.9 * math.sqrt(mx * mx + my * my + mz * mz)
 
 
