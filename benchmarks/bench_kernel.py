@@ -68,11 +68,11 @@ def _kernel_group(name: str) -> str:
 def _kernel_split(sim, chunks) -> dict[str, float]:
     """Seconds spent in each numba kernel while ``sim.step`` advances ``chunks``.
 
-    Every jitted function of :mod:`cdem.kernels` is wrapped (temporarily) by a timer, so
+    Every jitted function of :mod:`cdem.sim.kernels` is wrapped (temporarily) by a timer, so
     the kernels run exactly as ``Simulation.step`` calls them, with its arguments, and
     the split follows the solver if its kernel set changes.  No statistics are taken.
     """
-    from cdem import kernels
+    from cdem.sim import kernels
 
     originals = {n: f for n, f in vars(kernels).items() if hasattr(f, "py_func") and hasattr(f, "signatures")}
     spent = dict.fromkeys(originals, 0.0)
@@ -134,7 +134,7 @@ def bench_size(target: int, steps: int, threads: list[int], advance: int = 300) 
     import numpy as np
 
     from cdem.mesh import sphere_mesh
-    from cdem.solver import Parameters, impact_simulation
+    from cdem.sim.solver import Parameters, impact_simulation
 
     t0 = time.perf_counter()
     points, tets, info = sphere_mesh(DIAMETER, target_tets=target)
@@ -212,8 +212,8 @@ _CHILD = r"""
 import json, time
 t0 = time.perf_counter()
 from cdem.mesh import box_mesh
-from cdem.solver import Parameters, impact_simulation
-from cdem import kernels
+from cdem.sim.solver import Parameters, impact_simulation
+from cdem.sim import kernels
 t_import = time.perf_counter() - t0
 points, tets = box_mesh(2, 2, 2, 1e-3, 1e-3, 1e-3)
 sim = impact_simulation(points, tets, Parameters(), 150.0)

@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from cdem import kernels
+from cdem.sim import kernels
 from cdem.mesh import box_mesh, sphere_mesh
-from cdem.solver import Parameters, Simulation, SimulationDiverged, impact_simulation
-from cdem.topology import build_blocks
+from cdem.sim.solver import Parameters, Simulation, SimulationDiverged, impact_simulation
+from cdem.sim.topology import build_blocks
 
 ELASTIC = dict(fracture=False, local_damping=0.0)
 

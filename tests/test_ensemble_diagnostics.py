@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from cdem.diagnostics import interpenetrations
-from cdem.ensemble import (EnsembleInputError, build_ensemble, load_ensemble_config,
-                           load_model_study_config, member_statistics)
+from cdem.post.diagnostics import interpenetrations
+from cdem.studies.ensemble import EnsembleInputError, build_ensemble, load_ensemble_config, member_statistics
+from cdem.studies.model_study import load_model_study_config
 from cdem.io import provenance_attrs, write_netcdf_atomic
 
 REPO = Path(__file__).resolve().parents[1]
@@ -157,7 +157,7 @@ def test_build_ensemble_rejects_mismatched_velocities(tmp_path, members):
 
 
 def test_band_figures_written(tmp_path, members):
-    from cdem.figures import ENSEMBLE_FIGURE_NAMES, make_ensemble_figures
+    from cdem.plot.studies import ENSEMBLE_FIGURE_NAMES, make_ensemble_figures
 
     paths, _, _ = members
     ens_path = tmp_path / "ensemble.nc"
@@ -170,7 +170,7 @@ def test_band_figures_written(tmp_path, members):
 
 
 def test_model_study_figure_written(tmp_path):
-    from cdem.figures import make_model_study_figures
+    from cdem.plot.studies import make_model_study_figures
 
     variants = ["baseline", "rate_off"]
     rng = np.random.default_rng(0)

@@ -1,4 +1,4 @@
-"""Hand-made cases with known answers for cdem.fragments (MODEL.md section 5)."""
+"""Hand-made cases with known answers for cdem.post.fragments (MODEL.md section 5)."""
 import json
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from cdem.fragments import (d50, fragment_properties, fragments_dataset, fragments_from_run,
+from cdem.post.fragments import (d50, fragment_properties, fragments_dataset, fragments_from_run,
                             grading_curve, label_fragments, mean_damage)
 
 RHO = 3200.0

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from cdem.solver import Parameters, Simulation
-from cdem.topology import build_blocks
+from cdem.sim.solver import Parameters, Simulation
+from cdem.sim.topology import build_blocks
 
 # two tets sharing the face z = 0 (A below, B above)
 POINTS = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.3, 0.3, -1], [0.3, 0.3, 1.0]]) * 1e-3

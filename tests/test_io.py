@@ -138,10 +138,20 @@ def test_code_version_tracks_sources(monkeypatch, tmp_path):
     assert code_version() == v
     fake = tmp_path / "cdem"
     fake.mkdir()
-    (fake / "__init__.py").write_text("x = 1\n")
+    for name in io.CORE_FILES:
+        (fake / name).write_text("x = 1\n")
+    (fake / "sim").mkdir()
+    (fake / "post").mkdir()
+    (fake / "sim" / "kernels.py").write_text("k = 1\n")
+    (fake / "post" / "fragments.py").write_text("f = 1\n")
     monkeypatch.setattr(cdem, "__file__", str(fake / "__init__.py"))
-    first = code_version()
-    (fake / "new.json").write_text("{}")
-    second = code_version()
-    (fake / "__init__.py").write_text("x = 2\n")
-    assert len({v, first, second, code_version()}) == 4
+    sim, post = code_version("sim"), code_version("post")
+    (fake / "sim" / "new.json").write_text("{}")  # a new file under sim changes sim's version only
+    assert code_version("sim") != sim and code_version("post") == post
+    (fake / "post" / "fragments.py").write_text("f = 2\n")
+    assert code_version("post") != post
+    sim, post = code_version("sim"), code_version("post")
+    (fake / "config.py").write_text("x = 2\n")  # a core file changes every version
+    assert code_version("sim") != sim and code_version("post") != post
+    with pytest.raises(ValueError, match="plto"):
+        code_version("plto")

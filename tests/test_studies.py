@@ -1,4 +1,4 @@
-"""Issue 4 studies (src/cdem/studies.py): metric, error and Pareto helpers on hand-made
+"""The studies (src/cdem/studies/): metric, error and Pareto helpers on hand-made
 numbers, the stability classification on a tiny mesh, and dry runs of the targets."""
 import math
 import shutil
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from cdem import studies
+from cdem.studies import common, convergence, stability
 from cdem.config import load_config
 from cdem.mesh import sphere_mesh
 
@@ -17,10 +17,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_relative_and_absolute_errors():
-    assert np.allclose(studies.relative_error([1.1, 0.9, 1.0], 1.0), [0.1, 0.1, 0.0])
-    assert np.allclose(studies.absolute_error([0.50, 0.45], 0.48), [0.02, 0.03])
-    assert np.isnan(studies.relative_error([1.0], 0.0)).all()
-    assert np.isnan(studies.relative_error([1.0], math.nan)).all()
+    assert np.allclose(common.relative_error([1.1, 0.9, 1.0], 1.0), [0.1, 0.1, 0.0])
+    assert np.allclose(common.absolute_error([0.50, 0.45], 0.48), [0.02, 0.03])
+    assert np.isnan(common.relative_error([1.0], 0.0)).all()
+    assert np.isnan(common.relative_error([1.0], math.nan)).all()
 
 
 def test_pareto_front_hand_made():
@@ -28,62 +28,62 @@ def test_pareto_front_hand_made():
     error = [0.5, 0.3, 0.35, 0.1, 0.3, 0.1, 0.0]
     # 1: (1, .5) front; 2: (2, .3) front; 3: dominated by 2; 4: (4, .1) front;
     # 5: (2.5, .3) dominated by 2 (same error, more cost); 6: dominated by 4; NaN never
-    assert studies.pareto_front(cost, error).tolist() == [0, 1, 3]
-    assert studies.pareto_front([], []).tolist() == []
+    assert common.pareto_front(cost, error).tolist() == [0, 1, 3]
+    assert common.pareto_front([], []).tolist() == []
 
 
 def test_cheapest_within_tolerance():
     cost = np.array([10.0, 1.0, 5.0, 100.0])
     errors = {"d50": np.array([0.05, 0.30, 0.08, 0.0]), "fracture_degree": np.array([0.01, 0.01, 0.06, 0.0])}
     tol = {"d50": 0.10, "fracture_degree": 0.05}
-    assert studies.cheapest_within(cost, errors, tol) == 0  # 1 fails d50, 2 fails D_f
-    assert studies.cheapest_within(cost, errors, {"d50": 0.01}) == 3
-    assert studies.cheapest_within(cost, errors, {"d50": -1.0}) is None
+    assert common.cheapest_within(cost, errors, tol) == 0  # 1 fails d50, 2 fails D_f
+    assert common.cheapest_within(cost, errors, {"d50": 0.01}) == 3
+    assert common.cheapest_within(cost, errors, {"d50": -1.0}) is None
 
 
 def test_contact_metrics_on_a_hertz_like_pulse():
     t = np.linspace(0.0, 30e-6, 301)
     tc, fmax = 16e-6, 9.6e3
     f = np.where(t < tc, fmax * np.sin(np.pi * np.clip(t / tc, 0, 1)) ** 1.5, 0.0)
-    m = studies.contact_metrics(t, f)
+    m = convergence.contact_metrics(t, f)
     assert m["peak_force"] == pytest.approx(fmax, rel=1e-3)
     assert m["contact_time"] == pytest.approx(tc, rel=0.01)
-    still_on = studies.contact_metrics(t[:100], f[:100])  # contact not over at the last sample
+    still_on = convergence.contact_metrics(t[:100], f[:100])  # contact not over at the last sample
     assert math.isnan(still_on["contact_time"])
 
 
 def test_hertz_reference_numbers():
     cfg = load_config(None, ())
-    hz = studies.hertz({**cfg["material"], "diameter": cfg["scene"]["diameter"]}, 25.0)
+    hz = common.hertz({**cfg["material"], "diameter": cfg["scene"]["diameter"]}, 25.0)
     assert hz["contact_time"] == pytest.approx(16.0e-6, rel=0.01)  # MODEL.md §6
     assert hz["peak_force"] == pytest.approx(9.6e3, rel=0.01)
 
 
 def test_study_configs_and_cases():
-    conv = studies.load_convergence_config(REPO / "config" / "convergence.yaml")
-    cases = studies.convergence_cases(conv)
+    conv = convergence.load_convergence_config(REPO / "config" / "convergence.yaml")
+    cases = convergence.convergence_cases(conv)
     assert max(conv["resolutions"]) == 79901 and len(conv["resolutions"]) >= 4
-    assert studies.reference_case(conv) in cases
+    assert convergence.reference_case(conv) in cases
     groups = {g for c in cases.values() for g in c["groups"]}
     assert groups == {"resolution", "stiffness", "time_step", "elastic", "under_resolved"}
     # the baseline at the mid resolution is shared by three series and run once
-    mid = studies.case_name(conv["fracture_velocity"], conv["mid_resolution"], 10, 0.5)
+    mid = convergence.case_name(conv["fracture_velocity"], conv["mid_resolution"], 10, 0.5)
     assert set(cases[mid]["groups"]) == {"resolution", "stiffness", "time_step"}
-    stab = studies.load_stability_config(REPO / "config" / "stability.yaml")
-    assert len(studies.stability_cells(stab)) == len(stab["spring_stiffness_factors"]) * len(stab["velocities"])
+    stab = stability.load_stability_config(REPO / "config" / "stability.yaml")
+    assert len(stability.stability_cells(stab)) == len(stab["spring_stiffness_factors"]) * len(stab["velocities"])
     with pytest.raises(ValueError, match="unknown key"):
-        studies._merge(studies.STABILITY_DEFAULTS, {"duratoin": 1.0}, "stability")
+        common.merge_config(stability.STABILITY_DEFAULTS, {"duratoin": 1.0}, "stability")
 
 
 def test_stability_classification_on_a_tiny_mesh():
     points, tets, _ = sphere_mesh(0.010, element_size=0.004)
     cfg = load_config(None, ())
-    ds = studies.stability_cell(cfg, points, tets, 10.0, 150.0, [0.5, 3.0], 2e-6, 0.1e-6)
+    ds = stability.stability_cell(cfg, points, tets, 10.0, 150.0, [0.5, 3.0], 2e-6, 0.1e-6)
     stable = dict(zip(ds.time_step_factor.values.tolist(), ds.stable.values.tolist()))
     assert stable == {0.5: 1, 3.0: 0}
     assert np.isnan(float(ds.diverged_at.sel(time_step_factor=0.5)))
     assert 0 < float(ds.diverged_at.sel(time_step_factor=3.0)) <= 2e-6
-    table = studies.stability_table([ds])
+    table = stability.stability_table([ds])
     assert table.stable.dims == ("impact_velocity", "spring_stiffness_factor", "time_step_factor")
     assert float(table.largest_stable_factor.squeeze()) == 0.5
 
@@ -91,13 +91,13 @@ def test_stability_classification_on_a_tiny_mesh():
 def test_convergence_table_on_synthetic_runs():
     """The table on hand-made run/fragment Datasets: errors against the finest, Hertz, cheapest."""
     cfg = load_config(None, ())
-    study = {"study": {**studies.CONVERGENCE_DEFAULTS, "resolutions": [100, 1000], "elastic_resolutions": [100],
+    study = {"study": {**convergence.CONVERGENCE_DEFAULTS, "resolutions": [100, 1000], "elastic_resolutions": [100],
                        "mid_resolution": 100, "spring_stiffness_factors": [10.0], "time_step_factors": [0.5],
                        "under_resolved": {"fracture_energy_factor": 0.01, "resolutions": [100]}},
              "base": cfg}
-    study["cases"] = studies.convergence_cases(study["study"])
-    study["reference"] = studies.reference_case(study["study"])
-    hz = studies.hertz({**cfg["material"], "diameter": 0.01}, 25.0)
+    study["cases"] = convergence.convergence_cases(study["study"])
+    study["reference"] = convergence.reference_case(study["study"])
+    hz = common.hertz({**cfg["material"], "diameter": 0.01}, 25.0)
     t = np.linspace(0, 30e-6, 301)
 
     def run(wall, df, dd, tc=hz["contact_time"]):
@@ -115,7 +115,7 @@ def test_convergence_table_on_synthetic_runs():
     runs = {coarse: run(1.0, 0.45, 0.58), fine: run(20.0, 0.50, 0.60), elastic: run(1.0, 0, 0, tc=1.1 * hz["contact_time"]),
             under: run(0.5, 0.50, 0.60)}
     frags = {coarse: xr.Dataset({"d50": 3.3e-3}), fine: xr.Dataset({"d50": 3.0e-3}), under: xr.Dataset({"d50": 3.0e-3})}
-    ds = studies.convergence_table(study, runs, frags)
+    ds = convergence.convergence_table(study, runs, frags)
     e = ds
     i = names.index(coarse)
     assert float(e.d50_error[i]) == pytest.approx(0.1)

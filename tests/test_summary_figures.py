@@ -8,7 +8,7 @@ import xarray as xr
 
 from cdem.config import load_config
 from cdem.io import CdemInputError, open_cdem_dataset, provenance_attrs, write_netcdf_atomic
-from cdem.summary import (
+from cdem.post.summary import (
     ENERGY_NAMES,
     PAPER_VALUES,
     SummaryInputError,
@@ -214,7 +214,7 @@ def test_summary_rejects_bad_inputs(tmp_path):
 
 
 def test_figures(study, tmp_path):
-    from cdem.figures import FIGURE_NAMES, make_figures
+    from cdem.plot.figures import FIGURE_NAMES, make_figures
 
     runs, frags = study
     summary = write_summary(runs, frags, tmp_path / "summary.nc")
@@ -231,7 +231,7 @@ def test_figures(study, tmp_path):
 
 
 def test_figures_refuse_wrong_kind(study, tmp_path):
-    from cdem.figures import make_figures
+    from cdem.plot.figures import make_figures
 
     runs, frags = study
     with pytest.raises(CdemInputError, match="expected 'summary'"):
@@ -239,7 +239,7 @@ def test_figures_refuse_wrong_kind(study, tmp_path):
 
 
 def test_velocity_colors_fixed_and_distinct():
-    from cdem.figures import velocity_color
+    from cdem.plot.figures import velocity_color
 
     colors = [velocity_color(v) for v in (25, 50, 75, 100, 125, 150)]
     assert len(set(colors)) == 6

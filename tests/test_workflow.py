@@ -166,7 +166,7 @@ def _check_units(ds, expected, path):
 
 @pytest.fixture(scope="module")
 def e2e(tmp_path_factory):
-    pytest.importorskip("cdem.solver", reason="the solver (cdem.solver) is not there yet")
+    pytest.importorskip("cdem.sim.solver", reason="the solver (cdem.sim.solver) is not there yet")
     pytest.importorskip("cdem.cli", reason="the cdem CLI (cdem.cli) is not there yet")
     if shutil.which("cdem") is None:
         pytest.skip("the cdem console script is not installed (pip install -e .)")

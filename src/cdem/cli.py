@@ -1,8 +1,12 @@
-"""Command line: ``cdem mesh | run | fragments | summary | figures | inspect`` (MODEL.md §8)."""
+"""Command line: ``cdem mesh | run | fragments | summary | figures | inspect | contacts | study ...``.
+
+The stage commands are MODEL.md §8's; ``cdem study ...`` holds the studies' table and
+figure steps that the workflow rules call (one entry point for everything).
+"""
 from __future__ import annotations
 
 import argparse
-import json
+import logging
 import math
 import os
 import sys
@@ -83,7 +87,7 @@ def cmd_fragments(args):
 
 
 def cmd_summary(args):
-    from .summary import write_summary
+    from .post.summary import write_summary
 
     _check_output(args.output)
     write_summary(args.runs, args.fragments, args.output)
@@ -91,7 +95,7 @@ def cmd_summary(args):
 
 
 def cmd_figures(args):
-    from .figures import make_figures
+    from .plot.figures import make_figures
 
     make_figures(args.summary, args.runs, args.fragments, args.outdir)
     print(f"wrote figures to {args.outdir}", file=sys.stderr)
@@ -103,6 +107,199 @@ def cmd_inspect(args):
 
     ds = open_cdem_dataset(args.file, None)
     print(describe(ds, args.file))
+
+
+def cmd_contacts(args):
+    import json
+
+    from .io import open_cdem_dataset
+    from .post.diagnostics import run_interpenetrations
+
+    _check_output(args.output)
+    out = run_interpenetrations(open_cdem_dataset(args.run, "run"))
+    out["run"] = str(args.run)
+    _write_text(args.output, json.dumps(out, indent=1))
+    print(json.dumps(out), file=sys.stderr)
+
+
+def _write_text(path, text):
+    """Write ``text`` to ``path`` atomically (temporary file, then rename)."""
+    tmp = f"{path}.tmp-{os.getpid()}"
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# ---------------------------------------------------------------------------- studies
+def _case_datasets(paths):
+    import xarray as xr
+
+    from .studies.common import case_of
+
+    return {case_of(p): xr.load_dataset(p) for p in paths}
+
+
+def cmd_study_convergence(args):
+    import yaml
+
+    from .io import write_netcdf_atomic
+    from .plot.studies import convergence_figures
+    from .studies.common import table_to_csv
+    from .studies.convergence import convergence_table
+
+    with open(args.study) as fh:
+        study = yaml.safe_load(fh)
+    ds = convergence_table(study, _case_datasets(args.runs), _case_datasets(args.fragments))
+    write_netcdf_atomic(ds, args.table)
+    table_to_csv(ds, args.csv)
+    convergence_figures(ds, args.figures)
+    print(ds[["n_tets", "wall_time", "d50", "fracture_degree", "damage_degree", "d50_error", "fracture_degree_error",
+              "damage_degree_error", "energy_residual_error", "contact_time_error", "peak_force_error",
+              "cohesive_zone_resolution"]].to_dataframe().to_string(), file=sys.stderr)
+    print(f"cheapest within tolerance {ds.attrs['tolerance']}: {ds.attrs['cheapest_within_tolerance'] or 'none'}",
+          file=sys.stderr)
+
+
+def cmd_study_stability_cell(args):
+    from .config import load_config
+    from .io import write_netcdf_atomic
+    from .mesh import read_mesh
+    from .studies.stability import stability_cell
+
+    _threads(args.threads)
+    cfg = load_config(args.config, ())
+    points, tets, _ = read_mesh(args.mesh)
+    ds = stability_cell(cfg, points, tets, args.spring_stiffness_factor, args.velocity, args.time_step_factors,
+                        args.duration, args.output_interval)
+    ds.attrs["duration"] = args.duration
+    write_netcdf_atomic(ds, args.output)
+
+
+def cmd_study_stability(args):
+    import xarray as xr
+
+    from .io import write_netcdf_atomic
+    from .plot.studies import stability_figure
+    from .studies.common import table_to_csv
+    from .studies.stability import stability_table
+
+    ds = stability_table([xr.load_dataset(p) for p in args.cells])
+    write_netcdf_atomic(ds, args.table)
+    table_to_csv(ds, args.csv)
+    stability_figure(ds, args.figures)
+    print(ds["stable"].to_dataframe().unstack("time_step_factor").to_string(), file=sys.stderr)
+
+
+def cmd_study_ensemble(args):
+    from .studies.ensemble import ensemble_table, write_ensemble
+
+    ens = write_ensemble(args.members, args.seeds, args.output, args.csv, args.spread)
+    print(ensemble_table(ens).to_string(), file=sys.stderr)
+
+
+def cmd_study_ensemble_figures(args):
+    from .plot.studies import make_ensemble_figures
+
+    for path in make_ensemble_figures(args.ensemble, args.outdir):
+        print(f"wrote {path}", file=sys.stderr)
+
+
+def cmd_study_model(args):
+    from .io import write_netcdf_atomic
+    from .studies.model_study import build_model_study, model_study_table
+
+    ms = build_model_study(args.labels, args.runs, args.fragments, args.contacts, args.ensemble)
+    write_netcdf_atomic(ms, args.output)
+    if args.csv:
+        model_study_table(ms).to_csv(args.csv, index=False, float_format="%.6g")
+    if args.outdir:
+        from .plot.studies import make_model_study_figures
+
+        for path in make_model_study_figures(args.output, args.outdir):
+            print(f"wrote {path}", file=sys.stderr)
+    print(model_study_table(ms).T.to_string(), file=sys.stderr)
+
+
+def cmd_study_contacts_table(args):
+    from .studies.model_study import contacts_table
+
+    print(contacts_table(args.contacts, args.output).to_string(), file=sys.stderr)
+
+
+def cmd_study_report(args):
+    import xarray as xr
+
+    from .studies.ensemble import ensemble_markdown
+    from .studies.model_study import model_study_markdown
+
+    if args.ensemble:
+        print(ensemble_markdown(xr.load_dataset(args.ensemble)))
+    if args.model_study:
+        print(model_study_markdown(xr.load_dataset(args.model_study)))
+
+
+def _add_study_parsers(sub):
+    study = sub.add_parser("study", help="table and figure steps of the studies (called by the workflow)")
+    ss = study.add_subparsers(dest="study", required=True)
+    p = ss.add_parser("convergence", help="table and figures of the convergence study")
+    p.add_argument("--study", required=True, help="study file (YAML/JSON) written by the workflow")
+    p.add_argument("--runs", nargs="+", required=True)
+    p.add_argument("--fragments", nargs="*", default=[])
+    p.add_argument("--table", required=True, help="netCDF output")
+    p.add_argument("--csv", required=True)
+    p.add_argument("--figures", nargs="+", required=True, help="PNG/PDF outputs")
+    p.set_defaults(func=cmd_study_convergence)
+    p = ss.add_parser("stability-cell", help="one (stiffness, velocity) cell of the stability map")
+    p.add_argument("--config", help="cdem YAML config (defaults: the paper's)")
+    p.add_argument("--mesh", required=True)
+    p.add_argument("--spring-stiffness-factor", type=float, required=True)
+    p.add_argument("--velocity", type=float, required=True)
+    p.add_argument("--time-step-factors", type=float, nargs="+", required=True)
+    p.add_argument("--duration", type=float, required=True)
+    p.add_argument("--output-interval", type=float, required=True)
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_study_stability_cell)
+    p = ss.add_parser("stability", help="table and figure of the stability map")
+    p.add_argument("--cells", nargs="+", required=True)
+    p.add_argument("--table", required=True)
+    p.add_argument("--csv", required=True)
+    p.add_argument("--figures", nargs="+", required=True)
+    p.set_defaults(func=cmd_study_stability)
+    p = ss.add_parser("ensemble", help="ensemble dataset from per-member summaries")
+    p.add_argument("--members", nargs="+", required=True)
+    p.add_argument("--seeds", nargs="+", type=int, required=True)
+    p.add_argument("--spread", type=float, default=1.0)
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--csv")
+    p.set_defaults(func=cmd_study_ensemble)
+    p = ss.add_parser("ensemble-figures", help="Figs. 7, 10, 11 with ensemble bands")
+    p.add_argument("--ensemble", required=True)
+    p.add_argument("--outdir", required=True)
+    p.set_defaults(func=cmd_study_ensemble_figures)
+    p = ss.add_parser("model", help="model-study table and figure")
+    p.add_argument("--labels", nargs="+", required=True)
+    p.add_argument("--runs", nargs="+", required=True)
+    p.add_argument("--fragments", nargs="+", required=True)
+    p.add_argument("--contacts", nargs="+", required=True)
+    p.add_argument("--ensemble")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--csv")
+    p.add_argument("--outdir")
+    p.set_defaults(func=cmd_study_model)
+    p = ss.add_parser("contacts-table", help="CSV of interpenetration JSONs against end time")
+    p.add_argument("contacts", nargs="+")
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_study_contacts_table)
+    p = ss.add_parser("report", help="markdown tables of an ensemble and/or model study")
+    p.add_argument("--ensemble")
+    p.add_argument("--model-study")
+    p.set_defaults(func=cmd_study_report)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -144,18 +341,26 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("inspect", help="print a readable summary of any cdem dataset")
     p.add_argument("file")
     p.set_defaults(func=cmd_inspect)
+
+    p = sub.add_parser("contacts", help="interpenetration of never-neighbour blocks at the end of a run (JSON)")
+    p.add_argument("run")
+    p.add_argument("-o", "--output", required=True, help="JSON file")
+    p.set_defaults(func=cmd_contacts)
+
+    _add_study_parsers(sub)
     return parser
 
 
 def main(argv=None) -> int:
     from .config import ConfigError
     from .io import CdemInputError
-    from .solver import SimulationDiverged
+    from .sim.solver import SimulationDiverged
 
     args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     try:
         args.func(args)
-    except (ConfigError, CdemInputError, SimulationDiverged, ValueError) as exc:
+    except (ConfigError, CdemInputError, SimulationDiverged, ValueError, KeyError) as exc:
         print(f"cdem {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # unwritable output, permission denied, disk full...

@@ -142,30 +142,42 @@ def open_cdem_dataset(path, kind):
     return ds
 
 
-#: Modules that only read results or drive studies: editing them must not rerun the
-#: simulations (the workflow's rerun trigger is :func:`simulation_code_version`).
-NON_SIMULATION_MODULES = (
-    "fragments.py", "summary.py", "figures.py", "inspect.py", "studies.py", "ensemble.py", "diagnostics.py",
-)
+#: Files every stage depends on: a change to any of them changes every code version.
+CORE_FILES = ("__init__.py", "config.py", "config.schema.json", "io.py", "variables.py")
 
 
-def code_version(exclude=()):
-    """``cdem.__version__ + "+" + sha1[:12]`` of the .py/.json files of the cdem package.
+def code_files(*parts) -> list[Path]:
+    """The source files of the package ``parts`` ("sim", "post", "mesh", ...) and the core.
 
-    Meant as a Snakemake param (rerun trigger): any edit of the installed
-    sources, including an editable install's, changes it.  ``exclude``: file
-    names (relative to the package) left out of the hash.
+    A part is a subpackage (every .py/.json file under it) or a module ("mesh" ->
+    ``mesh.py``).  An unknown part is an error, so a renamed folder cannot silently drop
+    out of a rerun trigger.
     """
     root = Path(cdem.__file__).resolve().parent
-    files = sorted(p for p in root.rglob("*") if p.suffix in (".py", ".json") and p.is_file()
-                   and "__pycache__" not in p.parts and p.relative_to(root).as_posix() not in exclude)
+    files = {root / name for name in CORE_FILES}
+    for part in parts:
+        folder, module = root / part, root / f"{part}.py"
+        if folder.is_dir():
+            files.update(p for p in folder.rglob("*") if p.suffix in (".py", ".json") and p.is_file()
+                         and "__pycache__" not in p.parts)
+        elif module.is_file():
+            files.add(module)
+        else:
+            raise ValueError(f"code_version: {part!r} is neither a subpackage nor a module of cdem ({root})")
+    return sorted(files)
+
+
+def code_version(*parts) -> str:
+    """``cdem.__version__ + "+" + sha1[:12]`` of the sources of ``parts`` (:func:`code_files`).
+
+    Meant as a Snakemake param (rerun trigger): any edit of those sources, including an
+    editable install's, changes it; edits elsewhere in the package do not.  Each rule
+    names the parts its output depends on: a run ``("sim",)``, a fragment table
+    ``("post",)``, a figure ``("plot",)`` (see ``docs/architecture.md``).
+    """
+    root = Path(cdem.__file__).resolve().parent
     digest = hashlib.sha1()
-    for p in files:
+    for p in code_files(*parts):
         digest.update(p.relative_to(root).as_posix().encode() + b"\0")
         digest.update(p.read_bytes() + b"\0")
     return f"{cdem.__version__}+{digest.hexdigest()[:12]}"
-
-
-def simulation_code_version():
-    """:func:`code_version` of the simulator alone (without :data:`NON_SIMULATION_MODULES`)."""
-    return code_version(exclude=NON_SIMULATION_MODULES)

@@ -13,8 +13,8 @@ from snakemake.utils import min_version, validate
 
 import cdem
 import cdem.config
-import cdem.figures
-from cdem.io import code_version, simulation_code_version
+import cdem.plot.figures
+import cdem.io
 
 min_version("9.0")
 
@@ -170,13 +170,21 @@ def write_config_file(content_json, path, log):
 
 # ---------------------------------------------------------------------------
 # Code versions (rerun triggers).  Snakemake does not see edits inside the
-# installed package, so the rules carry a hash of its sources as a param.
-# SIM_CODE_VERSION hashes everything except the post-processing modules, so a
-# change to a figure does not rerun ten minutes of simulations; the
-# post-processing rules carry cdem.io.code_version() (the whole package).
+# installed package, so every rule that runs cdem carries, as its `code` param,
+# cdem.io.code_version(*parts): a hash of the subpackages its output depends on
+# (and the core modules config, io, variables).  A run carries "sim", a fragment
+# table or summary "post", a figure "plot", a study table "studies"; an edit of
+# a figure redraws figures only, and no file list is kept by hand
+# (docs/architecture.md; tests/test_triggers.py proves it).  Hashes are memoised
+# per parse by code_version's callers below.
 # ---------------------------------------------------------------------------
-SIM_CODE_VERSION = simulation_code_version()
-CODE_VERSION = code_version()
+_CODE_VERSIONS = {}
+
+
+def code_version(*parts):
+    if parts not in _CODE_VERSIONS:
+        _CODE_VERSIONS[parts] = cdem.io.code_version(*parts)
+    return _CODE_VERSIONS[parts]
 
 
 # ---------------------------------------------------------------------------
@@ -186,7 +194,7 @@ def res(*parts):
     return os.path.join(RESULTS, *parts)
 
 
-FIGURE_NAMES = list(cdem.figures.FIGURE_NAMES)
+FIGURE_NAMES = list(cdem.plot.figures.FIGURE_NAMES)
 FIGURE_FORMATS = ["png", "pdf"]
 
 STUDY_CONFIG = res("config.resolved.yaml")

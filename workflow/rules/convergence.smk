@@ -4,14 +4,13 @@
 # (and Hertz for the elastic case), the Pareto front and the cheapest setting
 # within tolerance.  Not part of `all`.  Results, docs: docs/convergence.md.
 
-import cdem.io
-import cdem.studies
+import cdem.studies.convergence
+import cdem.studies.stability
 
-CONV = cdem.studies.load_convergence_config("config/convergence.yaml")
-CONV_CASES = cdem.studies.convergence_cases(CONV)
-CONV_REFERENCE = cdem.studies.reference_case(CONV)
+CONV = cdem.studies.convergence.load_convergence_config("config/convergence.yaml")
+CONV_CASES = cdem.studies.convergence.convergence_cases(CONV)
+CONV_REFERENCE = cdem.studies.convergence.reference_case(CONV)
 CONV_RES = CONV["results"] or res("convergence")
-CONV_CODE = cdem.io.simulation_code_version()
 CONV_CASE_REGEX = "|".join(re.escape(name) for name in CONV_CASES)
 CONV_TETS_REGEX = "|".join(str(c["target_tets"]) for c in CONV_CASES.values())
 CONV_FRACTURE_CASES = [name for name, c in CONV_CASES.items() if c["fracture"]]
@@ -74,7 +73,7 @@ rule convergence_mesh:
     wildcard_constraints:
         tets=CONV_TETS_REGEX,
     params:
-        code=CONV_CODE,
+        code=code_version("mesh"),
     log:
         os.path.join(CONV_RES, "logs", "mesh", "t{tets}.log"),
     benchmark:
@@ -93,7 +92,7 @@ rule convergence_warm:
         mesh=os.path.join(CONV_RES, "warmup", "mesh.nc"),
         run=os.path.join(CONV_RES, "warmup", "elastic.nc"),
     params:
-        code=CONV_CODE,
+        code=code_version("sim", "mesh"),
     threads: 1
     log:
         os.path.join(CONV_RES, "logs", "warm.log"),
@@ -128,7 +127,7 @@ rule convergence_run:
         gfs=lambda wc: CDEM_CONFIG["material"]["shear_fracture_energy"] * CONV_CASES[wc.case]["fracture_energy_factor"],
         duration=CONV["duration"],
         interval=CONV["output_interval"],
-        code=CONV_CODE,
+        code=code_version("sim"),
     threads: int(CONV["threads_per_run"])
     log:
         os.path.join(CONV_RES, "logs", "runs", "{case}.log"),
@@ -153,7 +152,7 @@ rule convergence_fragments:
     wildcard_constraints:
         case=CONV_CASE_REGEX,
     params:
-        code=CONV_CODE,
+        code=code_version("post"),
     log:
         os.path.join(CONV_RES, "logs", "fragments", "{case}.log"),
     benchmark:
@@ -173,6 +172,8 @@ rule convergence_table:
         table=CONV_OUTPUTS[0],
         csv=CONV_OUTPUTS[1],
         figures=CONV_OUTPUTS[2:],
+    params:
+        code=code_version("studies", "post", "plot"),
     log:
         os.path.join(CONV_RES, "logs", "table.log"),
     benchmark:
@@ -180,6 +181,6 @@ rule convergence_table:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "python -m cdem.studies convergence --study {input.study} --runs {input.runs}"
+        "cdem study convergence --study {input.study} --runs {input.runs}"
         " --fragments {input.fragments} --table {output.table} --csv {output.csv}"
         " --figures {output.figures} > {log} 2>&1"

@@ -3,18 +3,18 @@
 # ensemble dataset over (seed, impact_velocity) and Figs. 7, 10, 11 with
 # mean +- std bands under <results>/ensemble/.  Not part of `rule all`:
 #   snakemake ensemble --cores 2
-# The simulations carry a hash of the simulator only (cdem.io
-# .simulation_code_version): editing figures or diagnostics reruns no run.
+# Each rule carries the code version of the parts it depends on (common.smk):
+# editing figures or diagnostics reruns no run.
 
-import cdem.ensemble
-import cdem.io
+import cdem.plot.studies
+import cdem.studies.ensemble
+import cdem.studies.model_study
 
 ENSEMBLE_CONFIG_FILE = "config/ensemble.yaml"
-ENSEMBLE = cdem.ensemble.load_ensemble_config(ENSEMBLE_CONFIG_FILE, list(VELOCITIES.values()))
+ENSEMBLE = cdem.studies.ensemble.load_ensemble_config(ENSEMBLE_CONFIG_FILE, list(VELOCITIES.values()))
 ENSEMBLE_SEEDS = [str(s) for s in ENSEMBLE["seeds"]]
 ENSEMBLE_VELOCITIES = {velocity_label(v): v for v in ENSEMBLE["velocities"]}
-ENSEMBLE_SET = cdem.ensemble.set_args(ENSEMBLE["set"])
-ENSEMBLE_SIM_CODE = cdem.io.simulation_code_version()
+ENSEMBLE_SET = cdem.studies.ensemble.set_args(ENSEMBLE["set"])
 
 ENSEMBLE_MESH = res("ensemble", "seed{seed}", "mesh.nc")
 ENSEMBLE_RUN = res("ensemble", "seed{seed}", "runs", "v{velocity}.nc")
@@ -24,7 +24,7 @@ ENSEMBLE_SUMMARY = res("ensemble", "summary.nc")
 ENSEMBLE_TABLE = res("ensemble", "summary.csv")
 ENSEMBLE_FIGURES = expand(
     res("ensemble", "figures", "{name}.{ext}"),
-    name=cdem.figures.ENSEMBLE_FIGURE_NAMES,
+    name=cdem.plot.studies.ENSEMBLE_FIGURE_NAMES,
     ext=FIGURE_FORMATS,
 )
 
@@ -47,7 +47,7 @@ rule ensemble_mesh:
         mesh=ENSEMBLE_MESH,
     params:
         sets=ENSEMBLE_SET,
-        code=ENSEMBLE_SIM_CODE,
+        code=code_version("mesh"),
     log:
         logfile("ensemble", "seed{seed}", "mesh.log"),
     benchmark:
@@ -69,7 +69,7 @@ rule ensemble_simulate:
     params:
         velocity=lambda wildcards: ENSEMBLE_VELOCITIES[wildcards.velocity],
         sets=ENSEMBLE_SET,
-        code=ENSEMBLE_SIM_CODE,
+        code=code_version("sim"),
     threads: THREADS
     log:
         logfile("ensemble", "seed{seed}", "simulate", "v{velocity}.log"),
@@ -89,7 +89,7 @@ rule ensemble_fragments:
     output:
         fragments=ENSEMBLE_FRAGMENTS,
     params:
-        code=CODE_VERSION,
+        code=code_version("post"),
     log:
         logfile("ensemble", "seed{seed}", "fragments", "v{velocity}.log"),
     benchmark:
@@ -107,7 +107,7 @@ rule ensemble_member:
     output:
         summary=ENSEMBLE_MEMBER,
     params:
-        code=CODE_VERSION,
+        code=code_version("post"),
     log:
         logfile("ensemble", "seed{seed}", "summary.log"),
     benchmark:
@@ -115,9 +115,9 @@ rule ensemble_member:
     conda:
         "../envs/cdem.yaml"
     shell:
-        # cdem summary, with config keys added to cdem after a run was written
-        # filled with their defaults (cdem.ensemble.write_member_summary)
-        "python -m cdem.ensemble member-summary --runs {input.runs} --fragments {input.fragments}"
+        # config keys added to cdem after a run was written are filled with
+        # their defaults by cdem summary (cdem.post.summary)
+        "cdem summary --runs {input.runs} --fragments {input.fragments}"
         " -o {output.summary} > {log} 2>&1"
 
 
@@ -130,7 +130,7 @@ rule ensemble_summary:
     params:
         seeds=" ".join(ENSEMBLE_SEEDS),
         spread=ENSEMBLE["spread"],
-        code=CODE_VERSION,
+        code=code_version("studies"),
     log:
         logfile("ensemble", "summary.log"),
     benchmark:
@@ -138,7 +138,7 @@ rule ensemble_summary:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "python -m cdem.ensemble summary --members {input.members} --seeds {params.seeds}"
+        "cdem study ensemble --members {input.members} --seeds {params.seeds}"
         " --spread {params.spread} -o {output.summary} --csv {output.table} > {log} 2>&1"
 
 
@@ -149,7 +149,7 @@ rule ensemble_figures:
         ENSEMBLE_FIGURES,
     params:
         outdir=lambda wildcards, output: os.path.dirname(output[0]),
-        code=CODE_VERSION,
+        code=code_version("plot", "studies"),
     log:
         logfile("ensemble", "figures.log"),
     benchmark:
@@ -157,5 +157,5 @@ rule ensemble_figures:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "python -m cdem.ensemble figures --ensemble {input.summary} --outdir {params.outdir}"
+        "cdem study ensemble-figures --ensemble {input.summary} --outdir {params.outdir}"
         " > {log} 2>&1"

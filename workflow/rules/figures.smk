@@ -10,7 +10,7 @@ rule figures:
         FIGURES,
     params:
         outdir=lambda wildcards, output: os.path.dirname(output[0]),
-        code=CODE_VERSION,
+        code=code_version("plot"),
     log:
         logfile("figures.log"),
     benchmark:

@@ -7,7 +7,7 @@ rule fragments:
     output:
         fragments=FRAGMENTS,
     params:
-        code=CODE_VERSION,
+        code=code_version("post"),
     log:
         logfile("fragments", "v{velocity}.log"),
     benchmark:

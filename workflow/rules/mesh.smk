@@ -19,7 +19,7 @@ rule warm_numba:
     params:
         element_size=WORKFLOW["warmup_element_size"],
         duration=WORKFLOW["warmup_duration"],
-        code=SIM_CODE_VERSION,
+        code=code_version("sim", "mesh"),
     threads: 1
     log:
         logfile("warm_numba.log"),
@@ -41,7 +41,7 @@ rule mesh:
         mesh=MESH,
     params:
         cfg=mesh_config_json(),
-        code=SIM_CODE_VERSION,
+        code=code_version("mesh"),
     log:
         logfile("mesh.log"),
     benchmark:

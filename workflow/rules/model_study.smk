@@ -3,15 +3,15 @@
 # of the model (objective stress update, damping, rate law) on the ensemble's
 # meshes; every run (baseline = the ensemble member's own run) gets the
 # interpenetration diagnostic of blocks that were never neighbours
-# (cdem.diagnostics).  Table, dataset and figure under <results>/model_study/:
+# (cdem.post.diagnostics).  Table, dataset and figure under <results>/model_study/:
 #   snakemake model_study --cores 2
 
 
-MODEL_STUDY = cdem.ensemble.load_model_study_config("config/model_study.yaml", ENSEMBLE["seeds"])
+MODEL_STUDY = cdem.studies.model_study.load_model_study_config("config/model_study.yaml", ENSEMBLE["seeds"])
 MODEL_VELOCITY = velocity_label(MODEL_STUDY["velocity"])
 MODEL_SEEDS = [str(s) for s in MODEL_STUDY["seeds"]]
 MODEL_VARIANTS = MODEL_STUDY["variants"]
-MODEL_VARIANT_SETS = {name: cdem.ensemble.set_args(s) for name, s in MODEL_VARIANTS.items()}
+MODEL_VARIANT_SETS = {name: cdem.studies.ensemble.set_args(s) for name, s in MODEL_VARIANTS.items()}
 MODEL_VARIANT_REGEX = "|".join(re.escape(name) for name in MODEL_VARIANTS)
 
 MODEL_RUN = res("model_study", "{variant}", "seed{seed}", "run.nc")
@@ -22,7 +22,7 @@ MODEL_SUMMARY = res("model_study", "model_study.nc")
 MODEL_TABLE = res("model_study", "model_study.csv")
 MODEL_FIGURES = expand(
     res("model_study", "figures", "{name}.{ext}"),
-    name=cdem.figures.MODEL_STUDY_FIGURE_NAMES,
+    name=cdem.plot.studies.MODEL_STUDY_FIGURE_NAMES,
     ext=FIGURE_FORMATS,
 )
 MODEL_SNAPSHOT_SEED = MODEL_SEEDS[0]
@@ -63,7 +63,7 @@ rule model_simulate:
         velocity=MODEL_STUDY["velocity"],
         sets=lambda wildcards: MODEL_VARIANT_SETS[wildcards.variant],
         ensemble_sets=ENSEMBLE_SET,
-        code=ENSEMBLE_SIM_CODE,
+        code=code_version("sim"),
     threads: THREADS
     log:
         logfile("model_study", "{variant}", "seed{seed}", "simulate.log"),
@@ -86,7 +86,7 @@ rule model_fragments:
     wildcard_constraints:
         variant=MODEL_VARIANT_REGEX,
     params:
-        code=CODE_VERSION,
+        code=code_version("post"),
     log:
         logfile("model_study", "{variant}", "seed{seed}", "fragments.log"),
     benchmark:
@@ -105,7 +105,7 @@ rule model_contacts:
     wildcard_constraints:
         variant=MODEL_VARIANT_REGEX,
     params:
-        code=CODE_VERSION,
+        code=code_version("post"),
     log:
         logfile("model_study", "{variant}", "seed{seed}", "contacts.log"),
     benchmark:
@@ -113,7 +113,7 @@ rule model_contacts:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "python -m cdem.diagnostics {input.run} -o {output.contacts} > {log} 2>&1"
+        "cdem contacts {input.run} -o {output.contacts} > {log} 2>&1"
 
 
 rule model_baseline_contacts:
@@ -122,7 +122,7 @@ rule model_baseline_contacts:
     output:
         contacts=MODEL_BASELINE_CONTACTS,
     params:
-        code=CODE_VERSION,
+        code=code_version("post"),
     log:
         logfile("model_study", "baseline", "seed{seed}", "contacts.log"),
     benchmark:
@@ -130,7 +130,7 @@ rule model_baseline_contacts:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "python -m cdem.diagnostics {input.run} -o {output.contacts} > {log} 2>&1"
+        "cdem contacts {input.run} -o {output.contacts} > {log} 2>&1"
 
 
 rule model_summary:
@@ -146,7 +146,7 @@ rule model_summary:
     params:
         labels=" ".join(MODEL_LABELS),
         outdir=lambda wildcards, output: os.path.dirname(output.figures[0]),
-        code=CODE_VERSION,
+        code=code_version("studies", "post", "plot"),
     log:
         logfile("model_study", "summary.log"),
     benchmark:
@@ -154,7 +154,7 @@ rule model_summary:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "python -m cdem.ensemble model-study --labels {params.labels} --runs {input.runs}"
+        "cdem study model --labels {params.labels} --runs {input.runs}"
         " --fragments {input.fragments} --contacts {input.contacts} --ensemble {input.ensemble}"
         " -o {output.summary} --csv {output.table} --outdir {params.outdir} > {log} 2>&1"
 
@@ -170,7 +170,7 @@ rule model_snapshots:
     output:
         table=MODEL_SNAPSHOT_TABLE,
     params:
-        code=CODE_VERSION,
+        code=code_version("studies"),
     log:
         logfile("model_study", "contacts_vs_time.log"),
     benchmark:
@@ -178,7 +178,7 @@ rule model_snapshots:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "python -m cdem.ensemble contacts-table {input} -o {output.table} > {log} 2>&1"
+        "cdem study contacts-table {input} -o {output.table} > {log} 2>&1"
 
 
 rule model_snapshot:
@@ -195,7 +195,7 @@ rule model_snapshot:
         velocity=MODEL_STUDY["velocity"],
         duration=lambda wildcards: float(wildcards.t_us) * 1e-6,
         ensemble_sets=ENSEMBLE_SET,
-        code=ENSEMBLE_SIM_CODE,
+        code=code_version("sim", "post"),
     threads: THREADS
     log:
         logfile("model_study", "snapshots", "seed{seed}", "t{t_us}us.log"),
@@ -207,4 +207,4 @@ rule model_snapshot:
         "(NUMBA_NUM_THREADS={threads} cdem run --config {input.cfg}"
         " --set mesh.seed={wildcards.seed} {params.ensemble_sets} --set scene.duration={params.duration}"
         " --mesh {input.mesh} --velocity {params.velocity} --threads {threads} --quiet"
-        " -o {output.run} && python -m cdem.diagnostics {output.run} -o {output.contacts}) > {log} 2>&1"
+        " -o {output.run} && cdem contacts {output.run} -o {output.contacts}) > {log} 2>&1"

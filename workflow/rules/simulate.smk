@@ -11,7 +11,7 @@ rule simulate:
     params:
         velocity=lambda wildcards: VELOCITIES[wildcards.velocity],
         cfg=run_config_json,
-        code=SIM_CODE_VERSION,
+        code=code_version("sim"),
     threads: THREADS
     log:
         logfile("simulate", "v{velocity}.log"),

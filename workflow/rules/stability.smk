@@ -5,11 +5,11 @@
 # refuses them by design), each classified by the solver's own blow-up
 # detection.  Not part of `all`.  See docs/convergence.md.
 
-import cdem.io
-import cdem.studies
+import cdem.studies.convergence
+import cdem.studies.stability
 
-STAB = cdem.studies.load_stability_config("config/stability.yaml")
-STAB_CELLS = cdem.studies.stability_cells(STAB)
+STAB = cdem.studies.stability.load_stability_config("config/stability.yaml")
+STAB_CELLS = cdem.studies.stability.stability_cells(STAB)
 STAB_RES = STAB["results"] or res("stability")
 STAB_CELL_REGEX = "|".join(re.escape(name) for name in STAB_CELLS)
 STAB_OUTPUTS = expand(os.path.join(STAB_RES, "stability_table.{ext}"), ext=["nc", "csv"]) + expand(
@@ -47,7 +47,7 @@ rule stability_mesh:
         mesh=os.path.join(STAB_RES, "mesh", "mesh.nc"),
     params:
         tets=STAB["target_tets"],
-        code=cdem.io.simulation_code_version(),
+        code=code_version("mesh"),
     log:
         os.path.join(STAB_RES, "logs", "mesh.log"),
     benchmark:
@@ -64,7 +64,7 @@ rule stability_warm:
         mesh=os.path.join(STAB_RES, "warmup", "mesh.nc"),
         run=os.path.join(STAB_RES, "warmup", "run.nc"),
     params:
-        code=cdem.io.simulation_code_version(),
+        code=code_version("sim", "mesh"),
     threads: 1
     log:
         os.path.join(STAB_RES, "logs", "warm.log"),
@@ -94,7 +94,7 @@ rule stability_cell:
         factors=" ".join(str(f) for f in STAB["time_step_factors"]),
         duration=STAB["duration"],
         interval=STAB["output_interval"],
-        code=cdem.io.simulation_code_version(),
+        code=code_version("sim", "studies"),
     threads: int(STAB["threads_per_run"])
     log:
         os.path.join(STAB_RES, "logs", "cells", "{cell}.log"),
@@ -103,7 +103,7 @@ rule stability_cell:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "NUMBA_NUM_THREADS={threads} python -m cdem.studies stability-cell --config {input.cfg}"
+        "NUMBA_NUM_THREADS={threads} cdem study stability-cell --config {input.cfg}"
         " --mesh {input.mesh} --spring-stiffness-factor {params.alpha} --velocity {params.velocity}"
         " --time-step-factors {params.factors} --duration {params.duration}"
         " --output-interval {params.interval} --threads {threads} -o {output.cell} > {log} 2>&1"
@@ -116,6 +116,8 @@ rule stability_table:
         table=STAB_OUTPUTS[0],
         csv=STAB_OUTPUTS[1],
         figures=STAB_OUTPUTS[2:],
+    params:
+        code=code_version("studies", "plot"),
     log:
         os.path.join(STAB_RES, "logs", "table.log"),
     benchmark:
@@ -123,5 +125,5 @@ rule stability_table:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "python -m cdem.studies stability --cells {input.cells} --table {output.table} --csv {output.csv}"
+        "cdem study stability --cells {input.cells} --table {output.table} --csv {output.csv}"
         " --figures {output.figures} > {log} 2>&1"

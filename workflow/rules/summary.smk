@@ -8,7 +8,7 @@ rule summary:
     output:
         summary=SUMMARY,
     params:
-        code=CODE_VERSION,
+        code=code_version("post"),
     log:
         logfile("summary.log"),
     benchmark:

@@ -9,15 +9,11 @@ node that lies strictly inside a tetrahedron other than its own block and its
 face neighbours is an interpenetration; its depth is its distance to the nearest
 face of the containing tet.
 
-Command line (the workflow's model study)::
-
-    python -m cdem.diagnostics RUN.nc -o contacts.json
+Command line (the workflow's model study): ``cdem contacts RUN.nc -o contacts.json``.
 """
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 
 import numpy as np
 
@@ -173,7 +169,6 @@ def interpenetrations(node_position, tet_node_connectivity, face_tets, node_velo
 
 def run_interpenetrations(run_ds):
     """:func:`interpenetrations` of a run dataset's final state (plus its velocity)."""
-    n = run_ds.sizes["tet"]
     density = json.loads(run_ds.attrs.get("config", "{}")).get("material", {}).get("density", 3200.0)
     mass = np.tile(density * np.asarray(run_ds["tet_volume"].values, float) / 4.0, 4)  # node k*n + e
     out = interpenetrations(run_ds["node_position"].values, run_ds["tet_node_connectivity"].values,
@@ -183,28 +178,3 @@ def run_interpenetrations(run_ds):
     out["impact_velocity"] = float(run_ds["impact_velocity"].values)
     out["final_time"] = float(run_ds["time"].values[-1])
     return out
-
-
-def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m cdem.diagnostics",
-                                     description="interpenetration of never-neighbour blocks at the end of a run")
-    parser.add_argument("run")
-    parser.add_argument("-o", "--output", required=True, help="JSON file")
-    args = parser.parse_args(argv)
-    from cdem.io import CdemInputError, open_cdem_dataset
-
-    try:
-        ds = open_cdem_dataset(args.run, "run")
-        out = run_interpenetrations(ds)
-    except (CdemInputError, KeyError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    out["run"] = str(args.run)
-    with open(args.output, "w") as fh:
-        json.dump(out, fh, indent=1)
-    print(json.dumps(out), file=sys.stderr)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

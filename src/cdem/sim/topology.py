@@ -109,7 +109,7 @@ def build_blocks(points: np.ndarray, tets: np.ndarray) -> Blocks:
     by_a = np.argsort(ga, kind="stable")
     ga, gb = ga[by_a], gb[by_a]
     ta, ka = ga // 4, ga % 4
-    tb, kb = gb // 4, gb % 4
+    tb = gb // 4
     nf = ta.size
 
     # springs: vertex i of A's face (outward order) and the same mesh node in B

@@ -25,30 +25,7 @@ PAPER_CITATION = (
     "characteristics based on CDEM, Chinese Journal of Computational Mechanics 39(3)"
 )
 
-#: Energies of a run dataset (J, over `time`), in the order the figures list them.
-ENERGY_NAMES = (
-    "kinetic_energy",
-    "kinetic_energy_block",
-    "element_strain_energy",
-    "spring_strain_energy",
-    "spring_fracture_energy",
-    "friction_energy",
-    "damping_energy",
-    "wall_strain_energy",
-    "wall_friction_energy",
-)
-
-ENERGY_LONG_NAMES = {
-    "kinetic_energy": "kinetic energy (nodal)",
-    "kinetic_energy_block": "kinetic energy (block centroid, eq. 7)",
-    "element_strain_energy": "element strain energy",
-    "spring_strain_energy": "spring strain energy",
-    "spring_fracture_energy": "spring fracture energy",
-    "friction_energy": "friction energy",
-    "damping_energy": "damping energy",
-    "wall_strain_energy": "wall strain energy",
-    "wall_friction_energy": "wall friction energy",
-}
+from cdem.variables import ENERGY_LONG_NAMES, ENERGY_NAMES, QUANTITIES
 
 #: Variables a run dataset must have for the summary.
 RUN_REQUIRED = ENERGY_NAMES + (
@@ -99,25 +76,18 @@ _VELOCITY_TOL = 1e-6
 
 # (units, long_name) of the summary variables.
 _META = {
-    "d50": ("m", "equivalent diameter at 50 % mass passing (D50)"),
-    "d50_sieve": ("m", "sieve size at 50 % mass passing"),
-    "fracture_degree": ("1", "final fracture degree D_f (eq. 16)"),
-    "damage_degree": ("1", "final damage degree D_d (eq. 17)"),
-    "mean_tensile_damage": ("1", "mean tensile damage factor F_AT (eq. 18)"),
-    "mean_shear_damage": ("1", "mean shear damage factor F_AC (eq. 19)"),
-    "fragment_count": ("1", "number of fragments"),
-    "largest_fragment_mass_fraction": ("1", "mass of largest fragment / total mass"),
+    name: QUANTITIES[name]
+    for name in ("d50", "d50_sieve", "fracture_degree", "damage_degree", "mean_tensile_damage", "mean_shear_damage",
+                 "fragment_count", "largest_fragment_mass_fraction", "initial_kinetic_energy", "wall_time", "n_tets",
+                 "n_steps", "time_step")
+}
+_META.update({
     "energy_residual_fraction": ("1", "final energy residual / initial kinetic energy"),
     "max_abs_energy_residual_fraction": (
         "1", "maximum over time of |energy residual| / initial kinetic energy"),
-    "initial_kinetic_energy": ("J", "initial kinetic energy E0"),
     "max_wall_force": ("N", "maximum over time of the wall contact force"),
     "final_time": ("s", "simulated time at the last output"),
-    "wall_time": ("s", "wall-clock time of the run"),
-    "n_tets": ("1", "number of tetrahedra"),
-    "n_steps": ("1", "number of time steps"),
-    "time_step": ("s", "time step"),
-}
+})
 for _name in ENERGY_NAMES:
     _META[f"{_name}_fraction"] = ("1", f"final {ENERGY_LONG_NAMES[_name]} / initial kinetic energy")
 
@@ -137,8 +107,13 @@ def _open(path, kind, required):
     return ds
 
 
-def _config(ds, path):
-    """The resolved config (dict) from a dataset's `config` attribute."""
+def _config(ds, path, filled=None):
+    """The resolved config (dict) from a dataset's `config` attribute.
+
+    Keys that cdem added after the file was written are missing from its attribute;
+    they are filled with cdem's defaults (which is what the older code did), and their
+    dotted names added to the set ``filled``.
+    """
     text = ds.attrs.get("config")
     if text is None:
         raise SummaryInputError(f"{path}: no 'config' attribute (not written by cdem run?)")
@@ -148,6 +123,16 @@ def _config(ds, path):
         raise SummaryInputError(f"{path}: 'config' attribute is not JSON ({exc})") from None
     if not isinstance(cfg, dict):
         raise SummaryInputError(f"{path}: 'config' attribute is not a mapping")
+    from cdem.config import DEFAULTS
+
+    for section, values in DEFAULTS.items():
+        have = cfg.get(section)
+        if isinstance(values, dict) and isinstance(have, dict):
+            for key, value in values.items():
+                if key not in have:
+                    have[key] = json.loads(json.dumps(value))
+                    if filled is not None:
+                        filled.add(f"{section}.{key}")
     return cfg
 
 
@@ -258,10 +243,11 @@ def build_summary(run_paths, fragment_paths):
 
     rows = []
     first_cfg = first_path = None
+    filled = set()
     for run_path, frag_path in zip(run_paths, fragment_paths):
         run = _open(run_path, "run", RUN_REQUIRED)
         frag = _open(frag_path, "fragments", FRAGMENTS_REQUIRED)
-        cfg = _config(run, run_path)
+        cfg = _config(run, run_path, filled)
         velocity = float(_scalar(run, "impact_velocity"))
         if first_cfg is None:
             first_cfg, first_path = cfg, run_path
@@ -277,7 +263,7 @@ def build_summary(run_paths, fragment_paths):
                 f"{frag_path}: fragments at impact_velocity {frag_velocity:g} m/s, but its run "
                 f"{run_path} is at {velocity:g} m/s")
         if "config" in frag.attrs:
-            diff = _config_differences(cfg, _config(frag, frag_path))
+            diff = _config_differences(cfg, _config(frag, frag_path, filled))
             if diff:
                 raise SummaryInputError(
                     f"{frag_path}: config differs from its run {run_path}: " + "; ".join(diff))
@@ -321,8 +307,7 @@ def build_summary(run_paths, fragment_paths):
         dim, np.array([r["fragments"] for r in rows], dtype=object),
         {"long_name": "fragments file name"})
     coords = {"impact_velocity": xr.Variable(dim, velocities,
-                                             {"units": "m s-1", "long_name": "impact velocity",
-                                              "standard_name": "speed"})}
+                                             {"units": "m s-1", "long_name": "impact velocity"})}
 
     study_cfg = json.loads(json.dumps(first_cfg))
     if isinstance(study_cfg.get("scene"), dict):
@@ -335,6 +320,8 @@ def build_summary(run_paths, fragment_paths):
                  "kinetic energy E0. paper_* variables: the values Liu et al. 2022 report "
                  "(NaN where none)."),
     )
+    if filled:
+        attrs["config_filled_defaults"] = ", ".join(sorted(filled))
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
 

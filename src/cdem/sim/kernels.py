@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numba as nb
-import numpy as np
 from numba import prange
 
 JIT = dict(cache=True, parallel=True, fastmath=False, boundscheck=False, error_model="numpy")

@@ -1,6 +1,6 @@
 """Orchestration of a CDEM impact run: parameters, state, time loop, statistics.
 
-The kernels in :mod:`cdem.kernels` do one explicit step; this module sets up the
+The kernels in :mod:`cdem.sim.kernels` do one explicit step; this module sets up the
 blocks and springs from a mesh and a config (MODEL.md §2, §8), chooses the stable time
 step, runs the loop, samples the energy and damage statistics of MODEL.md §4–5 at a
 fixed output interval, and returns an xarray Dataset.
@@ -8,7 +8,6 @@ fixed output interval, and returns an xarray Dataset.
 from __future__ import annotations
 
 import math
-import sys
 import time as _time
 from dataclasses import dataclass
 
@@ -384,101 +383,6 @@ class Simulation:
                 f"{self.params.blowup_energy_factor}); lower numerics.time_step_factor "
                 f"(now {self.params.time_step_factor})"
             )
-
-
-class Checkpoint:
-    """Full solver state on disk, written atomically every ``interval`` of simulated time.
-
-    ``key`` identifies the inputs (config, mesh, velocity, code); a saved state with
-    another key, or an unreadable file, is ignored (with a message) and the run starts
-    from t = 0.  :meth:`remove` after a successful run.
-    """
-
-    def __init__(self, path, interval: float, key: str, log=None):
-        from pathlib import Path
-
-        self.path, self.interval, self.key = Path(path), float(interval), str(key)
-        self.log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
-
-    def save(self, sim: "Simulation", rows: list, times: list, e0: float, wall_time: float) -> None:
-        import os
-
-        keys = sorted(rows[0])
-        arrays = {f"state_{name}": getattr(sim, name) for name in sim.STATE}
-        arrays.update(
-            key=np.array(self.key), row_keys=np.array(keys), rows=np.array([[r[k] for k in keys] for r in rows]),
-            times=np.array(times), n_steps=np.array(sim.n_steps), e0=np.array(e0), wall_time=np.array(wall_time),
-            snapshot_count=np.array(len(sim.snapshots)),
-        )
-        for i, snap in enumerate(sim.snapshots):
-            arrays.update({f"snap{i}_{name}": np.asarray(value) for name, value in snap.items()})
-        tmp = self.path.with_name(self.path.name + f".tmp-{os.getpid()}.npz")
-        try:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, self.path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-
-    def load(self) -> dict | None:
-        if not self.path.is_file():
-            return None
-        try:
-            with np.load(self.path, allow_pickle=False) as z:
-                data = {name: z[name] for name in z.files}
-        except Exception as exc:  # truncated or foreign file: start afresh
-            self.log(f"ignoring unreadable checkpoint {self.path} ({type(exc).__name__}); starting at t = 0")
-            return None
-        if str(data.get("key", "")) != self.key:
-            self.log(f"ignoring checkpoint {self.path}: it belongs to other inputs or code; starting at t = 0")
-            return None
-        keys = [str(k) for k in data["row_keys"]]
-        n_steps = int(data["n_steps"])
-        self.log(f"resuming from checkpoint {self.path} at step {n_steps}")
-        return {
-            "n_steps": n_steps, "e0": float(data["e0"]), "wall_time": float(data["wall_time"]),
-            "times": [float(t) for t in data["times"]],
-            "rows": [{k: float(v) for k, v in zip(keys, row)} for row in data["rows"]],
-            "state": {name[6:]: data[name] for name in data if name.startswith("state_")},
-            "snapshots": [
-                {name[len(f"snap{i}_"):]: data[name] for name in data if name.startswith(f"snap{i}_")}
-                for i in range(int(data["snapshot_count"]))
-            ],
-        }
-
-    def remove(self) -> None:
-        self.path.unlink(missing_ok=True)
-
-
-def print_progress(stream=None, every: float | None = None):
-    """A progress callback: simulated time, step rate and ETA.
-
-    On a terminal a single self-updating bar (at most 10 updates/s); otherwise (a
-    Snakemake log) plain lines, one every ``every`` seconds (default 10) and at the end.
-    """
-    stream = stream or sys.stderr
-    tty = hasattr(stream, "isatty") and stream.isatty()
-    every = (0.1 if tty else 10.0) if every is None else every
-    last = [-math.inf]
-
-    def callback(t, done, total, wall):
-        if wall - last[0] < every and done < total:
-            return
-        last[0] = wall
-        rate = done / wall if wall > 0 else 0.0
-        eta = (total - done) / rate if rate > 0 else float("nan")
-        frac = done / total
-        text = f"t = {t * 1e6:8.3f} us  step {done}/{total}  {rate:7.0f} steps/s  ETA {eta:6.1f} s"
-        if tty:
-            bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-            print(f"\r[{bar}] {100 * frac:5.1f} %  {text}", end="\n" if done >= total else "", file=stream, flush=True)
-        else:
-            print(f"{100 * frac:5.1f} %  {text}", file=stream, flush=True)
-
-    return callback
 
 
 def impact_simulation(points: np.ndarray, tets: np.ndarray, params: Parameters, velocity: float) -> Simulation:
