@@ -18,8 +18,10 @@ the energy sums are taken (deterministically) only at output times.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
+import numpy as np
 from numba import prange
 
 JIT = dict(cache=True, parallel=True, fastmath=False, boundscheck=False, error_model="numpy")
@@ -205,31 +207,122 @@ def trial_increment(v, dt, normal, spring_a, spring_b, fs, s, ks):
     return nx, ny, nz, dux, duy, duz, dun, sx, sy, sz
 
 
+class SpringGeometry(NamedTuple):
+    """The springs of the interfaces (spring ``3f + i`` is vertex i of face f)."""
+
+    node_a: np.ndarray  # (S,) int32: the split node of block A
+    node_b: np.ndarray  # (S,) int32: the coincident split node of block B
+    area: np.ndarray  # (S,) tributary area A_c = face area / 3, m²
+    length: np.ndarray  # (S,) characteristic length L of the two blocks (mean altitude), m
+    k_normal: np.ndarray  # (S,) kn·A_c, N/m (ks·A_c = shear_ratio·kn·A_c)
+
+
+class SpringState(NamedTuple):
+    """State of every spring, carried from step to step."""
+
+    fn: np.ndarray  # (S,) normal force, compression positive, N
+    fs: np.ndarray  # (3, S) shear force in the face plane, N
+    u_pn: np.ndarray  # (S,) accumulated plastic opening, m (eq. 3)
+    u_ps: np.ndarray  # (S,) accumulated plastic slip, m (eq. 4)
+    softening_t: np.ndarray  # (S,) int8: 1 once tensile softening has started (σt_peak frozen)
+    softening_c: np.ndarray  # (S,) int8: 1 once shear softening has started (c_peak frozen)
+    peak_t: np.ndarray  # (S,) frozen peak tensile strength σt_peak, Pa (eq. 5)
+    peak_c: np.ndarray  # (S,) frozen peak cohesion c_peak, Pa (eq. 5)
+    broken: np.ndarray  # (S,) int8: 1 once σt or c reached zero (a contact from then on)
+    strength_t: np.ndarray  # (S,) current σt for the elastic pass (σt0 while undamaged), Pa
+    strength_c: np.ndarray  # (S,) current c for the elastic pass (c0 while undamaged), Pa
+    w_fracture: np.ndarray  # (S,) cumulative fracture (softening) work, J (eqs. 10-11)
+    w_friction: np.ndarray  # (S,) cumulative Coulomb slip work, J (eqs. 12-14)
+    force: np.ndarray  # (3, S + 1) force on node B (node A gets −force); column S stays 0
+
+
+class InterfaceLaw(NamedTuple):
+    """Parameters of the interface law, eqs. 2-5 (Table 1 and the numerics)."""
+
+    fracture: bool  # False: springs never soften or break (elastic runs)
+    shear_ratio: float  # ks / kn
+    tensile_strength: float  # static σt0, Pa
+    cohesion: float  # static c0, Pa
+    tan_phi: float  # tan φ
+    gf_t: float  # tensile fracture energy Gft, Pa·m
+    gf_s: float  # shear fracture energy Gfs, Pa·m
+    e_t: float  # rate exponent e2 of σt (eq. 5)
+    e_s: float  # rate exponent e1 of c (eq. 5)
+    rate_scaled_gf: bool  # Gf scaled with the rate-enhanced peak (not the paper's choice)
+
+
+@nb.njit(inline="always", cache=True)
+def rate_peak(static, rate, exponent):
+    """Rate-dependent peak strength, eq. (5): σ0 (1 + ε̇)^e with ε̇ in 1/s."""
+    return static * (1.0 + rate) ** exponent
+
+
+@nb.njit(inline="always", cache=True)
+def fracture_energy(gf, peak, static, rate_scaled):
+    """Gf, or Gf·σ_peak/σ0 when the fracture energy is rate-scaled (an option)."""
+    return gf * peak / static if rate_scaled and static > 0.0 else gf
+
+
+@nb.njit(inline="always", cache=True)
+def linear_softening(peak, gf, u_p):
+    """Softening modulus h = σ_peak² / (2 Gf) (Pa/m) and the softened strength
+    max(0, σ_peak − h u_p) of eqs. (3)-(4): the work from peak to zero is exactly Gf per
+    unit area.  Gf = 0 is perfectly brittle (h = ∞: the strength holds until it breaks)."""
+    if gf > 0.0:
+        h = peak * peak / (2.0 * gf)
+        return h, max(0.0, peak - h * u_p)
+    return math.inf, peak
+
+
+@nb.njit(inline="always", cache=True)
+def softening_return(excess, strength, h, k_area, denominator):
+    """Return mapping of linear softening, shared by eqs. (3) and (4).
+
+    A trial force ``excess`` (N) above the current limit is taken back by a plastic
+    increment du = excess / (k A_c − h A_c) (``denominator``, N/m), which lowers the
+    strength to strength − h du.  Returns (du, new strength); the new strength is
+    negative (the spring fails in this step) where softening is steeper than the
+    spring (h ≥ k: snap-back) or it passes zero.
+    """
+    if h < k_area:
+        du = excess / denominator
+        return du, strength - h * du
+    return 0.0, -1.0
+
+
+@nb.njit(inline="always", cache=True)
+def dissipated_work(fn_old, s_old2, fn_new, s_new, kn, ks, f_old, gx, gy, gz, dux, duy, duz):
+    """Work dissipated by a spring over one step: E_old − E_new − ½ (F_old + F_new)·Δu,
+    which closes the spring's energy balance exactly (``f_old``: (3,) force of the
+    previous step on node B)."""
+    e_old = 0.5 * fn_old * fn_old / kn + 0.5 * s_old2 / ks
+    e_new = 0.5 * fn_new * fn_new / kn + 0.5 * s_new * s_new / ks
+    return e_old - e_new - 0.5 * ((f_old[0] + gx) * dux + (f_old[1] + gy) * duy + (f_old[2] + gz) * duz)
+
+
 @nb.njit(**JIT)
-def elastic_springs(
-    v, dt, normal, spring_a, spring_b, spring_area, k_normal, shear_ratio, fn, fs, force, broken, strength_t,
-    strength_c, active, fracture, tan_phi,
-):
+def elastic_springs(v, dt, normal, geom, st, law, active):
     """Elastic trial update, eq. (2), of every spring; flags the ones the full law needs.
 
     Branch-free so that it vectorises.  A spring is ``active`` (handed to
     :func:`spring_law`) if it is broken, or if its trial forces exceed its current
-    strengths ``strength_t`` A_c (tension) or Fn tan φ + ``strength_c`` A_c (shear):
-    σt0 and c0 while undamaged (the rate factor of eq. 5 is >= 1, so below them nothing
-    can yield), the softened σt and c once damaged.  Inactive springs get their new
-    forces here; active ones keep their old state for :func:`spring_law`.
+    strengths σt A_c (tension) or Fn tan φ + c A_c (shear): σt0 and c0 while undamaged
+    (the rate factor of eq. 5 is >= 1, so below them nothing can yield), the softened
+    σt and c once damaged.  Inactive springs get their new forces here; active ones
+    keep their old state for :func:`spring_law`.
     """
-    ns = spring_a.shape[0]
+    ns = geom.node_a.shape[0]
+    fn, fs, force = st.fn, st.fs, st.force
     for s in prange(ns):
-        kn = k_normal[s]
+        kn = geom.k_normal[s]
         nx, ny, nz, dux, duy, duz, dun, sx, sy, sz = trial_increment(
-            v, dt, normal, spring_a, spring_b, fs, s, shear_ratio * kn
+            v, dt, normal, geom.node_a, geom.node_b, fs, s, law.shear_ratio * kn
         )
         n_force = fn[s] - kn * dun
-        area = spring_area[s]
-        limit = max(0.0, n_force * tan_phi + strength_c[s] * area)
-        over = (-n_force > strength_t[s] * area) | (sx * sx + sy * sy + sz * sz > limit * limit)
-        act = (broken[s] != 0) | (fracture & over)
+        area = geom.area[s]
+        limit = max(0.0, n_force * law.tan_phi + st.strength_c[s] * area)
+        over = (-n_force > st.strength_t[s] * area) | (sx * sx + sy * sy + sz * sz > limit * limit)
+        act = (st.broken[s] != 0) | (law.fracture & over)
         active[s] = act
         keep = 1.0 if act else 0.0
         new = 1.0 - keep
@@ -270,30 +363,43 @@ def faces_aligned(x, b0, b1, b2, nx, ny, nz):
     return mx * nx + my * ny + mz * nz >= 0.9 * math.sqrt(mx * mx + my * my + mz * mz)
 
 
+@nb.njit(inline="always", cache=True)
+def touching(x, geom, normal, s, nx, ny, nz):
+    """The node pair of broken spring ``s`` is in contact: close (:func:`pair_apart`) and
+    the two crack faces still facing each other (:func:`faces_aligned`)."""
+    f = s // 3
+    b = geom.node_b
+    return not pair_apart(x, geom.node_a[s], b[s], normal, f, geom.area[s], geom.length[s]) and faces_aligned(
+        x, b[3 * f], b[3 * f + 1], b[3 * f + 2], nx, ny, nz
+    )
+
+
 @nb.njit(**JIT)
-def spring_law(
-    x, v, dt, normal, spring_a, spring_b, spring_area, spring_length, k_normal,
-    shear_ratio, fn, fs, u_pn, u_ps, peak_t, peak_c, broken, strength_t, strength_c, active, w_fracture, w_friction,
-    force, fracture, tensile_strength, cohesion, tan_phi, gf_t, gf_s, e_t, e_s, rate_gf,
-):
-    """Full interface law of the springs listed in ``active``; stores their force on side B.
+def spring_law(x, v, dt, normal, geom, st, law, active):
+    """Full interface law, eqs. (2)-(5), of the springs listed in ``active``.
 
     (A compact index list, not a mask: the active springs cluster near the contact, and
     a list keeps the threads' shares of work equal.)
 
-    ``k_normal`` is kn·A_c (N/m) per spring, ks·A_c = shear_ratio·kn·A_c.  State per
-    spring: normal force ``fn`` (compression positive), shear force ``fs`` (3, S),
-    plastic opening ``u_pn`` and slip ``u_ps``, peak strengths ``peak_t``, ``peak_c``
-    (frozen once softening starts), ``broken`` flag, cumulative fracture and friction
-    work.  ``force`` holds the spring's force on node B (node A gets −force) and, on
-    entry, that of the previous step.  In a step where a spring yields, the dissipated
-    work is E_old − E_new − ½ (F_old + F_new)·Δu, which closes the energy balance of
-    the spring exactly; the Coulomb part of slip on intact springs goes to friction,
-    the rest (softening of σt and c, and the stored energy a breaking spring can no
-    longer hold) is fracture work.
+    Per spring: the elastic trial of eq. (2); while intact, the tension cut-off with
+    linear softening of eq. (3), then Mohr-Coulomb shear with linear softening of the
+    cohesion, eq. (4), each from a peak set by eq. (5) when softening starts and frozen
+    afterwards; once σt or c reaches zero the spring is broken (F_dt = F_dc = 1) and
+    becomes a contact of its node pair: compression while the pair overlaps along the
+    normal, Coulomb friction |Fs| <= Fn tan φ, no tension.  The work dissipated in a
+    step where a spring yields is :func:`dissipated_work`; the Coulomb part of slip on
+    intact springs goes to friction, the rest (softening of σt and c, and the stored
+    energy a breaking spring can no longer hold) is fracture work.
     """
+    tan_phi = law.tan_phi
+    # the state arrays by name, outside the loop: numba's parallel loops do not write
+    # through arrays reached inside a tuple
+    fn, fs, u_pn, u_ps = st.fn, st.fs, st.u_pn, st.u_ps
+    softening_t, softening_c, peak_t, peak_c, broken = st.softening_t, st.softening_c, st.peak_t, st.peak_c, st.broken
+    strength_t, strength_c, w_fracture, w_friction, force = st.strength_t, st.strength_c, st.w_fracture, st.w_friction, st.force
     for j in prange(active.shape[0]):
         s = active[j]
+        f = s // 3
         # a broken pair that is apart and carries no force stays so: nothing to do
         idle = (
             broken[s] != 0
@@ -301,20 +407,17 @@ def spring_law(
             and fs[0, s] == 0.0
             and fs[1, s] == 0.0
             and fs[2, s] == 0.0
-            and pair_apart(x, spring_a[s], spring_b[s], normal, s // 3, spring_area[s], spring_length[s])
+            and pair_apart(x, geom.node_a[s], geom.node_b[s], normal, f, geom.area[s], geom.length[s])
         )
         if not idle:
-            f = s // 3
-            a = spring_a[s]
-            b = spring_b[s]
-            kn = k_normal[s]
-            ks = shear_ratio * kn
+            kn = geom.k_normal[s]
+            ks = law.shear_ratio * kn
+            area = geom.area[s]
             fn_old = fn[s]
             s_old2 = fs[0, s] * fs[0, s] + fs[1, s] * fs[1, s] + fs[2, s] * fs[2, s]
-            nx, ny, nz, dux, duy, duz, dun, sx, sy, sz = trial_increment(v, dt, normal, spring_a, spring_b, fs, s, ks)
-            dsx = dux - dun * nx  # slip increment (for the shear rate of eq. 5)
-            dsy = duy - dun * ny
-            dsz = duz - dun * nz
+            nx, ny, nz, dux, duy, duz, dun, sx, sy, sz = trial_increment(
+                v, dt, normal, geom.node_a, geom.node_b, fs, s, ks
+            )
             s2 = sx * sx + sy * sy + sz * sz
             was_broken = broken[s] != 0
             yielded = False
@@ -322,12 +425,8 @@ def spring_law(
             s_trial = 0.0
             s_new = 0.0
             if was_broken:
-                # contact of a broken interface: compression while the pair overlaps
-                # along the normal, Coulomb friction |Fs| <= Fn tan(phi)
-                touching = not pair_apart(x, a, b, normal, f, spring_area[s], spring_length[s]) and faces_aligned(
-                    x, spring_b[3 * f], spring_b[3 * f + 1], spring_b[3 * f + 2], nx, ny, nz
-                )
-                n_force = max(0.0, fn_old - kn * dun) if touching else 0.0
+                # contact of a broken interface
+                n_force = max(0.0, fn_old - kn * dun) if touching(x, geom, normal, s, nx, ny, nz) else 0.0
                 limit = tan_phi * n_force
                 if s2 > limit * limit:
                     yielded = True
@@ -335,90 +434,83 @@ def spring_law(
                     s_new = limit
             else:
                 n_force = fn_old - kn * dun
-                area = spring_area[s]
+                soft_t = softening_t[s] != 0
+                soft_c = softening_c[s] != 0
                 # the rate factor of eq. (5) is >= 1: below the static strengths nothing yields
-                if fracture and (
-                    u_pn[s] > 0.0
-                    or u_ps[s] > 0.0
-                    or -n_force > tensile_strength * area
-                    or s2 > (max(0.0, n_force * tan_phi + cohesion * area)) ** 2
+                if law.fracture and (
+                    soft_t
+                    or soft_c
+                    or -n_force > law.tensile_strength * area
+                    or s2 > (max(0.0, n_force * tan_phi + law.cohesion * area)) ** 2
                 ):
                     s_trial = math.sqrt(s2)
                     s_new = s_trial
-                    kn_area = kn / area  # Pa/m
-                    ks_area = ks / area
-                    inv_rate = 1.0 / (dt * spring_length[s]) if dt > 0.0 else 0.0
+                    inv_rate = 1.0 / (dt * geom.length[s]) if dt > 0.0 else 0.0  # relative rate -> strain rate
                     # ---- tension cut-off with linear softening, eq. (3); peak by eq. (5)
-                    if u_pn[s] > 0.0:
+                    if soft_t:
                         st_peak = peak_t[s]
-                    elif -n_force <= tensile_strength * area or e_t == 0.0:
-                        st_peak = tensile_strength
+                    elif -n_force <= law.tensile_strength * area or law.e_t == 0.0:
+                        st_peak = law.tensile_strength
                     else:
-                        st_peak = tensile_strength * (1.0 + max(dun, 0.0) * inv_rate) ** e_t
-                    gft = gf_t * st_peak / tensile_strength if rate_gf and tensile_strength > 0.0 else gf_t
-                    h_t = st_peak * st_peak / (2.0 * gft) if gft > 0.0 else math.inf  # Pa/m
-                    st = max(0.0, st_peak - h_t * u_pn[s]) if gft > 0.0 else st_peak
+                        st_peak = rate_peak(law.tensile_strength, max(dun, 0.0) * inv_rate, law.e_t)
+                    gft = fracture_energy(law.gf_t, st_peak, law.tensile_strength, law.rate_scaled_gf)
+                    h_t, sigma_t = linear_softening(st_peak, gft, u_pn[s])
                     t_trial = -n_force
-                    if t_trial > st * area:
+                    if t_trial > sigma_t * area:
                         yielded = True
-                        if u_pn[s] == 0.0:
-                            peak_t[s] = st_peak  # frozen from now on
-                        st_new = -1.0  # snap-back (h_t >= kn) or brittle: fails at once
-                        dup = 0.0
-                        if h_t < kn_area:
-                            dup = (t_trial - st * area) / (area * (kn_area - h_t))
-                            st_new = st - h_t * dup
-                        if st_new <= 0.0:
-                            st_new = 0.0
-                            dup = st / h_t if h_t < math.inf else 0.0
+                        if not soft_t:
+                            peak_t[s] = st_peak
+                            softening_t[s] = 1
+                        dup, sigma_new = softening_return(
+                            t_trial - sigma_t * area, sigma_t, h_t, kn / area, area * (kn / area - h_t)
+                        )
+                        if sigma_new <= 0.0:
+                            sigma_new = 0.0
+                            dup = sigma_t / h_t if h_t < math.inf else 0.0
                             broken[s] = 1
-                        n_force = -st_new * area
-                        u_pn[s] += max(dup, 1e-300)
+                        n_force = -sigma_new * area
+                        u_pn[s] += dup
                     # ---- Mohr-Coulomb shear with linear softening of c, eq. (4)
-                    if u_ps[s] > 0.0:
+                    if soft_c:
                         c_peak = peak_c[s]
-                    elif s_trial <= n_force * tan_phi + cohesion * area or e_s == 0.0:
-                        c_peak = cohesion
+                    elif s_trial <= n_force * tan_phi + law.cohesion * area or law.e_s == 0.0:
+                        c_peak = law.cohesion
                     else:
-                        c_peak = cohesion * (1.0 + math.sqrt(dsx * dsx + dsy * dsy + dsz * dsz) * inv_rate) ** e_s
-                    gfs = gf_s * c_peak / cohesion if rate_gf and cohesion > 0.0 else gf_s
-                    h_s = c_peak * c_peak / (2.0 * gfs) if gfs > 0.0 else math.inf
-                    c = max(0.0, c_peak - h_s * u_ps[s]) if gfs > 0.0 else c_peak
+                        dsx = dux - dun * nx  # slip increment: the shear rate of eq. (5)
+                        dsy = duy - dun * ny
+                        dsz = duz - dun * nz
+                        c_peak = rate_peak(law.cohesion, math.sqrt(dsx * dsx + dsy * dsy + dsz * dsz) * inv_rate, law.e_s)
+                    gfs = fracture_energy(law.gf_s, c_peak, law.cohesion, law.rate_scaled_gf)
+                    h_s, c = linear_softening(c_peak, gfs, u_ps[s])
                     limit = max(0.0, n_force * tan_phi + c * area)
                     if broken[s] == 0 and s_trial > limit:
                         yielded = True
-                        if u_ps[s] == 0.0:
+                        if not soft_c:
                             peak_c[s] = c_peak
-                        c_new = -1.0
-                        dus = 0.0
-                        if h_s < ks_area:
-                            dus = (s_trial - limit) / (ks - area * h_s)
-                            c_new = c - h_s * dus
+                            softening_c[s] = 1
+                        dus, c_new = softening_return(s_trial - limit, c, h_s, ks / area, ks - area * h_s)
                         if c_new <= 0.0:
                             c_new = 0.0
                             dus = (s_trial - limit) / ks + (c / h_s if h_s < math.inf else 0.0)
                             broken[s] = 1
                         s_new = max(0.0, n_force * tan_phi + c_new * area)
                         slip_friction = max(0.0, n_force) * tan_phi * dus
-                        u_ps[s] += max(dus, 1e-300)
+                        u_ps[s] += dus
                     # current strengths for the elastic pass's check (static while undamaged)
-                    if u_pn[s] > 0.0:
-                        strength_t[s] = max(0.0, st_peak - h_t * u_pn[s]) if gft > 0.0 else st_peak
-                    if u_ps[s] > 0.0:
-                        strength_c[s] = max(0.0, c_peak - h_s * u_ps[s]) if gfs > 0.0 else c_peak
+                    if softening_t[s] != 0:
+                        strength_t[s] = linear_softening(st_peak, gft, u_pn[s])[1]
+                    if softening_c[s] != 0:
+                        strength_c[s] = linear_softening(c_peak, gfs, u_ps[s])[1]
                     if broken[s] != 0:
                         # just broken: both strengths are zero (F_dt = F_dc = 1) and the
                         # interface becomes a contact of the node pair
-                        if u_pn[s] == 0.0:
+                        if softening_t[s] == 0:
                             peak_t[s] = st_peak
-                        if u_ps[s] == 0.0:
+                            softening_t[s] = 1
+                        if softening_c[s] == 0:
                             peak_c[s] = c_peak
-                        u_pn[s] += 1e-300
-                        u_ps[s] += 1e-300
-                        touching = not pair_apart(x, a, b, normal, f, area, spring_length[s]) and faces_aligned(
-                            x, spring_b[3 * f], spring_b[3 * f + 1], spring_b[3 * f + 2], nx, ny, nz
-                        )
-                        n_force = max(0.0, n_force) if touching else 0.0
+                            softening_c[s] = 1
+                        n_force = max(0.0, n_force) if touching(x, geom, normal, s, nx, ny, nz) else 0.0
                         s_new = min(s_new, tan_phi * n_force)
             if yielded:
                 scale = s_new / s_trial if s_trial > 0.0 else 0.0
@@ -429,11 +521,7 @@ def spring_law(
             gy = n_force * ny + sy
             gz = n_force * nz + sz
             if yielded:
-                # work dissipated in this step: E_old - E_new - (F_old + F_new).du / 2
-                e_old = 0.5 * fn_old * fn_old / kn + 0.5 * s_old2 / ks
-                e_new = 0.5 * n_force * n_force / kn + 0.5 * s_new * s_new / ks
-                work = 0.5 * ((force[0, s] + gx) * dux + (force[1, s] + gy) * duy + (force[2, s] + gz) * duz)
-                w = e_old - e_new - work
+                w = dissipated_work(fn_old, s_old2, n_force, s_new, kn, ks, force[:, s], gx, gy, gz, dux, duy, duz)
                 if was_broken:
                     w_friction[s] += w
                 else:

@@ -132,7 +132,7 @@ def cohesive_zone(sim) -> dict:
     elements means the fractures are under-resolved.  Returns the dataset scalars.
     """
     p, b = sim.params, sim.blocks
-    peaks = sim.peak_t[sim.u_pn > 0]
+    peaks = sim.peak_t[sim.softening_t != 0]
     gf = p.tensile_fracture_energy * (peaks / p.tensile_strength if p.rate_scaled_fracture_energy else 1.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         zones = p.youngs_modulus * gf / peaks**2

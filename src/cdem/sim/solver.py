@@ -133,21 +133,25 @@ class Simulation:
         self.f_block = np.zeros((3, nn))
         self.w_block = np.zeros(b.n_tets)
         self.v_mid = np.zeros((3, nn))
-        self.fn = np.zeros(ns)
-        self.fs = np.zeros((3, ns))
-        self.u_pn = np.zeros(ns)
-        self.u_ps = np.zeros(ns)
-        self.peak_t = np.zeros(ns)
-        self.peak_c = np.zeros(ns)
-        self.broken = np.zeros(ns, np.int8)
-        self.strength_t = np.full(ns, p.tensile_strength)  # current σt (static σt0 while undamaged), Pa
-        self.strength_c = np.full(ns, p.cohesion)  # current c, Pa
-        self.active = np.zeros(ns, np.bool_)  # scratch: springs handed to kernels.spring_law
-        self.normal = np.zeros((3, b.n_faces))
+        self.normal = np.zeros((3, b.n_faces))  # current unit normal of block A's face of every interface
         self.tan_phi = math.tan(math.radians(p.friction_angle))
-        self.w_fracture = np.zeros(ns)
-        self.w_friction = np.zeros(ns)
-        self.spring_force = np.zeros((3, ns + 1))  # force on side B; column ns stays 0 (no spring)
+        # the interface springs as three records (kernels.SpringGeometry, SpringState, InterfaceLaw)
+        self.geometry = kernels.SpringGeometry(b.spring_a, b.spring_b, b.spring_area, b.spring_length, self.k_normal)
+        self.springs = kernels.SpringState(
+            fn=np.zeros(ns), fs=np.zeros((3, ns)), u_pn=np.zeros(ns), u_ps=np.zeros(ns),
+            softening_t=np.zeros(ns, np.int8), softening_c=np.zeros(ns, np.int8),
+            peak_t=np.zeros(ns), peak_c=np.zeros(ns), broken=np.zeros(ns, np.int8),
+            strength_t=np.full(ns, p.tensile_strength), strength_c=np.full(ns, p.cohesion),
+            w_fracture=np.zeros(ns), w_friction=np.zeros(ns),
+            force=np.zeros((3, ns + 1)),
+        )
+        self.law = kernels.InterfaceLaw(
+            fracture=bool(p.fracture), shear_ratio=float(self.shear_ratio), tensile_strength=float(p.tensile_strength),
+            cohesion=float(p.cohesion), tan_phi=float(self.tan_phi), gf_t=float(p.tensile_fracture_energy),
+            gf_s=float(p.shear_fracture_energy), e_t=float(p.rate_exponent_tensile),
+            e_s=float(p.rate_exponent_shear), rate_scaled_gf=bool(p.rate_scaled_fracture_energy),
+        )
+        self.active = np.zeros(ns, np.bool_)  # scratch: springs handed to kernels.spring_law
         self.wall_fn = np.zeros(nn)
         self.wall_ft = np.zeros((2, nn))
         self.w_wall_friction = np.zeros(nn)
@@ -193,20 +197,21 @@ class Simulation:
     def update_springs(self, v: np.ndarray, dt: float) -> None:
         """Interface springs for the node velocities ``v`` over ``dt`` (eqs. 2-5):
         face normals, the vectorised elastic trial, then the full law where needed."""
-        b, p = self.blocks, self.params
-        kernels.face_normals(self.x, b.face_nodes, self.normal)
-        kernels.elastic_springs(
-            v, dt, self.normal, b.spring_a, b.spring_b, b.spring_area, self.k_normal, self.shear_ratio, self.fn,
-            self.fs, self.spring_force, self.broken, self.strength_t, self.strength_c, self.active, p.fracture,
-            self.tan_phi,
-        )
-        kernels.spring_law(
-            self.x, v, dt, self.normal, b.spring_a, b.spring_b, b.spring_area, b.spring_length, self.k_normal,
-            self.shear_ratio, self.fn, self.fs, self.u_pn, self.u_ps, self.peak_t, self.peak_c, self.broken,
-            self.strength_t, self.strength_c, np.flatnonzero(self.active).astype(np.int32), self.w_fracture, self.w_friction, self.spring_force, p.fracture,
-            p.tensile_strength, p.cohesion, self.tan_phi, p.tensile_fracture_energy, p.shear_fracture_energy,
-            p.rate_exponent_tensile, p.rate_exponent_shear, p.rate_scaled_fracture_energy,
-        )
+        kernels.face_normals(self.x, self.blocks.face_nodes, self.normal)
+        kernels.elastic_springs(v, dt, self.normal, self.geometry, self.springs, self.law, self.active)
+        active = np.flatnonzero(self.active).astype(np.int32)
+        kernels.spring_law(self.x, v, dt, self.normal, self.geometry, self.springs, self.law, active)
+
+    def __getattr__(self, name):
+        """The spring state's arrays by name (``sim.fn``, ``sim.broken``...; ``spring_force`` is
+        ``springs.force``)."""
+        springs = self.__dict__.get("springs")
+        if springs is not None:
+            if name == "spring_force":
+                return springs.force
+            if name in springs._fields:
+                return getattr(springs, name)
+        raise AttributeError(f"{type(self).__name__!s} has no attribute {name!r}")
 
     # ------------------------------------------------------------------ statistics
     def damage_factors(self, state: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -273,7 +278,8 @@ class Simulation:
     # ------------------------------------------------------------------ loop
     # state that carries over from step to step (all else is recomputed every step)
     STATE = (
-        "x", "v", "fn", "fs", "u_pn", "u_ps", "peak_t", "peak_c", "broken", "strength_t", "strength_c",
+        "x", "v", "fn", "fs", "u_pn", "u_ps", "softening_t", "softening_c", "peak_t", "peak_c", "broken",
+        "strength_t", "strength_c",
         "w_fracture", "w_friction", "spring_force", "wall_fn", "wall_ft", "w_wall_friction", "w_damping",
     )
 
