@@ -1,4 +1,4 @@
-# Speed against accuracy (issue 4): `snakemake convergence --cores 2`.
+# Speed against accuracy (docs/convergence.md): `snakemake convergence --cores 2`.
 # Read by workflow/rules/convergence.smk (this file, not --configfile: the
 # simulator's config schema refuses unknown top-level sections).  The material
 # and every key not set here come from the study config (config/config.yaml).

@@ -1,7 +1,7 @@
-# Where the method fails (issue 4): `snakemake stability --cores 2`.
+# Where the method fails (docs/convergence.md): `snakemake stability --cores 2`.
 # Read by workflow/rules/stability.smk.  Each point is a short run on a coarse
 # mesh at dt = factor x the solver's critical-step estimate, classified by the
-# solver's own blow-up detection (cdem.solver.SimulationDiverged).
+# solver's own blow-up detection (cdem.sim.solver.SimulationDiverged).
 stability:
   results: null                  # null: <workflow.results>/stability (default results/stability)
   threads_per_run: 1

@@ -1,4 +1,4 @@
-"""Bad input through the CLI and the workflow (issue 5, "Bad input").
+"""Bad input through the CLI and the workflow.
 
 Every case asserts (1) a non-zero exit, (2) a message that names the bad key or
 file and says what is wrong, (3) that no file was created and that the files

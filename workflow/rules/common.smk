@@ -175,7 +175,8 @@ def write_config_file(content_json, path, log):
 # (and the core modules config, io, variables).  A run carries "sim", a fragment
 # table or summary "post", a figure "plot", a study table "studies"; an edit of
 # a figure redraws figures only, and no file list is kept by hand
-# (docs/architecture.md; tests/test_triggers.py proves it).  Hashes are memoised
+# (docs/architecture.md; tests/test_io.py::test_code_version_tracks_sources
+# checks it).  Hashes are memoised
 # per parse by code_version's callers below.
 # ---------------------------------------------------------------------------
 _CODE_VERSIONS = {}

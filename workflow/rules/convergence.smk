@@ -1,4 +1,4 @@
-# Speed against accuracy (issue 4): `snakemake convergence --cores 2`.
+# Speed against accuracy (docs/convergence.md): `snakemake convergence --cores 2`.
 # One impact over mesh resolutions, spring stiffness factors and time-step
 # factors (config/convergence.yaml); wall time and errors against the finest run
 # (and Hertz for the elastic case), the Pareto front and the cheapest setting

@@ -1,4 +1,4 @@
-# Mesh ensemble (issue 4, "scatter of the answer"): the study on meshes that
+# Mesh ensemble ("scatter of the answer", docs/model_needs.md): the study on meshes that
 # differ only by mesh.seed (config/ensemble.yaml), a summary per member, the
 # ensemble dataset over (seed, impact_velocity) and Figs. 7, 10, 11 with
 # mean +- std bands under <results>/ensemble/.  Not part of `rule all`:

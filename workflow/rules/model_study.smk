@@ -1,4 +1,4 @@
-# "Model no more than a scene needs" (issue 4; docs/model_needs.md): at the
+# "Model no more than a scene needs" (the model study, docs/model_needs.md): at the
 # highest velocity, each variant of config/model_study.yaml switches one piece
 # of the model (objective stress update, damping, rate law) on the ensemble's
 # meshes; every run (baseline = the ensemble member's own run) gets the

@@ -1,4 +1,4 @@
-# Where the method fails (issue 4): `snakemake stability --cores 2`.
+# Where the method fails (docs/convergence.md): `snakemake stability --cores 2`.
 # A stability map over time-step factor x spring stiffness factor x velocity
 # (config/stability.yaml): short runs at dt = factor x the solver's critical-step
 # estimate (factors above 1 through the Python API with an explicit dt; the CLI

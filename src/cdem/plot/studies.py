@@ -276,7 +276,7 @@ def fig_damage_factors_bands(ens):
     return fig
 
 def make_ensemble_figures(ensemble_path, outdir):
-    """Figs. 7, 10, 11 with ensemble bands from an ensemble dataset (cdem.ensemble)."""
+    """Figs. 7, 10, 11 with ensemble bands from an ensemble dataset (cdem.studies.ensemble)."""
     from cdem.io import open_cdem_dataset
 
     ens = open_cdem_dataset(ensemble_path, "ensemble")
@@ -337,7 +337,7 @@ def fig_model_study(ms):
     return fig
 
 def make_model_study_figures(model_study_path, outdir):
-    """The model-study figure (PNG and PDF) from the dataset of cdem.ensemble.build_model_study."""
+    """The model-study figure (PNG and PDF) from the dataset of cdem.studies.model_study.build_model_study."""
     import xarray as xr
 
     ms = xr.load_dataset(model_study_path)

@@ -1,7 +1,7 @@
 """Diagnostics of a run's final state that the solver itself does not model.
 
 :func:`interpenetrations` measures what the missing contact between blocks that
-were never neighbours costs (issue 4, "model no more than a scene needs"): the
+were never neighbours costs (the model study, docs/model_needs.md): the
 solver has contact only between the node pairs of former interfaces (broken
 springs act as frictional contacts) and with the rigid plane, so a block can
 pass into a block it never shared a face with.  At the end of a run, every split
