@@ -143,7 +143,7 @@ def open_cdem_dataset(path, kind):
 
 
 #: Files every stage depends on: a change to any of them changes every code version.
-CORE_FILES = ("__init__.py", "config.py", "config.schema.json", "io.py", "variables.py")
+CORE_FILES = ("__init__.py", "api.py", "cli.py", "config.py", "config.schema.json", "io.py", "variables.py")
 
 
 def code_files(*parts) -> list[Path]:
