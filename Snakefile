@@ -6,6 +6,9 @@
 include: "workflow/Snakefile"
 
 
+report: "workflow/report/workflow.rst"
+
+
 localrules:
     all,
 
@@ -15,4 +18,6 @@ rule all:
     input:
         STUDY_CONFIG,
         SUMMARY,
+        SUMMARY_TABLE,
         FIGURES,
+        ALL_FIG3D,

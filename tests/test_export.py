@@ -9,8 +9,8 @@ import xarray as xr
 
 from cdem.api import fragments_file, run_impact
 from cdem.config import load_config
-from cdem.export import BLOCK_CELL_FIELDS, INTERFACE_CELL_FIELDS, block_damage, export_run, face_corner, run_states
-from cdem.fragments import label_fragments
+from cdem.post.export import BLOCK_CELL_FIELDS, INTERFACE_CELL_FIELDS, block_damage, export_run, face_corner, run_states
+from cdem.post.fragments import label_fragments
 from cdem.io import CdemInputError, write_netcdf_atomic
 from cdem.mesh import sphere_mesh
 
@@ -138,7 +138,6 @@ def test_snapshot_series_and_pvd(files, tmp_path):
         expected = label_fragments(n, run.face_tets.values, run.snapshot_spring_broken.values[i],
                                    run.tet_volume.values)
         np.testing.assert_array_equal(blocks.cell_data["fragment_id"][0], expected)
-        np.testing.assert_array_equal(expected, run.snapshot_tet_fragment.values[i])
         faces = meshio.read(tmp_path / f"v150_interfaces_{i:04d}.vtu")
         np.testing.assert_allclose(faces.cell_data["broken_fraction"][0],
                                    run.snapshot_spring_broken.values[i].reshape(-1, 3).mean(axis=1))

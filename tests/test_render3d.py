@@ -6,10 +6,10 @@ from matplotlib.image import imread
 
 from cdem.api import fragments_file, run_impact
 from cdem.config import load_config
-from cdem.export import face_corner, fragment_surface_slots, interface_triangles, outer_face_slots
+from cdem.post.export import face_corner, fragment_surface_slots, interface_triangles, outer_face_slots
 from cdem.io import CdemInputError, write_netcdf_atomic
 from cdem.mesh import box_mesh, sphere_mesh
-from cdem.render3d import (
+from cdem.plot.render3d import (
     DAMAGE_LABEL,
     cut_points,
     face_section,
@@ -137,7 +137,7 @@ def test_plane_section_of_a_box_has_the_box_cross_section():
     area2 = 0.5 * (q[:, :, 0] * np.roll(q[:, :, 1], -1, axis=1) - np.roll(q[:, :, 0], -1, axis=1) * q[:, :, 1])
     np.testing.assert_allclose(np.abs(area2.sum(axis=1)).sum(), 6.0)
     # interior faces crossed by the plane: segments in the plane
-    from cdem.topology import build_blocks
+    from cdem.sim.topology import build_blocks
     blocks = build_blocks(points, tets)
     tri = interface_triangles(n, blocks.face_tets, face_corner(tets, blocks.face_tets)[0])
     faces, seg = face_section(x, x, tri, 0.37)

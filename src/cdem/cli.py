@@ -87,11 +87,16 @@ def cmd_fragments(args):
 
 
 def cmd_summary(args):
-    from .post.summary import write_summary
+    from .post.summary import build_summary, write_summary_table
+    from .io import write_netcdf_atomic
 
     _check_output(args.output)
-    write_summary(args.runs, args.fragments, args.output)
+    ds = build_summary(args.runs, args.fragments)
+    write_netcdf_atomic(ds, args.output)
     print(f"wrote {args.output}", file=sys.stderr)
+    if args.csv:
+        write_summary_table(ds, args.csv)
+        print(f"wrote {args.csv}", file=sys.stderr)
 
 
 def cmd_figures(args):
@@ -107,6 +112,30 @@ def cmd_inspect(args):
 
     ds = open_cdem_dataset(args.file, None)
     print(describe(ds, args.file))
+
+
+def cmd_export(args):
+    from .post.export import export_run
+
+    for path in export_run(args.run, args.output, args.fragments):
+        print(f"wrote {path}", file=sys.stderr)
+
+
+def cmd_figures3d(args):
+    from .io import CdemInputError
+    from .plot.render3d import render_panels, render_run_figures
+
+    fragments = args.fragments or [None] * len(args.runs)
+    labels = args.labels or [os.path.splitext(os.path.basename(p))[0].lstrip("v") for p in args.runs]
+    if not (len(fragments) == len(labels) == len(args.runs)):
+        raise CdemInputError("--runs, --fragments and --labels must have one entry per run, in the same order")
+    if args.panels:
+        written = render_panels(args.runs, fragments, labels, args.outdir)
+    else:
+        written = [p for run, frag, label in zip(args.runs, fragments, labels)
+                   for p in render_run_figures(run, frag, args.outdir, label)]
+    for path in written:
+        print(f"wrote {path}", file=sys.stderr)
 
 
 def cmd_contacts(args):
@@ -329,6 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", nargs="+", required=True)
     p.add_argument("--fragments", nargs="+", required=True)
     p.add_argument("-o", "--output", required=True)
+    p.add_argument("--csv", help="also the run table (one row per velocity, beside the paper's values) as CSV")
     p.set_defaults(func=cmd_summary)
 
     p = sub.add_parser("figures", help="Figs. 6-12 of the paper from the datasets")
@@ -341,6 +371,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("inspect", help="print a readable summary of any cdem dataset")
     p.add_argument("file")
     p.set_defaults(func=cmd_inspect)
+
+    p = sub.add_parser("export", help="a run's blocks and interfaces as VTU/PVD files for ParaView")
+    p.add_argument("run")
+    p.add_argument("-o", "--output", required=True, help="base path (or a directory) of the VTU/PVD files")
+    p.add_argument("--fragments", help="fragments file of the run (fragment ids and sizes; default: from the run)")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("figures3d", help="Figs. 4 and 5 (fragments, damage section) of runs, rendered headless")
+    p.add_argument("--runs", nargs="+", required=True)
+    p.add_argument("--fragments", nargs="+", help="fragments files, one per run")
+    p.add_argument("--labels", nargs="+", help="velocity labels of the file names (default: from the run file names)")
+    p.add_argument("--outdir", required=True)
+    p.add_argument("--panels", action="store_true", help="all runs side by side (fig04_fragments.png, fig05_damage.png) instead of one figure pair per run")
+    p.set_defaults(func=cmd_figures3d)
 
     p = sub.add_parser("contacts", help="interpenetration of never-neighbour blocks at the end of a run (JSON)")
     p.add_argument("run")

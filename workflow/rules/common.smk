@@ -208,6 +208,16 @@ RUN = res("runs", "v{velocity}.nc")
 FRAGMENTS = res("fragments", "v{velocity}.nc")
 SUMMARY = res("summary.nc")
 FIGURES = expand(res("figures", "{name}.{ext}"), name=FIGURE_NAMES, ext=FIGURE_FORMATS)
+FIG3D_RUN = [res("figures", "fig04_fragments_v{velocity}.png"), res("figures", "fig05_damage_v{velocity}.png")]
+FIG3D_PANELS = [res("figures", "fig04_fragments.png"), res("figures", "fig05_damage.png")]
+ALL_FIG3D = expand(FIG3D_RUN, velocity=VELOCITY_LABELS) + FIG3D_PANELS
+SUMMARY_TABLE = res("summary.csv")
+
+
+def report_figure(path, caption, category="Paper figures (Figs. 4-12)", **labels):
+    """``path`` marked for `snakemake --report`, with the caption workflow/report/<caption>.rst
+    (relative to the rule files)."""
+    return report(path, caption=f"../report/{caption}.rst", category=category, labels=labels or None)
 ALL_RUNS = expand(RUN, velocity=VELOCITY_LABELS)
 ALL_FRAGMENTS = expand(FRAGMENTS, velocity=VELOCITY_LABELS)
 

@@ -1,4 +1,8 @@
-# Figs. 6-12 (MODEL.md section 7), read from the datasets only.
+# The paper's figures, read from the datasets only: Figs. 6-12 (MODEL.md
+# section 7) from the summary, runs and fragments; Figs. 4-5 (fragments and a
+# damage section, rendered headless) per velocity and side by side.  Every PNG
+# is marked for `snakemake --report results/report.html` with its caption from
+# workflow/report/.
 
 
 rule figures:
@@ -7,7 +11,12 @@ rule figures:
         runs=ALL_RUNS,
         fragments=ALL_FRAGMENTS,
     output:
-        FIGURES,
+        [
+            report_figure(f, os.path.basename(f)[: -len(".png")], figure=os.path.basename(f)[3:5])
+            if f.endswith(".png")
+            else f
+            for f in FIGURES
+        ],
     params:
         outdir=lambda wildcards, output: os.path.dirname(output[0]),
         code=code_version("plot"),
@@ -20,3 +29,46 @@ rule figures:
     shell:
         "cdem figures --summary {input.summary} --runs {input.runs}"
         " --fragments {input.fragments} --outdir {params.outdir} > {log} 2>&1"
+
+
+rule figures_3d:
+    input:
+        run=RUN,
+        fragments=FRAGMENTS,
+    output:
+        fig04=report_figure(FIG3D_RUN[0], "fig04_fragments_v", figure="04", velocity="{velocity} m/s"),
+        fig05=report_figure(FIG3D_RUN[1], "fig05_damage_v", figure="05", velocity="{velocity} m/s"),
+    params:
+        outdir=lambda wildcards, output: os.path.dirname(output[0]),
+        code=code_version("plot"),
+    log:
+        logfile("figures_3d", "v{velocity}.log"),
+    benchmark:
+        benchfile("figures_3d", "v{velocity}.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem figures3d --runs {input.run} --fragments {input.fragments} --labels {wildcards.velocity}"
+        " --outdir {params.outdir} > {log} 2>&1"
+
+
+rule figures_3d_panels:
+    input:
+        runs=ALL_RUNS,
+        fragments=ALL_FRAGMENTS,
+    output:
+        fig04=report_figure(FIG3D_PANELS[0], "fig04_fragments", figure="04", velocity="all"),
+        fig05=report_figure(FIG3D_PANELS[1], "fig05_damage", figure="05", velocity="all"),
+    params:
+        outdir=lambda wildcards, output: os.path.dirname(output[0]),
+        labels=" ".join(VELOCITY_LABELS),
+        code=code_version("plot"),
+    log:
+        logfile("figures_3d_panels.log"),
+    benchmark:
+        benchfile("figures_3d_panels.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem figures3d --runs {input.runs} --fragments {input.fragments} --labels {params.labels}"
+        " --outdir {params.outdir} --panels > {log} 2>&1"

@@ -7,6 +7,7 @@ rule summary:
         fragments=ALL_FRAGMENTS,
     output:
         summary=SUMMARY,
+        table=report(SUMMARY_TABLE, caption="../report/summary_table.rst", category="Run table"),
     params:
         code=code_version("post"),
     log:
@@ -17,4 +18,4 @@ rule summary:
         "../envs/cdem.yaml"
     shell:
         "cdem summary --runs {input.runs} --fragments {input.fragments}"
-        " -o {output.summary} > {log} 2>&1"
+        " -o {output.summary} --csv {output.table} > {log} 2>&1"

@@ -331,3 +331,44 @@ def write_summary(run_paths, fragment_paths, out_path):
 
     ds = build_summary(run_paths, fragment_paths)
     return write_netcdf_atomic(ds, out_path)
+
+
+#: Columns of the run table (:func:`summary_table`), with their display scale and unit.
+TABLE_COLUMNS = (
+    ("d50", 1e3, "mm"), ("largest_fragment_mass_fraction", 100.0, "%"), ("fragment_count", 1, "1"),
+    ("fracture_degree", 100.0, "%"), ("damage_degree", 100.0, "%"), ("mean_tensile_damage", 1, "1"),
+    ("mean_shear_damage", 1, "1"), ("kinetic_energy_fraction", 100.0, "% E0"),
+    ("spring_fracture_energy_fraction", 100.0, "% E0"), ("friction_energy_fraction", 100.0, "% E0"),
+    ("damping_energy_fraction", 100.0, "% E0"), ("max_abs_energy_residual_fraction", 100.0, "% E0"),
+    ("n_tets", 1, "1"), ("n_steps", 1, "1"), ("wall_time", 1, "s"),
+)
+
+
+def summary_table(ds):
+    """The run table of a summary: one row per impact velocity, the main results beside the
+    paper's values (columns named ``quantity (unit)``), as a pandas DataFrame."""
+    import pandas as pd
+
+    table = {"impact velocity (m/s)": ds["impact_velocity"].values}
+    for name, scale, unit in TABLE_COLUMNS:
+        if name in ds:
+            table[f"{name} ({unit})"] = ds[name].values * scale
+        if f"paper_{name}" in ds:
+            table[f"paper {name} ({unit})"] = ds[f"paper_{name}"].values * scale
+    table["paper behaviour"] = ds["paper_behaviour"].values
+    return pd.DataFrame(table)
+
+
+def write_summary_table(ds, path):
+    """:func:`summary_table` as CSV, written atomically."""
+    import os
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        summary_table(ds).to_csv(tmp, index=False, float_format="%.6g")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path

@@ -86,6 +86,7 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
         node_position=(("node", "xyz"), sim.x.T.copy(), {"units": "m", "long_name": "final position of the split nodes (node k*n_tets+e is corner k of tet e)"}),
         node_velocity=(("node", "xyz"), sim.v.T.copy(), {"units": "m s-1", "long_name": "final velocity of the split nodes"}),
         tet_volume=(("tet",), b.volume, {"units": "m3", "long_name": "reference volume of each block"}),
+        mesh_node_position=(("mesh_node", "xyz"), _mesh_points(b), {"units": "m", "long_name": "reference position of the mesh nodes (the split nodes of corner k of tet e start at mesh_node_position[tet_node_connectivity[e, k]])"}),
         tet_node_connectivity=(("tet", "corner"), b.tets, {"units": "1", "long_name": "mesh nodes of each block", "start_index": 0}),
         face_tets=(("face", "side"), b.face_tets, {"units": "1", "long_name": "blocks A and B of each interior face"}),
         spring_area=(("spring",), b.spring_area, {"units": "m2", "long_name": "tributary area A_c of each spring (spring 3f+i on face f)"}),
@@ -100,6 +101,13 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
     ds.attrs.update(provenance_attrs(cfg, kind="run"))
     ds.attrs["title"] = f"CDEM impact of a brittle sphere at {velocity:g} m/s"
     return ds
+
+
+def _mesh_points(blocks) -> np.ndarray:
+    """(n_mesh_nodes, 3) reference positions of the mesh nodes, recovered from the split nodes."""
+    points = np.zeros((int(blocks.tets.max()) + 1, 3))
+    points[blocks.tets.T.reshape(-1)] = blocks.x0.T
+    return points
 
 
 def snapshot_variables(sim) -> dict:

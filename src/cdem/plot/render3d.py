@@ -39,10 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cdem.export import block_damage, face_means, fragment_surface_slots, interface_triangles, joint_damage, run_arrays
-from cdem.fragments import label_fragments
+from cdem.post.export import block_damage, face_means, fragment_surface_slots, interface_triangles, joint_damage, run_arrays
+from cdem.post.fragments import label_fragments
 from cdem.io import open_cdem_dataset
-from cdem.topology import FACE_CORNERS
+from cdem.sim.topology import FACE_CORNERS
 
 log = logging.getLogger(__name__)
 
@@ -67,13 +67,17 @@ TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 def reference_positions(run_ds):
     """Original positions (4 n_tets, 3) of the split nodes of a run, or None if unknown.
 
-    Tried in order: a ``node_reference_position`` variable, the snapshot at t = 0,
+    Tried in order: a ``node_reference_position`` variable, the run's ``mesh_node_position``
+    indexed by ``tet_node_connectivity``, the snapshot at t = 0,
     the mesh file named by the ``source_mesh`` attribute (its points indexed by
     ``tet_node_connectivity``, node ``k n_tets + e`` = corner k of tet e), looked up as
     given and relative to the run file's directory.
     """
     if "node_reference_position" in run_ds.variables:
         return np.asarray(run_ds["node_reference_position"].values, dtype=float)
+    if "mesh_node_position" in run_ds.variables and "tet_node_connectivity" in run_ds.variables:
+        conn = np.asarray(run_ds["tet_node_connectivity"].values, dtype=np.int64)
+        return np.asarray(run_ds["mesh_node_position"].values, dtype=float)[conn.T.reshape(-1)]
     if "snapshot_time" in run_ds.variables and "snapshot_node_position" in run_ds.variables:
         times = np.asarray(run_ds["snapshot_time"].values, dtype=float)
         zero = np.flatnonzero(times == 0.0)

@@ -59,9 +59,9 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from cdem.fragments import label_fragments
+from cdem.post.fragments import label_fragments
 from cdem.io import CdemInputError, open_cdem_dataset
-from cdem.topology import FACE_CORNERS
+from cdem.sim.topology import FACE_CORNERS
 
 log = logging.getLogger(__name__)
 
