@@ -27,7 +27,7 @@ MODEL_SECTION_8 = {
 }
 EXTRA_NUMERICS = {"wall_stiffness_factor": 1.0, "rate_scaled_fracture_energy": False,
                   "blowup_energy_factor": 10.0, "max_energy_residual": 0.05, "checkpoint_interval": 10.0e-6,
-                  "objective_stress": True}
+                  "objective_stress": True, "time_step_method": "bound", "mass_scaling_dt": None}
 
 
 def write(tmp_path, text, name="c.yaml"):
@@ -40,6 +40,7 @@ def test_defaults_match_model_and_validate():
     expected = copy.deepcopy(MODEL_SECTION_8)
     expected["numerics"].update(EXTRA_NUMERICS)
     expected["scene"]["snapshot_times"] = []  # extra key: state snapshots
+    expected["mesh"]["optimize"] = "default"  # extra key: gmsh optimiser (docs/stable_step.md)
     assert DEFAULTS == expected
     validate(DEFAULTS)
     assert load_config() == expected

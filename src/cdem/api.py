@@ -118,6 +118,12 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
     ds["time"].attrs.update(units="s", long_name="simulated time", standard_name="time")
     ds.attrs.update(provenance_attrs(cfg, kind="run"))
     ds.attrs["title"] = f"CDEM impact of a brittle sphere at {velocity:g} m/s"
+    if sim.added_mass_fraction:  # numerics.mass_scaling_dt
+        ds.attrs["added_mass_fraction"] = float(sim.added_mass_fraction)
+    info = getattr(sim, "stable_step_info", None)  # numerics.time_step_method = power
+    if info is not None:
+        ds.attrs.update(omega_max=float(info["omega_max"]), omega_max_products=int(info["products"]),
+                        omega_max_seconds=float(info["seconds"]))
     return ds
 
 

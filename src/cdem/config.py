@@ -47,6 +47,7 @@ DEFAULTS = {
         "element_size": 0.6e-3,  # m
         "target_tets": None,
         "seed": 0,
+        "optimize": "default",  # gmsh optimiser: default | netgen | hxt | threshold (docs/stable_step.md)
     },
     "numerics": {
         "spring_stiffness_factor": 10.0,
@@ -59,6 +60,8 @@ DEFAULTS = {
         "max_energy_residual": 0.05,  # |E0 - sum of energies| / E0 above which a run is declared diverged
         "checkpoint_interval": 10.0e-6,  # s of simulated time; null = no checkpoints
         "objective_stress": True,  # false: small-strain blocks without rotation (model study only)
+        "time_step_method": "bound",  # critical step: bound (Gershgorin) | power (omega_max, docs/stable_step.md)
+        "mass_scaling_dt": None,  # s; selective mass scaling of the nodes whose own step is below it; null = off
     },
 }
 

@@ -44,11 +44,64 @@ def _fragments(ds: xr.Dataset) -> list[str]:
     ]
 
 
+def mesh_step_report(points, tets, cfg: dict | None = None, power: bool = True) -> dict:
+    """Quality and smallest-altitude distributions of a mesh and the stable steps they imply.
+
+    Quality is 3 r_in / r_circ (gmsh's gamma), altitude the smallest of each tet (m);
+    each as (min, 1 % quantile, median).  The critical steps (s) are those of the model
+    built on the mesh with the numerics of ``cfg`` (default: the package defaults), by
+    the ``bound`` estimate and, with ``power``, by the Lanczos iteration of
+    :mod:`cdem.stable_step` (``power_seconds``: its cost); ``steps_*`` are the steps to
+    ``scene.duration`` at ``numerics.time_step_factor``.
+    """
+    import math
+
+    from .config import DEFAULTS
+    from .mesh import tet_altitudes, tet_quality
+    from .solver import Parameters, Simulation
+    from .topology import build_blocks
+
+    cfg = cfg if cfg is not None else DEFAULTS
+    q, alt = tet_quality(points, tets), tet_altitudes(points, tets)
+    dist = lambda x: tuple(float(v) for v in (x.min(), np.quantile(x, 0.01), np.median(x)))  # noqa: E731
+    out = {"n_tets": int(len(tets)), "quality": dist(q), "altitude": dist(alt)}
+    params = Parameters.from_config(cfg)
+    sim = Simulation(build_blocks(points, tets), params)
+    duration, factor = float(cfg["scene"]["duration"]), params.time_step_factor
+    out.update(time_step_factor=factor, dt_bound=sim.critical_time_step("bound"))
+    out["steps_bound"] = int(math.ceil(duration / (factor * out["dt_bound"]) - 1e-9))
+    if power:
+        out["dt_power"] = sim.critical_time_step("power")
+        out["power_seconds"] = float(sim.stable_step_info["seconds"])
+        out["steps_power"] = int(math.ceil(duration / (factor * out["dt_power"]) - 1e-9))
+    return out
+
+
 def _mesh(ds: xr.Dataset) -> list[str]:
     a = ds.attrs
     fmt = lambda key, scale=1.0: f"{scale * float(a[key]):.3g}" if key in a else "?"  # noqa: E731
-    return [f"  {ds.sizes['tet']} tets, {ds.sizes['node']} nodes, element size {fmt('element_size', 1e3)} mm, "
-            f"mean edge {fmt('mean_edge_length', 1e3)} mm, min quality {fmt('min_quality')}, seed {a.get('seed', '?')}"]
+    lines = [f"  {ds.sizes['tet']} tets, {ds.sizes['node']} nodes, element size {fmt('element_size', 1e3)} mm, "
+             f"mean edge {fmt('mean_edge_length', 1e3)} mm, min quality {fmt('min_quality')}, seed {a.get('seed', '?')}"
+             + (f", gmsh optimiser {a['optimize']}" if "optimize" in a else "")]
+    from .config import DEFAULTS, _deep_merge
+
+    import copy
+
+    cfg = copy.deepcopy(DEFAULTS)
+    if "config" in a:  # the mesh's own config (its numerics set the springs and so the step)
+        _deep_merge(cfg, json.loads(a["config"]))
+    points = np.column_stack([ds[f"node_{c}"].values for c in "xyz"]).astype(np.float64)
+    tets = ds["tet_node_connectivity"].values.astype(np.int64) - int(ds["tet_node_connectivity"].attrs.get("start_index", 0))
+    r = mesh_step_report(points, tets, cfg)
+    q, h = r["quality"], r["altitude"]
+    lines += [
+        f"  quality 3 r_in/r_circ: min {q[0]:.3f}, 1 % {q[1]:.3f}, median {q[2]:.3f}",
+        f"  smallest altitude (mm): min {1e3 * h[0]:.4f}, 1 % {1e3 * h[1]:.4f}, median {1e3 * h[2]:.4f}",
+        f"  critical step: bound {r['dt_bound']:.4g} s, power {r['dt_power']:.4g} s ({r['power_seconds']:.1f} s to "
+        f"compute); at time_step_factor {r['time_step_factor']:g}: {r['steps_bound']} / {r['steps_power']} steps "
+        f"to {1e6 * float(cfg['scene']['duration']):.2f} us",
+    ]
+    return lines
 
 
 def _summary(ds: xr.Dataset) -> list[str]:

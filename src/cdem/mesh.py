@@ -23,6 +23,14 @@ _TETS_PER_H3 = 5.0
 _TARGET_TOL = 0.02
 _MAX_GMSH_CALLS = 8
 
+# ``mesh.optimize``: gmsh's volume algorithm and optimisers (docs/stable_step.md)
+OPTIMIZERS = {
+    "default": {},  # Delaunay + gmsh's default optimiser (the meshes of every earlier study)
+    "netgen": {"Mesh.OptimizeNetgen": 1},  # plus Netgen's optimiser
+    "hxt": {"Mesh.Algorithm3D": 10},  # HXT instead of Delaunay
+    "threshold": {"Mesh.OptimizeThreshold": 0.5},  # gmsh's optimiser on every tet of quality < 0.5 (default 0.3)
+}
+
 
 def tet_volumes(points, tets):
     """Signed volumes (m,) of the tets: positive when (b-a, c-a, d-a) is right-handed."""
@@ -57,6 +65,14 @@ def tet_quality(points, tets):
     return np.nan_to_num(q, nan=0.0)
 
 
+def tet_altitudes(points, tets):
+    """Smallest altitude 3 V / A_max of each tet (m): the length that sets its own stable step."""
+    p = np.asarray(points, dtype=np.float64)[np.asarray(tets)]
+    area = np.stack([np.linalg.norm(np.cross(p[:, j] - p[:, i], p[:, k] - p[:, i]), axis=1)
+                     for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))], axis=1)  # 2 x face areas
+    return 6.0 * np.abs(tet_volumes(points, tets)) / area.max(axis=1)
+
+
 def unique_edges(tets):
     """Sorted unique node pairs (k, 2) of the tets' six edges."""
     tets = np.asarray(tets)
@@ -85,8 +101,10 @@ def mean_edge_length(points, tets):
     return float(np.linalg.norm(points[e[:, 1]] - points[e[:, 0]], axis=1).mean())
 
 
-def _gmsh_sphere(radius, h):
+def _gmsh_sphere(radius, h, optimize="default"):
     """Tet-mesh a sphere of ``radius`` centred at (0, 0, radius) with gmsh at size ``h``.
+
+    ``optimize`` names a set of gmsh options of :data:`OPTIMIZERS`.
 
     Returns ``(points, tets)`` with compact 0-based numbering (unused nodes
     dropped) and positive orientation, plus the gmsh version.  Single-threaded
@@ -112,6 +130,8 @@ def _gmsh_sphere(radius, h):
         opt("Mesh.MeshSizeExtendFromBoundary", 0)
         opt("Mesh.MeshSizeMin", h)
         opt("Mesh.MeshSizeMax", h)
+        for key, value in OPTIMIZERS[optimize].items():
+            opt(key, value)
         gmsh.model.add("sphere")
         vol = gmsh.model.occ.addSphere(0.0, 0.0, radius, radius)
         gmsh.model.occ.synchronize()
@@ -133,7 +153,7 @@ def _gmsh_sphere(radius, h):
     return points, orient_positive(points, tets), version
 
 
-def _size_for_target(radius, target):
+def _size_for_target(radius, target, optimize="default"):
     """Mesh at the element size whose tet count is within 2 % of ``target``.
 
     Tet count ~ h^-3: starts from an empirical estimate and updates the size with
@@ -145,7 +165,7 @@ def _size_for_target(radius, target):
     h = (_TETS_PER_H3 * volume / target) ** (1.0 / 3.0)
     history, best = [], None
     for _ in range(_MAX_GMSH_CALLS):
-        points, tets, version = _gmsh_sphere(radius, h)
+        points, tets, version = _gmsh_sphere(radius, h, optimize)
         n = len(tets)
         err = abs(n - target) / target
         if best is None or err < best[0]:
@@ -207,7 +227,7 @@ def spatial_order(points, tets, bits=10):
     return np.argsort(key, kind="stable")
 
 
-def sphere_mesh(diameter, element_size=None, target_tets=None, seed=0):
+def sphere_mesh(diameter, element_size=None, target_tets=None, seed=0, optimize="default"):
     """Linear tet mesh of a sphere of ``diameter`` (m) resting on z = 0.
 
     The sphere is centred at (0, 0, R) and the mesh is shifted so that its
@@ -216,26 +236,32 @@ def sphere_mesh(diameter, element_size=None, target_tets=None, seed=0):
     ``element_size`` is ignored).  ``seed > 0`` applies a reproducible random
     rotation about the centre and perturbs interior nodes by up to 0.1 h
     (surface nodes stay on the sphere, so the volume is unchanged); ``seed 0``
-    leaves gmsh's mesh as is.  Tets are ordered along a space-filling curve
+    leaves gmsh's mesh as is.  ``optimize`` selects gmsh's volume algorithm and
+    optimisers (:data:`OPTIMIZERS`; ``"default"`` = the meshes of every earlier
+    version, ``"netgen"`` adds Netgen's optimiser).  Tets are ordered along a space-filling curve
     (:func:`spatial_order`) for memory locality in the solver.
 
     Returns ``(points (n, 3) float64, tets (m, 4) int64, info)``; ``info`` holds
     ``element_size``, ``n_tets``, ``n_nodes``, ``seed``, ``gmsh_version``,
     ``min_quality`` and ``mean_quality`` (3 r_in / r_circ), ``mean_edge_length``,
-    ``min_edge_length``, ``volume``, ``diameter`` and ``target_tets`` (0 if unused).
+    ``min_edge_length``, ``volume``, ``diameter``, ``target_tets`` (0 if unused),
+    ``optimize`` and ``min_altitude`` (smallest :func:`tet_altitudes`).  The quality
+    3 r_in / r_circ is gmsh's "gamma".
     """
+    if optimize not in OPTIMIZERS:
+        raise ValueError(f"mesh.optimize = {optimize!r}: must be one of {', '.join(OPTIMIZERS)}")
     radius = 0.5 * float(diameter)
     if not radius > 0:
         raise ValueError(f"diameter must be > 0, got {diameter}")
     if target_tets is not None:
         if int(target_tets) < 4:
             raise ValueError(f"target_tets must be >= 4, got {target_tets}")
-        h, points, tets, version = _size_for_target(radius, int(target_tets))
+        h, points, tets, version = _size_for_target(radius, int(target_tets), optimize)
     else:
         if element_size is None or not element_size > 0:
             raise ValueError(f"element_size must be > 0, got {element_size}")
         h = float(element_size)
-        points, tets, version = _gmsh_sphere(radius, h)
+        points, tets, version = _gmsh_sphere(radius, h, optimize)
     tets = tets[spatial_order(points, tets)]  # before the seeded rotation: same topology for every seed
     if seed:
         points = _randomise(points, tets, np.array([0.0, 0.0, radius]), h, int(seed))
@@ -256,6 +282,8 @@ def sphere_mesh(diameter, element_size=None, target_tets=None, seed=0):
         "mean_edge_length": float(lengths.mean()),
         "min_edge_length": float(lengths.min()),
         "volume": float(tet_volumes(points, tets).sum()),
+        "optimize": str(optimize),
+        "min_altitude": float(tet_altitudes(points, tets).min()),
     }
     return points, tets, info
 
@@ -382,4 +410,4 @@ def mesh_from_config(cfg):
     """Sphere mesh for a resolved config: ``scene.diameter`` and the ``mesh`` section."""
     m = cfg["mesh"]
     return sphere_mesh(cfg["scene"]["diameter"], element_size=m["element_size"],
-                       target_tets=m["target_tets"], seed=m["seed"])
+                       target_tets=m["target_tets"], seed=m["seed"], optimize=m.get("optimize", "default"))

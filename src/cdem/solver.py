@@ -57,6 +57,8 @@ class Parameters:
     blowup_energy_factor: float = 10.0
     max_energy_residual: float = 0.05
     objective_stress: bool = True
+    time_step_method: str = "bound"
+    mass_scaling_dt: float | None = None
 
     @classmethod
     def from_config(cls, cfg: dict) -> "Parameters":
@@ -82,6 +84,8 @@ class Parameters:
             blowup_energy_factor=float(nu.get("blowup_energy_factor", 10.0)),
             max_energy_residual=float(nu.get("max_energy_residual", 0.05)),
             objective_stress=bool(nu.get("objective_stress", True)),
+            time_step_method=str(nu.get("time_step_method", "bound")),
+            mass_scaling_dt=None if nu.get("mass_scaling_dt") is None else float(nu["mass_scaling_dt"]),
         )
 
     # elastic constants
@@ -121,6 +125,13 @@ class Simulation:
         self.mass = np.tile(p.density * b.volume / 4.0, 4)
         # rigid plane: penalty k_w = beta E h_min of the node's block
         self.k_wall = np.tile(p.wall_stiffness_factor * p.youngs_modulus * b.h_min if wall else np.zeros(b.n_tets), 4)  # per node
+        self.lumped_mass = self.mass  # before mass scaling
+        self.added_mass_fraction = 0.0
+        if p.mass_scaling_dt is not None:  # selective mass scaling of the nodes below the target step
+            from .stable_step import scaled_mass
+
+            self.mass = scaled_mass(self, p.mass_scaling_dt)
+            self.added_mass_fraction = float((self.mass.sum() - self.lumped_mass.sum()) / self.lumped_mass.sum())
         self.dt_critical = self.critical_time_step()
         if not 0.0 < p.time_step_factor <= 1.0:
             raise ValueError(
@@ -157,13 +168,27 @@ class Simulation:
         self.n_steps = 0
 
     # ------------------------------------------------------------------ time step
-    def critical_time_step(self) -> float:
-        """Smallest critical step 2/omega over all nodes (MODEL.md §2).
+    def critical_time_step(self, method: str | None = None) -> float:
+        """Critical step 2/omega_max (MODEL.md §2) by ``numerics.time_step_method``.
 
-        omega² of a node bounds the sum of its block's (2 c_p / h_min)² and the
-        Gershgorin bound of its springs and wall, (2 Σ k_spring + k_wall) / m, using
-        λmax(A + B) <= λmax(A) + λmax(B).
+        ``"bound"``: the smallest critical step over all nodes; omega² of a node bounds
+        the sum of its block's (2 c_p / h_min)² and the Gershgorin bound of its springs
+        and wall, (2 Σ k_spring + k_wall) / m, using λmax(A + B) <= λmax(A) + λmax(B).
+        ``"power"``: omega_max of the linearised model itself, by a Lanczos iteration
+        (:mod:`cdem.stable_step`; its record goes to ``self.stable_step_info``).
         """
+        method = self.params.time_step_method if method is None else method
+        if method == "power":
+            from .stable_step import power_time_step
+
+            dt, self.stable_step_info = power_time_step(self)
+            return dt
+        if method != "bound":
+            raise ValueError(f"numerics.time_step_method = {method!r}: must be 'bound' or 'power'")
+        if self.mass is not self.lumped_mass:  # mass-scaled: the block term scales with 1/m too
+            from .stable_step import node_stiffness
+
+            return float(2.0 / math.sqrt((node_stiffness(self) / self.mass).max()))
         b, p = self.blocks, self.params
         c_p = math.sqrt(p.p_wave_modulus / p.density)
         omega_block = np.tile(2.0 * c_p / b.h_min, 4)

@@ -1,0 +1,163 @@
+"""The stable step from ω_max (numerics.time_step_method = power), mesh optimisers, mass scaling.
+
+The reference is independent of :mod:`cdem.stable_step`: K assembled column by column
+by central finite differences of the model's own (objective) force kernels, and the
+dense eigenvalues of M^-1/2 K M^-1/2 by ``numpy.linalg.eigvalsh``.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from cdem import kernels
+from cdem.config import ConfigError, load_config
+from cdem.mesh import box_mesh, sphere_mesh, tet_altitudes
+from cdem.solver import Parameters, Simulation, SimulationDiverged
+from cdem.stable_step import max_frequency, round_down
+from cdem.topology import build_blocks
+
+ELASTIC = dict(fracture=False, local_damping=0.0)
+
+
+@pytest.fixture(scope="module")
+def tiny_sphere():
+    points, tets, _ = sphere_mesh(0.01, element_size=4e-3)  # 60 tets
+    assert 20 <= len(tets) <= 100
+    return points, tets
+
+
+def dense_stiffness(sim):
+    """K (3n x 3n, dof 3-major like the (3, n) arrays) by central differences of the forces."""
+    b, p = sim.blocks, sim.params
+    nn = b.n_nodes
+
+    def force(x):
+        f, w = np.zeros((3, nn)), np.zeros(b.n_tets)
+        kernels.block_forces(x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, f, w, False)
+        s = Simulation(b, p, wall=sim.wall)  # springs from zero: total force of the displacement x - x0
+        s.x = x.copy()
+        s.update_springs(x - b.x0, 1.0)
+        f += (s.spring_force[:, b.node_spring] * b.node_sign).sum(axis=1)
+        return f - sim.k_wall * (x - b.x0)  # the plane's penalty, every node in contact
+
+    eps = 1e-9
+    k = np.zeros((3 * nn, 3 * nn))
+    for j in range(3 * nn):
+        e = np.zeros(3 * nn)
+        e[j] = eps
+        e = e.reshape(3, nn)
+        k[:, j] = -(force(b.x0 + e) - force(b.x0 - e)).ravel() / (2 * eps)
+    return k
+
+
+@pytest.mark.parametrize("wall", [True, False])
+def test_omega_max_matches_dense_eigenvalues(tiny_sphere, wall):
+    sim = Simulation(build_blocks(*tiny_sphere), Parameters(), wall=wall)
+    k = dense_stiffness(sim)
+    assert np.abs(k - k.T).max() < 1e-8 * np.abs(k).max()  # symmetric: a conservative linear model
+    m = np.tile(sim.mass, 3)
+    lam = np.linalg.eigvalsh(0.5 * (k + k.T) / np.sqrt(np.outer(m, m)))
+    r = max_frequency(sim, wall=wall)
+    assert r["ritz"] == pytest.approx(lam[-1], rel=1e-7)
+    assert r["omega_max"] >= math.sqrt(lam[-1]) * (1 - 1e-9)  # Ritz value + residual: not below the exact one
+    dt_exact = 2.0 / math.sqrt(lam[-1])
+    dt = sim.critical_time_step("power")
+    assert dt <= dt_exact and dt == pytest.approx(dt_exact, rel=2e-3)  # rounded down to 4 digits
+    # the Gershgorin bound is below the exact limit (pessimistic), not above
+    assert sim.critical_time_step("bound") < dt_exact
+
+
+def test_round_down():
+    assert round_down(3.88691e-9) == pytest.approx(3.886e-9, rel=1e-12)
+    assert round_down(3.88691e-9) <= 3.88691e-9
+
+
+def free_vibration(blocks, dt, n_steps=4000):
+    """Free body (no wall), damping 0, fracture off, random nodal velocities of 1 m/s (every
+    mode excited, linear range) for ``n_steps``: the largest |energy residual| / E0 over
+    the first and the second half.  The stability map's criterion (the solver's own
+    blow-up detection, SimulationDiverged); the residual check is relaxed because the
+    energy sampled at mid-step velocities is off by O(1) for modes near ω dt = 2 (the
+    scheme conserves a shadow energy), without growing."""
+    sim = Simulation(blocks, Parameters(**ELASTIC, max_energy_residual=1e9), wall=False, dt=dt)
+    sim.v[:] = np.random.default_rng(1).standard_normal(sim.v.shape)
+    hist = sim.run(n_steps * dt, 100 * dt)
+    r = np.abs(hist["energy_residual"]) / sim.initial_kinetic_energy
+    return r[: r.size // 2].max(), r[r.size // 2:].max()
+
+
+def test_power_step_is_the_stability_limit(tiny_sphere):
+    blocks = build_blocks(*tiny_sphere)
+    dt = Simulation(blocks, Parameters(time_step_method="power"), wall=False).dt_critical
+    first, second = free_vibration(blocks, 0.95 * dt)
+    assert first < 0.5 and second < 1.2 * first  # bounded, not growing
+    with pytest.raises(SimulationDiverged):
+        free_vibration(blocks, 1.02 * dt)
+
+
+def test_default_method_is_the_bound_bit_for_bit(tiny_sphere):
+    """``bound`` (the default) is the earlier estimate, recomputed here from its formula."""
+    assert load_config()["numerics"]["time_step_method"] == "bound"
+    assert Parameters.from_config(load_config()).time_step_method == "bound"
+    b = build_blocks(*tiny_sphere)
+    p = Parameters()
+    sim = Simulation(b, p)
+    c_p = math.sqrt(p.p_wave_modulus / p.density)
+    k_node = sim.k_wall.copy()
+    np.add.at(k_node, b.spring_a, 2.0 * sim.k_normal)
+    np.add.at(k_node, b.spring_b, 2.0 * sim.k_normal)
+    expected = float(2.0 / math.sqrt((np.tile(2.0 * c_p / b.h_min, 4) ** 2 + k_node / sim.mass).max()))
+    assert sim.dt_critical == expected
+    assert sim.dt == p.time_step_factor * expected
+    assert sim.added_mass_fraction == 0.0 and sim.mass is sim.lumped_mass
+
+
+def test_config_keys():
+    cfg = load_config(overrides=["numerics.time_step_method=power", "mesh.optimize=netgen",
+                                 "numerics.mass_scaling_dt=5e-9"])
+    p = Parameters.from_config(cfg)
+    assert (p.time_step_method, p.mass_scaling_dt) == ("power", 5e-9)
+    for bad in ("numerics.time_step_method=exact", "mesh.optimize=best", "numerics.mass_scaling_dt=0"):
+        with pytest.raises(ConfigError):
+            load_config(overrides=[bad])
+
+
+def test_mass_scaling_adds_mass_only_where_needed(tiny_sphere):
+    b = build_blocks(*tiny_sphere)
+    dt0 = Simulation(b, Parameters()).dt_critical
+    target = 1.1 * dt0
+    sim = Simulation(b, Parameters(mass_scaling_dt=target))
+    assert sim.dt_critical == pytest.approx(target, rel=1e-12)  # the bound now sits at the target
+    added = sim.mass > sim.lumped_mass
+    assert 0 < added.sum() < added.size and 0 < sim.added_mass_fraction < 0.2
+    # the power step with the scaled masses still limits stability
+    power = Simulation(b, Parameters(mass_scaling_dt=target, time_step_method="power"), wall=False)
+    assert power.dt_critical > target
+    r = max_frequency(power, wall=False)
+    assert 2.0 / r["omega_max"] >= power.dt_critical
+    # unchanged below the smallest per-node step: nothing added
+    assert Simulation(b, Parameters(mass_scaling_dt=0.5 * dt0)).added_mass_fraction == 0.0
+
+
+def test_mesh_optimisers_and_altitudes():
+    pts, tets = box_mesh(1, 1, 1, 1e-3, 1e-3, 1e-3)
+    alt = tet_altitudes(pts, tets)
+    assert alt == pytest.approx(build_blocks(pts, tets).h_min, rel=1e-12)
+    p0, t0, i0 = sphere_mesh(0.01, element_size=1.5e-3)
+    p1, t1, i1 = sphere_mesh(0.01, element_size=1.5e-3, optimize="default")
+    assert np.array_equal(p0, p1) and np.array_equal(t0, t1)
+    _, _, i2 = sphere_mesh(0.01, element_size=1.5e-3, optimize="netgen")
+    assert i2["optimize"] == "netgen" and i2["min_quality"] > i0["min_quality"]
+    with pytest.raises(ValueError, match="optimize"):
+        sphere_mesh(0.01, element_size=1.5e-3, optimize="best")
+
+
+def test_inspect_reports_quality_altitude_and_steps(tmp_path, tiny_sphere):
+    import xarray as xr
+
+    from cdem.inspect import describe
+    from cdem.mesh import write_mesh
+
+    write_mesh(tmp_path / "m.nc", *tiny_sphere, {"optimize": "default"})
+    text = describe(xr.load_dataset(tmp_path / "m.nc"), "m.nc")
+    assert "smallest altitude (mm): min" in text and "critical step: bound" in text and "power" in text
