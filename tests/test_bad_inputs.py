@@ -6,7 +6,6 @@ already there (including a previous output) are byte-for-byte and mtime
 unchanged.  All refusals must happen before any work: the config, the
 velocity, the mesh and the output path are checked before the solver starts.
 """
-import os
 import shutil
 import subprocess
 import sys

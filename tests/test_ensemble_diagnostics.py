@@ -1,6 +1,5 @@
 """Issue 4: the interpenetration diagnostic, the ensemble statistics, the band and
 model-study figures (synthetic data), and dry runs of the ensemble/model_study targets."""
-import json
 import re
 import shutil
 import subprocess

@@ -1,10 +1,8 @@
 """The Snakemake workflow: dry run, lint, config validation, rerun triggers, end to end."""
 import json
-import os
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest

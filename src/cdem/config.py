@@ -21,46 +21,17 @@ import yaml
 
 SCHEMA_PATH = Path(__file__).parent / "config.schema.json"
 
-DEFAULTS = {
-    "material": {
-        "density": 3200.0,  # kg/m3
-        "youngs_modulus": 60.0e9,  # Pa
-        "poisson_ratio": 0.25,
-        "cohesion": 36.0e6,  # Pa
-        "tensile_strength": 12.0e6,  # Pa
-        "friction_angle": 40.0,  # deg
-        "dilation_angle": 10.0,  # deg
-        "tensile_fracture_energy": 100.0,  # Pa*m
-        "shear_fracture_energy": 500.0,  # Pa*m
-        "rate_exponent_tensile": 0.3333,  # e2
-        "rate_exponent_shear": 0.3333,  # e1
-    },
-    "scene": {
-        "diameter": 0.010,  # m
-        "velocities": [25.0, 50.0, 75.0, 100.0, 125.0, 150.0],  # m/s
-        "duration": 150.67e-6,  # s
-        "output_interval": 0.5e-6,  # s
-        "snapshot_times": [],  # s; extra full-state snapshots (the final state is always stored)
-        "wall_friction": 0.839,  # tan(40 deg)
-    },
-    "mesh": {
-        "element_size": 0.6e-3,  # m
-        "target_tets": None,
-        "seed": 0,
-    },
-    "numerics": {
-        "spring_stiffness_factor": 10.0,
-        "time_step_factor": 0.5,
-        "local_damping": 0.05,
-        "fracture": True,
-        "wall_stiffness_factor": 1.0,
-        "rate_scaled_fracture_energy": False,
-        "blowup_energy_factor": 10.0,
-        "max_energy_residual": 0.05,  # |E0 - sum of energies| / E0 above which a run is declared diverged
-        "checkpoint_interval": 10.0e-6,  # s of simulated time; null = no checkpoints
-        "objective_stress": True,  # false: small-strain blocks without rotation (model study only)
-    },
-}
+def _schema_defaults(schema: dict) -> dict:
+    """{section: {key: default}} of the cdem sections of the JSON schema."""
+    return {
+        section: {key: copy.deepcopy(prop["default"]) for key, prop in spec["properties"].items()}
+        for section, spec in schema["properties"].items()
+        if "properties" in spec
+    }
+
+
+#: Every key's default, read from the JSON schema (the single source of the defaults).
+DEFAULTS = _schema_defaults(json.loads(SCHEMA_PATH.read_text()))
 
 # Extra explanations appended to upper-bound range errors, by dotted key.
 _HINTS = {

@@ -100,6 +100,12 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
     ds["time"].attrs.update(units="s", long_name="simulated time")
     ds.attrs.update(provenance_attrs(cfg, kind="run"))
     ds.attrs["title"] = f"CDEM impact of a brittle sphere at {velocity:g} m/s"
+    ds["added_mass_fraction"] = ((), float(sim.added_mass_fraction), {
+        "units": "1", "long_name": "mass added by selective mass scaling over the lumped mass (numerics.mass_scaling_dt)"})
+    info = getattr(sim, "stable_step_info", None)  # numerics.time_step_method = power
+    if info is not None:
+        ds.attrs.update(omega_max=float(info["omega_max"]), omega_max_products=int(info["products"]),
+                        omega_max_seconds=float(info["seconds"]))
     return ds
 
 

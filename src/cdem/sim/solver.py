@@ -14,74 +14,95 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
+from cdem.config import DEFAULTS
+from cdem.variables import ENERGIES
+
 from .topology import Blocks, build_blocks
-
-ENERGIES = (
-    "kinetic_energy",
-    "element_strain_energy",
-    "spring_strain_energy",
-    "spring_fracture_energy",
-    "friction_energy",
-    "damping_energy",
-    "wall_strain_energy",
-    "wall_friction_energy",
-)
-
 
 class SimulationDiverged(RuntimeError):
     """The explicit integration blew up (non-finite state or runaway energy)."""
 
 
+#: Parameters field -> (config section, key); every default comes from the config schema.
+_PARAMETER_KEYS = {
+    "density": ("material", "density"),
+    "youngs_modulus": ("material", "youngs_modulus"),
+    "poisson_ratio": ("material", "poisson_ratio"),
+    "cohesion": ("material", "cohesion"),
+    "tensile_strength": ("material", "tensile_strength"),
+    "friction_angle": ("material", "friction_angle"),
+    "tensile_fracture_energy": ("material", "tensile_fracture_energy"),
+    "shear_fracture_energy": ("material", "shear_fracture_energy"),
+    "rate_exponent_tensile": ("material", "rate_exponent_tensile"),
+    "rate_exponent_shear": ("material", "rate_exponent_shear"),
+    "wall_friction": ("scene", "wall_friction"),
+    "spring_stiffness_factor": ("numerics", "spring_stiffness_factor"),
+    "time_step_factor": ("numerics", "time_step_factor"),
+    "local_damping": ("numerics", "local_damping"),
+    "fracture": ("numerics", "fracture"),
+    "wall_stiffness_factor": ("numerics", "wall_stiffness_factor"),
+    "rate_scaled_fracture_energy": ("numerics", "rate_scaled_fracture_energy"),
+    "blowup_energy_factor": ("numerics", "blowup_energy_factor"),
+    "max_energy_residual": ("numerics", "max_energy_residual"),
+    "objective_stress": ("numerics", "objective_stress"),
+    "time_step_method": ("numerics", "time_step_method"),
+    "mass_scaling_dt": ("numerics", "mass_scaling_dt"),
+}
+
+
+def _default(field: str):
+    section, key = _PARAMETER_KEYS[field]
+    return DEFAULTS[section][key]
+
+
 @dataclass(frozen=True)
 class Parameters:
-    """Material and numerical parameters in SI units (MODEL.md §1, §8)."""
+    """Material and numerical parameters in SI units (MODEL.md §1, §8).
 
-    density: float = 3200.0
-    youngs_modulus: float = 60.0e9
-    poisson_ratio: float = 0.25
-    cohesion: float = 36.0e6
-    tensile_strength: float = 12.0e6
-    friction_angle: float = 40.0  # deg
-    tensile_fracture_energy: float = 100.0
-    shear_fracture_energy: float = 500.0
-    rate_exponent_tensile: float = 1.0 / 3.0
-    rate_exponent_shear: float = 1.0 / 3.0
-    wall_friction: float = math.tan(math.radians(40.0))
-    spring_stiffness_factor: float = 10.0
-    time_step_factor: float = 0.5
-    local_damping: float = 0.05
-    fracture: bool = True
-    wall_stiffness_factor: float = 1.0
-    rate_scaled_fracture_energy: bool = False
-    blowup_energy_factor: float = 10.0
-    max_energy_residual: float = 0.05
-    objective_stress: bool = True
+    ``Parameters()`` holds the config defaults (the JSON schema's); :meth:`from_config`
+    reads a resolved config.  Angles in degrees.
+    """
+
+    density: float = _default("density")
+    youngs_modulus: float = _default("youngs_modulus")
+    poisson_ratio: float = _default("poisson_ratio")
+    cohesion: float = _default("cohesion")
+    tensile_strength: float = _default("tensile_strength")
+    friction_angle: float = _default("friction_angle")
+    tensile_fracture_energy: float = _default("tensile_fracture_energy")
+    shear_fracture_energy: float = _default("shear_fracture_energy")
+    rate_exponent_tensile: float = _default("rate_exponent_tensile")
+    rate_exponent_shear: float = _default("rate_exponent_shear")
+    wall_friction: float = _default("wall_friction")
+    spring_stiffness_factor: float = _default("spring_stiffness_factor")
+    time_step_factor: float = _default("time_step_factor")
+    local_damping: float = _default("local_damping")
+    fracture: bool = _default("fracture")
+    wall_stiffness_factor: float = _default("wall_stiffness_factor")
+    rate_scaled_fracture_energy: bool = _default("rate_scaled_fracture_energy")
+    blowup_energy_factor: float = _default("blowup_energy_factor")
+    max_energy_residual: float = _default("max_energy_residual")
+    objective_stress: bool = _default("objective_stress")
+    time_step_method: str = _default("time_step_method")
+    mass_scaling_dt: float | None = _default("mass_scaling_dt")
 
     @classmethod
     def from_config(cls, cfg: dict) -> "Parameters":
-        m, sc, nu = cfg["material"], cfg["scene"], cfg["numerics"]
-        return cls(
-            density=float(m["density"]),
-            youngs_modulus=float(m["youngs_modulus"]),
-            poisson_ratio=float(m["poisson_ratio"]),
-            cohesion=float(m["cohesion"]),
-            tensile_strength=float(m["tensile_strength"]),
-            friction_angle=float(m["friction_angle"]),
-            tensile_fracture_energy=float(m["tensile_fracture_energy"]),
-            shear_fracture_energy=float(m["shear_fracture_energy"]),
-            rate_exponent_tensile=float(m["rate_exponent_tensile"]),
-            rate_exponent_shear=float(m["rate_exponent_shear"]),
-            wall_friction=float(sc["wall_friction"]),
-            spring_stiffness_factor=float(nu["spring_stiffness_factor"]),
-            time_step_factor=float(nu["time_step_factor"]),
-            local_damping=float(nu["local_damping"]),
-            fracture=bool(nu["fracture"]),
-            wall_stiffness_factor=float(nu.get("wall_stiffness_factor", 1.0)),
-            rate_scaled_fracture_energy=bool(nu.get("rate_scaled_fracture_energy", False)),
-            blowup_energy_factor=float(nu.get("blowup_energy_factor", 10.0)),
-            max_energy_residual=float(nu.get("max_energy_residual", 0.05)),
-            objective_stress=bool(nu.get("objective_stress", True)),
-        )
+        """The parameters of a resolved config (a key missing from ``cfg`` takes its default)."""
+        values = {}
+        for field, (section, key) in _PARAMETER_KEYS.items():
+            value = cfg.get(section, {}).get(key, DEFAULTS[section][key])
+            default = DEFAULTS[section][key]
+            if value is not None and isinstance(default, bool):
+                value = bool(value)
+            elif value is not None and isinstance(default, float):
+                value = float(value)
+            elif value is not None and isinstance(default, str):
+                value = str(value)
+            elif value is not None:
+                value = float(value)  # a number whose default is null
+            values[field] = value
+        return cls(**values)
 
     # elastic constants
     @property
@@ -120,6 +141,22 @@ class Simulation:
         self.mass = np.tile(p.density * b.volume / 4.0, 4)
         # rigid plane: penalty k_w = beta E h_min of the node's block
         self.k_wall = np.tile(p.wall_stiffness_factor * p.youngs_modulus * b.h_min if wall else np.zeros(b.n_tets), 4)  # per node
+        self.tan_phi = math.tan(math.radians(p.friction_angle))
+        # the interface springs as three records (kernels.SpringGeometry, SpringState, InterfaceLaw)
+        self.geometry = kernels.SpringGeometry(b.spring_a, b.spring_b, b.spring_area, b.spring_length, self.k_normal)
+        self.law = kernels.InterfaceLaw(
+            fracture=bool(p.fracture), shear_ratio=float(self.shear_ratio), tensile_strength=float(p.tensile_strength),
+            cohesion=float(p.cohesion), tan_phi=float(self.tan_phi), gf_t=float(p.tensile_fracture_energy),
+            gf_s=float(p.shear_fracture_energy), e_t=float(p.rate_exponent_tensile),
+            e_s=float(p.rate_exponent_shear), rate_scaled_gf=bool(p.rate_scaled_fracture_energy),
+        )
+        self.lumped_mass = self.mass  # before mass scaling
+        self.added_mass_fraction = 0.0
+        if p.mass_scaling_dt is not None:  # selective mass scaling of the nodes below the target step
+            from .stable_step import scaled_mass
+
+            self.mass = scaled_mass(self, p.mass_scaling_dt)
+            self.added_mass_fraction = float((self.mass.sum() - self.lumped_mass.sum()) / self.lumped_mass.sum())
         self.dt_critical = self.critical_time_step()
         if not 0.0 < p.time_step_factor <= 1.0:
             raise ValueError(
@@ -134,9 +171,6 @@ class Simulation:
         self.w_block = np.zeros(b.n_tets)
         self.v_mid = np.zeros((3, nn))
         self.normal = np.zeros((3, b.n_faces))  # current unit normal of block A's face of every interface
-        self.tan_phi = math.tan(math.radians(p.friction_angle))
-        # the interface springs as three records (kernels.SpringGeometry, SpringState, InterfaceLaw)
-        self.geometry = kernels.SpringGeometry(b.spring_a, b.spring_b, b.spring_area, b.spring_length, self.k_normal)
         self.springs = kernels.SpringState(
             fn=np.zeros(ns), fs=np.zeros((3, ns)), u_pn=np.zeros(ns), u_ps=np.zeros(ns),
             softening_t=np.zeros(ns, np.int8), softening_c=np.zeros(ns, np.int8),
@@ -144,12 +178,6 @@ class Simulation:
             strength_t=np.full(ns, p.tensile_strength), strength_c=np.full(ns, p.cohesion),
             w_fracture=np.zeros(ns), w_friction=np.zeros(ns),
             force=np.zeros((3, ns + 1)),
-        )
-        self.law = kernels.InterfaceLaw(
-            fracture=bool(p.fracture), shear_ratio=float(self.shear_ratio), tensile_strength=float(p.tensile_strength),
-            cohesion=float(p.cohesion), tan_phi=float(self.tan_phi), gf_t=float(p.tensile_fracture_energy),
-            gf_s=float(p.shear_fracture_energy), e_t=float(p.rate_exponent_tensile),
-            e_s=float(p.rate_exponent_shear), rate_scaled_gf=bool(p.rate_scaled_fracture_energy),
         )
         self.active = np.zeros(ns, np.bool_)  # scratch: springs handed to kernels.spring_law
         self.wall_fn = np.zeros(nn)
@@ -160,13 +188,27 @@ class Simulation:
         self.n_steps = 0
 
     # ------------------------------------------------------------------ time step
-    def critical_time_step(self) -> float:
-        """Smallest critical step 2/omega over all nodes (MODEL.md §2).
+    def critical_time_step(self, method: str | None = None) -> float:
+        """Critical step 2/omega_max (MODEL.md §2) by ``numerics.time_step_method``.
 
-        omega² of a node bounds the sum of its block's (2 c_p / h_min)² and the
-        Gershgorin bound of its springs and wall, (2 Σ k_spring + k_wall) / m, using
-        λmax(A + B) <= λmax(A) + λmax(B).
+        ``"bound"``: the smallest critical step over all nodes; omega² of a node bounds
+        the sum of its block's (2 c_p / h_min)² and the Gershgorin bound of its springs
+        and wall, (2 Σ k_spring + k_wall) / m, using λmax(A + B) <= λmax(A) + λmax(B).
+        ``"power"``: omega_max of the linearised model itself, by a Lanczos iteration
+        (:mod:`cdem.stable_step`; its record goes to ``self.stable_step_info``).
         """
+        method = self.params.time_step_method if method is None else method
+        if method == "power":
+            from .stable_step import power_time_step
+
+            dt, self.stable_step_info = power_time_step(self)
+            return dt
+        if method != "bound":
+            raise ValueError(f"numerics.time_step_method = {method!r}: must be 'bound' or 'power'")
+        if self.mass is not self.lumped_mass:  # mass-scaled: the block term scales with 1/m too
+            from .stable_step import node_stiffness
+
+            return float(2.0 / math.sqrt((node_stiffness(self) / self.mass).max()))
         b, p = self.blocks, self.params
         c_p = math.sqrt(p.p_wave_modulus / p.density)
         omega_block = np.tile(2.0 * c_p / b.h_min, 4)
