@@ -28,7 +28,8 @@ MODEL_SECTION_8 = {
 EXTRA_NUMERICS = {"wall_stiffness_factor": 1.0, "rate_scaled_fracture_energy": False,
                   "blowup_energy_factor": 10.0, "max_energy_residual": 0.05, "checkpoint_interval": 10.0e-6,
                   "objective_stress": True, "time_step_method": "bound", "mass_scaling_dt": None,
-                  "fragment_rule": "any_spring_intact"}
+                  "fragment_rule": "any_spring_intact", "strain_rate_measure": "spring",
+                  "strain_rate_memory": "current", "damping": "local"}
 
 
 def write(tmp_path, text, name="c.yaml"):

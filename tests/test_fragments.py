@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from cdem.post.fragments import (d50, fragment_properties, fragments_dataset, fragments_from_run,
-                            grading_curve, label_fragments, mean_damage)
+from cdem.post.fragments import (FRAGMENT_RULES, d50, fragment_properties, fragments_dataset,
+                                 fragments_from_run, grading_curve, interior_damage,
+                                 label_fragments, mean_damage)
 
 RHO = 3200.0
 MM = 1e-3
@@ -73,6 +74,21 @@ def test_two_tets_one_face():
     assert np.array_equal(label_fragments(2, face_tets, np.array([1, 0, 0], np.int8)), [0, 0])
     assert np.array_equal(label_fragments(2, face_tets, np.array([1, 1, 0], np.int8)), [0, 0])
     assert np.array_equal(label_fragments(2, face_tets, np.array([1, 1, 1], np.int8)), [0, 1])
+
+
+def test_fragment_rules():
+    face_tets = np.array([[0, 1]])
+    rule = "two_of_three_broken"
+    assert set(FRAGMENT_RULES) == {"any_spring_intact", "two_of_three_broken"}
+    for broken, default, two in (([0, 0, 0], [0, 0], [0, 0]), ([0, 1, 0], [0, 0], [0, 0]),
+                                 ([1, 0, 1], [0, 0], [0, 1]), ([1, 1, 1], [0, 1], [0, 1])):
+        broken = np.array(broken, np.int8)
+        assert np.array_equal(label_fragments(2, face_tets, broken), default)
+        assert np.array_equal(label_fragments(2, face_tets, broken, rule="any_spring_intact"),
+                              default)
+        assert np.array_equal(label_fragments(2, face_tets, broken, rule=rule), two)
+    with pytest.raises(ValueError, match="unknown fragment rule"):
+        label_fragments(2, face_tets, np.zeros(3), rule="all_broken")
 
 
 def test_box_row_cut_volumes_diameters_masses():
@@ -148,79 +164,168 @@ def test_labels_deterministic():
 # ---------------------------------------------------------------- grading and D50
 
 def test_grading_curve_equal_masses():
-    sizes, passing = grading_curve(np.array([8, 2, 1, 4]) * MM, np.ones(4))
+    sizes, passing, position = grading_curve(np.array([8, 2, 1, 4]) * MM, np.ones(4))
     np.testing.assert_array_equal(sizes, np.array([1, 2, 4, 8]) * MM)
     np.testing.assert_array_equal(passing, [0.25, 0.5, 0.75, 1.0])
-    assert d50(np.array([8, 2, 1, 4]) * MM, np.ones(4)) == 2 * MM
+    np.testing.assert_array_equal(position, [0.125, 0.375, 0.625, 0.875])   # mid-step
+    # equal masses: the sample median, here the geometric mean of the two middle sizes
+    assert d50(np.array([8, 2, 1, 4]) * MM, np.ones(4)) == pytest.approx(math.sqrt(8) * MM,
+                                                                          rel=1e-12)
 
 
 def test_grading_curve_merges_equal_sizes():
-    sizes, passing = grading_curve([2.0, 1.0, 2.0], [1.0, 1.0, 2.0])
+    sizes, passing, position = grading_curve([2.0, 1.0, 2.0], [1.0, 1.0, 2.0])
     np.testing.assert_array_equal(sizes, [1.0, 2.0])
     np.testing.assert_array_equal(passing, [0.25, 1.0])
+    np.testing.assert_array_equal(position, [0.125, 0.625])
 
 
-def test_d50_log_interpolation():
-    # masses 1,2,3,4 -> passing 0.1, 0.3, 0.6, 1.0; 0.5 lies 2/3 of the way from
-    # size 2 to size 4 in log size: exp(ln 2 + (2/3) ln 2) = 2 * 2**(2/3)
-    assert d50([1.0, 2.0, 4.0, 8.0], [1.0, 2.0, 3.0, 4.0]) == pytest.approx(2 * 2 ** (2 / 3),
+def test_d50_log_interpolation_between_plotting_positions():
+    # masses 1,2,3,4 -> passing 0.1, 0.3, 0.6, 1.0, plotting positions 0.05, 0.2,
+    # 0.45, 0.8; 0.5 lies 1/7 of the way from size 4 to size 8: 4 * 2**(1/7)
+    assert d50([1.0, 2.0, 4.0, 8.0], [1.0, 2.0, 3.0, 4.0]) == pytest.approx(4 * 2 ** (1 / 7),
                                                                              rel=1e-12)
+    # 0.5 exactly on a plotting position: that size
+    assert d50([1.0, 2.0, 4.0], [1.0, 2.0, 1.0]) == 2.0
 
 
-def test_d50_single_fragment_and_dominant_smallest():
+def test_d50_dominant_body_plus_chips():
+    """25 m/s: one body of 9.98 mm with 99 % (or 99.9 %) of the mass, the rest in chips."""
+    rng = np.random.default_rng(1)
+    for w in (0.99, 0.999):
+        chips = rng.uniform(0.3, 1.5, 40) * MM
+        chip_mass = (1 - w) * chips**3 / np.sum(chips**3)
+        size = np.concatenate([chips, [9.98 * MM]])
+        mass = np.concatenate([chip_mass, [w]])
+        got = d50(size, mass)
+        # the body's step runs from 1 - w to 1, its plotting position 1 - w/2 > 0.5:
+        # D50 lies between the largest chip and the body, at the stated distance
+        biggest = np.argmax(chips)
+        expected = 9.98 * MM * (chips[biggest] / (9.98 * MM)) ** (
+            (1 - w) / (w + chip_mass[biggest]))
+        assert got == pytest.approx(expected, rel=1e-12)
+        assert 0.96 * 9.98 * MM < got <= 9.98 * MM
+        assert abs(got / (9.98 * MM) - 1) < (1 - w) / w * math.log(9.98 * MM / chips.max())
+    # the same body below its chips in size order (a large fragment in the middle)
+    size = np.array([0.5, 0.6, 9.98, 12.0]) * MM
+    mass = np.array([0.002, 0.003, 0.99, 0.005])
+    assert 9.98 * MM * 0.97 < d50(size, mass) < 9.98 * MM * 1.03
+
+
+def test_d50_two_equal_fragments():
+    assert d50([2 * MM, 8 * MM], [1.0, 1.0]) == pytest.approx(4 * MM, rel=1e-12)
+    assert d50([3 * MM, 3 * MM], [1.0, 1.0]) == 3 * MM
+
+
+def test_d50_many_equal_fragments():
+    # identical fragments: their size
+    assert d50(np.full(1000, 1.7 * MM), np.ones(1000)) == pytest.approx(1.7 * MM, rel=1e-12)
+    # equal masses, distinct sizes: the sample median (odd n: the middle one)
+    size = np.random.default_rng(2).permutation(np.geomspace(0.1, 10.0, 101)) * MM
+    assert d50(size, np.ones(101)) == pytest.approx(np.median(size), rel=1e-12)
+    even = size[:100]
+    mid = np.sort(even)[49:51]
+    assert d50(even, np.ones(100)) == pytest.approx(math.sqrt(mid[0] * mid[1]), rel=1e-12)
+
+
+def test_d50_log_normal_sample():
+    # sizes log-normal (median 1 mm, sigma 0.5), mass ~ d^3: the mass distribution of
+    # ln d is normal with mean ln(1 mm) + 3 sigma^2, so the mass-median is exp(0.75) mm
+    sigma = 0.5
+    size = np.random.default_rng(3).lognormal(math.log(MM), sigma, 200_000)
+    mass = RHO * math.pi / 6 * size**3
+    got = d50(size, mass)
+    assert got == pytest.approx(MM * math.exp(3 * sigma**2), rel=0.02)
+    # and the empirical weighted median of the same sample, to far better accuracy
+    order = np.argsort(size)
+    cum = np.cumsum(mass[order]) / mass.sum()
+    assert got == pytest.approx(size[order][np.searchsorted(cum, 0.5)], rel=1e-3)
+
+
+def test_d50_single_fragment_and_degenerate():
     assert d50([0.01], [4.0]) == 0.01
-    assert d50([1.0, 5.0], [3.0, 1.0]) == 1.0       # smallest size passes 75 %
+    # two fragments of unequal mass: p = 0.375, 0.875, 1/4 of the log step
+    assert d50([1.0, 5.0], [3.0, 1.0]) == pytest.approx(5 ** 0.25, rel=1e-12)
+    # clamped outside the plotting positions (zero-mass neighbours)
+    assert d50([1.0, 5.0], [1.0, 0.0]) == 1.0
+    assert d50([1.0, 5.0], [0.0, 1.0]) == 5.0
     assert math.isnan(d50([], []))
+    assert math.isnan(d50([1.0, 2.0], [0.0, 0.0]))
 
 
 # ---------------------------------------------------------------- damage factors
 
 def damage_case():
-    """Tets 0-1-2 in a chain plus isolated tet 3; face (0,1) fully broken.
+    """Two damaged fragments and a single tet (all numbers chosen by hand).
 
-    Springs 0-2 (face 0, broken): area 1, 2, 3, F = 1.
-    Springs 3-5 (face 1, intact face): area 1, 1, 2; F_dt 0.2, 0.4, 1; F_dc 0, 0.3, 1
-    (spring 5 broken, the face still joins tets 1 and 2).
+    Fragment X = tets {0, 1, 2}: faces f0 (0,1) and f1 (1,2) intact, f2 (0,2) fully
+    broken but inside X (0 and 2 stay joined through 1). Fragment Y = tets {3, 4}:
+    face f3 (3,4) with one of its springs broken. Face f4 (2,3) and f5 (4,5) fully
+    broken, on the boundaries X|Y and Y|tet 5, with damage 1 that must not count.
     """
-    face_tets = np.array([[0, 1], [1, 2]])
-    broken = np.array([1, 1, 1, 0, 0, 1], np.int8)
-    area = np.array([1.0, 2.0, 3.0, 1.0, 1.0, 2.0])
-    f_dt = np.array([1.0, 1.0, 1.0, 0.2, 0.4, 1.0])
-    f_dc = np.array([1.0, 1.0, 1.0, 0.0, 0.3, 1.0])
-    vol = np.array([1.0, 2.0, 2.0, 0.5]) * 1e-9
+    face_tets = np.array([[0, 1], [1, 2], [0, 2], [3, 4], [2, 3], [4, 5]])
+    broken = np.array([0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1, 1], np.int8)
+    area = np.array([1, 1, 1, 2, 2, 2, 1, 1, 1, 1, 2, 1, 5, 5, 5, 5, 5, 5], float)
+    f_dt = np.array([.1, .1, .1, .4, .4, .4, 1, 1, 1, 1, .5, 0, 1, 1, 1, 1, 1, 1])
+    f_dc = np.array([0, 0, 0, .2, .2, .2, 1, 1, 1, .5, .25, 0, 1, 1, 1, 1, 1, 1])
+    vol = np.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.25]) * 1e-9
     return face_tets, broken, area, f_dt, f_dc, vol
 
 
 def test_fragment_damage_by_hand():
     face_tets, broken, area, f_dt, f_dc, vol = damage_case()
-    labels = label_fragments(4, face_tets, broken, vol)
-    assert np.array_equal(labels, [1, 0, 0, 2])   # {1,2} V=4, {0} V=1, {3} V=0.5
-    pos = np.random.default_rng(0).normal(size=(16, 3)) * MM
-    props = fragment_properties(labels, vol, RHO, pos, np.zeros((16, 3)), face_tets,
-                                area, f_dt, f_dc, broken)
-    # fragment 0: internal springs 3-5 plus broken boundary springs 0-2
-    #   sum A = 4 + 6 = 10; sum A F_dt = 0.2 + 0.4 + 2 + 6 = 8.6; sum A F_dc = 8.3
-    # fragment 1: boundary springs 0-2 only -> 1, 1; fragment 2: no springs -> NaN
-    np.testing.assert_allclose(props["tensile_damage"][:2], [0.86, 1.0], rtol=1e-12)
-    np.testing.assert_allclose(props["shear_damage"][:2], [0.83, 1.0], rtol=1e-12)
+    labels = label_fragments(6, face_tets, broken, vol)
+    assert np.array_equal(labels, [0, 0, 0, 1, 1, 2])   # X V=3, Y V=1, tet 5 V=0.25
+    pos = np.random.default_rng(0).normal(size=(24, 3)) * MM
+    props = fragment_properties(labels, vol, RHO, pos, np.zeros((24, 3)), face_tets,
+                                area, f_dt, f_dc)
+    # X: faces f0, f1, f2: sum A = 3 + 6 + 3 = 12, sum A F_dt = 0.3 + 2.4 + 3 = 5.7,
+    #    sum A F_dc = 0 + 1.2 + 3 = 4.2; Y: face f3: sum A = 4, 2 / 4 and 1 / 4
+    np.testing.assert_allclose(props["tensile_damage"][:2], [0.475, 0.5], rtol=1e-12)
+    np.testing.assert_allclose(props["shear_damage"][:2], [0.35, 0.25], rtol=1e-12)
+    np.testing.assert_allclose(props["interior_area"], [12.0, 4.0, 0.0], rtol=1e-12)
     assert np.isnan(props["tensile_damage"][2]) and np.isnan(props["shear_damage"][2])
     f_at, f_ac = mean_damage(props["tensile_damage"], props["shear_damage"])
-    assert f_at == pytest.approx((0.86 + 1.0) / 2, rel=1e-12)
-    assert f_ac == pytest.approx((0.83 + 1.0) / 2, rel=1e-12)
-    # without spring_broken the boundary springs (all broken by definition) count too
-    props2 = fragment_properties(labels, vol, RHO, pos, np.zeros((16, 3)), face_tets,
-                                 area, f_dt, f_dc)
-    np.testing.assert_allclose(props2["tensile_damage"], props["tensile_damage"])
+    assert f_at == pytest.approx((0.475 + 0.5) / 2, rel=1e-12)
+    assert f_ac == pytest.approx((0.35 + 0.25) / 2, rel=1e-12)
+    f_at, f_ac = mean_damage(props["tensile_damage"], props["shear_damage"], props["mass"])
+    assert f_at == pytest.approx((3 * 0.475 + 0.5) / 4, rel=1e-12)   # tet 5 left out
+    assert f_ac == pytest.approx((3 * 0.35 + 0.25) / 4, rel=1e-12)
+    ds = fragments_dataset(labels, props, rule="any_spring_intact")
+    assert int(ds["fragments_without_interior_interface"]) == 1
+    assert int(ds["fragments_with_interior_interface"]) == 2
+    assert float(ds["mean_tensile_damage"]) == pytest.approx(0.4875, rel=1e-12)
+    assert float(ds["mean_shear_damage_mass_weighted"]) == pytest.approx(0.325, rel=1e-12)
+    assert np.isnan(ds["fragment_tensile_damage"].values[2])
+    assert ds.attrs["fragment_rule"] == "any_spring_intact"
+
+
+def test_interior_damage_single_tets_only():
+    # every face broken: all fragments single tets, no F_Ai, means NaN, all counted
+    face_tets = np.array([[0, 1], [1, 2]])
+    labels = label_fragments(3, face_tets, np.ones(6), np.ones(3))
+    f, a = interior_damage(labels, face_tets, np.ones(6), np.ones(6))
+    assert np.isnan(f).all() and np.array_equal(a, [0, 0, 0])
+    props = fragment_properties(labels, np.ones(3) * 1e-9, RHO, np.zeros((12, 3)),
+                                np.zeros((12, 3)), face_tets, np.ones(6), np.ones(6),
+                                np.ones(6))
+    ds = fragments_dataset(labels, props)
+    assert int(ds["fragments_without_interior_interface"]) == 3
+    assert int(ds["fragments_with_interior_interface"]) == 0
+    assert math.isnan(float(ds["mean_tensile_damage"]))
+    assert math.isnan(float(ds["mean_shear_damage_mass_weighted"]))
 
 
 def test_mean_damage_all_nan():
     f_at, f_ac = mean_damage([np.nan], [np.nan])
     assert math.isnan(f_at) and math.isnan(f_ac)
+    f_at, f_ac = mean_damage([np.nan], [np.nan], [1.0])
+    assert math.isnan(f_at) and math.isnan(f_ac)
 
 
 # ---------------------------------------------------------------- run dataset
 
-def synthetic_run():
+def synthetic_run(numerics=None):
     h = (1.5 * MM, 2.0 * MM, 4.0 * MM)
     points, tets, box = box_row(3, h)
     face_tets, face_points = interior_faces(tets)
@@ -231,6 +336,8 @@ def synthetic_run():
     pos = split_nodes(points, tets)
     vel = np.tile([0.0, 0.0, -50.0], (len(pos), 1))
     config = {"material": {"density": RHO}}
+    if numerics is not None:
+        config["numerics"] = numerics
     run = xr.Dataset(
         {
             "node_position": (("node", "xyz"), pos),
@@ -258,19 +365,26 @@ def test_fragments_from_run(tmp_path):
     assert float(ds["total_mass"]) == pytest.approx(RHO * 3 * box_v, rel=1e-12)
     assert float(ds["largest_fragment_mass_fraction"]) == pytest.approx(2 / 3, rel=1e-12)
     d_eq = (6 * np.array([2 * box_v, box_v]) / math.pi) ** (1 / 3)
-    # passing: smaller diameter holds 1/3, the larger 1 -> 0.5 at 1/4 of the log step
-    expected_d50 = math.exp(math.log(d_eq[1]) + 0.25 * (math.log(d_eq[0]) - math.log(d_eq[1])))
+    # steps: the smaller diameter holds 1/3, the larger 2/3; plotting positions 1/6
+    # and 2/3 -> 0.5 at 2/3 of the log step from the smaller to the larger
+    expected_d50 = math.exp(math.log(d_eq[1]) + (2 / 3) * (math.log(d_eq[0]) - math.log(d_eq[1])))
     assert float(ds["d50"]) == pytest.approx(expected_d50, rel=1e-12)
     np.testing.assert_allclose(ds["grading_passing"].values, [1 / 3, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(ds["grading_plotting_position"].values, [1 / 6, 2 / 3], rtol=1e-12)
     np.testing.assert_allclose(ds["fragment_velocity"].values, [[0, 0, -50.0]] * 2, atol=1e-9)
-    # fragment 0: 4 + 4 faces inside boxes 0, 1 + 2 between them, at 0.25, plus the 2
-    # broken cut faces at 1 (all spring areas equal); fragment 1: 4 internal + 2 cut
-    np.testing.assert_allclose(ds["fragment_tensile_damage"].values,
-                               [(10 * 0.25 + 2) / 12, (4 * 0.25 + 2) / 6], rtol=1e-12)
-    np.testing.assert_allclose(ds["fragment_shear_damage"].values,
-                               [(10 * 0.125 + 1) / 12, (4 * 0.125 + 1) / 6], rtol=1e-12)
-    assert float(ds["mean_tensile_damage"]) == pytest.approx((0.375 + 0.5) / 2, rel=1e-12)
-    assert float(ds["mean_shear_damage"]) == pytest.approx((0.1875 + 0.25) / 2, rel=1e-12)
+    # interior interfaces only: fragment 0 has the 4 + 4 faces inside boxes 0, 1 and the
+    # 2 between them, fragment 1 the 4 inside box 2, all at 0.25; the 2 broken cut
+    # faces (damage 1) are on the boundary and do not count
+    np.testing.assert_allclose(ds["fragment_tensile_damage"].values, [0.25, 0.25], rtol=1e-12)
+    np.testing.assert_allclose(ds["fragment_shear_damage"].values, [0.125, 0.125], rtol=1e-12)
+    np.testing.assert_allclose(ds["fragment_interior_spring_area"].values,
+                               [30 * 1e-7, 12 * 1e-7], rtol=1e-12)
+    assert float(ds["mean_tensile_damage"]) == pytest.approx(0.25, rel=1e-12)
+    assert float(ds["mean_shear_damage"]) == pytest.approx(0.125, rel=1e-12)
+    assert float(ds["mean_tensile_damage_mass_weighted"]) == pytest.approx(0.25, rel=1e-12)
+    assert int(ds["fragments_without_interior_interface"]) == 0
+    assert int(ds["fragments_with_interior_interface"]) == 2
+    assert ds.attrs["fragment_rule"] == "any_spring_intact"   # config without the key
     assert float(ds["impact_velocity"]) == 50.0
     assert ds.attrs["cdem_kind"] == "fragments"
     assert ds.attrs["git_commit"] == "abc" and ds.attrs["cdem_version"] == "0.1.0"
@@ -304,10 +418,48 @@ def test_fragments_from_run_missing_variable():
 def test_intact_sphere_like_single_fragment():
     face_tets, broken, area, f_dt, f_dc, vol = damage_case()
     broken[:] = 0
-    labels = label_fragments(3, face_tets, broken, vol[:3])
+    labels = label_fragments(3, face_tets[:3], broken[:9], vol[:3])
     assert np.array_equal(labels, [0, 0, 0])
     props = fragment_properties(labels, vol[:3], RHO, np.zeros((12, 3)), np.zeros((12, 3)),
-                                face_tets, area, f_dt * 0, f_dc * 0, broken)
+                                face_tets[:3], area[:9], f_dt[:9] * 0, f_dc[:9] * 0)
     ds = fragments_dataset(labels, props)
-    assert float(ds["d50"]) == pytest.approx((6 * 5e-9 / math.pi) ** (1 / 3), rel=1e-12)
+    assert float(ds["d50"]) == pytest.approx((6 * 3e-9 / math.pi) ** (1 / 3), rel=1e-12)
+    assert float(ds["mean_tensile_damage"]) == 0.0
     assert float(ds["largest_fragment_mass_fraction"]) == 1.0
+
+
+def test_fragments_from_run_reads_the_rule():
+    run, h, box = synthetic_run()
+    # break 2 of the 3 springs of one face inside box 2 (the end box, beyond the cut)
+    face = next(f for f in range(run.sizes["face"])
+                if box[run["face_tets"].values[f, 0]] == 2 and box[run["face_tets"].values[f, 1]] == 2)
+    broken = run["spring_broken"].values.copy()
+    broken[3 * face: 3 * face + 2] = 1
+    for numerics, n_frag in ((None, 2), ({"fragment_rule": "any_spring_intact"}, 2),
+                             ({"fragment_rule": "two_of_three_broken"}, 3)):
+        r, _, _ = synthetic_run(numerics)
+        r["spring_broken"].values[:] = broken
+        ds = fragments_from_run(r)
+        rule = (numerics or {}).get("fragment_rule", "any_spring_intact")
+        assert ds.attrs["fragment_rule"] == rule
+        # two_of_three_broken: the face no longer joins; every face inside a box joins
+        # its central tet to a corner tet, whose other faces are on the cut or the
+        # outside, so that corner tet becomes a fragment of its own
+        assert int(ds["fragment_count"]) == n_frag
+        if n_frag == 3:
+            assert int(ds["fragments_without_interior_interface"]) == 1
+    bad, _, _ = synthetic_run({"fragment_rule": "majority"})
+    with pytest.raises(ValueError, match="fragment_rule"):
+        fragments_from_run(bad)
+
+
+def test_fragments_dataset_variables_have_units():
+    from cdem.variables import QUANTITIES
+
+    run, _, _ = synthetic_run()
+    ds = fragments_from_run(run)
+    for name in ("d50", "d50_sieve", "mean_tensile_damage", "mean_shear_damage",
+                 "mean_tensile_damage_mass_weighted", "mean_shear_damage_mass_weighted",
+                 "fragments_without_interior_interface", "fragments_with_interior_interface",
+                 "grading_plotting_position", "fragment_tensile_damage"):
+        assert (ds[name].attrs["units"], ds[name].attrs["long_name"]) == QUANTITIES[name], name

@@ -70,8 +70,12 @@ def make_run(path, velocity, cfg=None, n_t=21, n_tets=8):
     return path
 
 
-def make_fragments(path, velocity, cfg=None):
-    """A fragments dataset with the variables and attributes `cdem fragments` writes."""
+def make_fragments(path, velocity, cfg=None, new=True, rule="any_spring_intact"):
+    """A fragments dataset with the variables and attributes `cdem fragments` writes.
+
+    new=False: as written before the interior-interface damage factors (without
+    the mass-weighted means, the counts and the plotting positions).
+    """
     cfg = cfg or _cfg(velocity)
     d = np.array([0.5e-3, 1e-3, 2e-3, 4e-3])
     mass = np.array([0.1, 0.2, 0.3, 0.4]) * 1.6755e-3
@@ -94,7 +98,19 @@ def make_fragments(path, velocity, cfg=None):
         "total_mass": _var((), float(mass.sum()), "kg", "total mass"),
         "impact_velocity": _var((), float(velocity), "m s-1", "impact velocity"),
     }
+    if new:
+        v.update(
+            grading_plotting_position=_var(("grading_point",), passing - mass / mass.sum() / 2,
+                                           "1", "plotting position"),
+            fragments_without_interior_interface=_var((), np.int64(int(velocity) // 25), "1",
+                                                      "without interior interface"),
+            fragments_with_interior_interface=_var((), np.int64(4), "1", "with interior interface"),
+            mean_tensile_damage_mass_weighted=_var((), 0.0025 * velocity, "1", "F_AT mass-weighted"),
+            mean_shear_damage_mass_weighted=_var((), 0.0015 * velocity, "1", "F_AC mass-weighted"),
+        )
     attrs = provenance_attrs(cfg, kind="fragments")
+    if new:
+        attrs["fragment_rule"] = rule
     ds = xr.Dataset(v, attrs=attrs)
     write_netcdf_atomic(ds, path)
     return path
@@ -137,6 +153,45 @@ def test_summary_values(study):
     np.testing.assert_allclose(ds["max_wall_force"].values, 100.0 * v, rtol=1e-3)
     for name in ENERGY_NAMES:
         assert f"{name}_fraction" in ds
+
+    np.testing.assert_allclose(ds["mean_tensile_damage_mass_weighted"].values, 0.0025 * v)
+    np.testing.assert_allclose(ds["mean_shear_damage_mass_weighted"].values, 0.0015 * v)
+    np.testing.assert_array_equal(ds["fragments_without_interior_interface"].values, v // 25)
+    np.testing.assert_array_equal(ds["fragments_with_interior_interface"].values, 4)
+    assert ds.attrs["fragment_rule"] == "any_spring_intact"
+    for name in ("mean_tensile_damage_mass_weighted", "fragments_without_interior_interface"):
+        assert ds[name].attrs["units"] == "1" and ds[name].attrs["long_name"], name
+
+
+def test_summary_of_fragments_without_the_new_scalars(tmp_path):
+    """Fragments files written before the interior-interface factors: NaN, not an error."""
+    runs = [make_run(tmp_path / "a.nc", 50), make_run(tmp_path / "b.nc", 100)]
+    frags = [make_fragments(tmp_path / "fa.nc", 50, new=False),
+             make_fragments(tmp_path / "fb.nc", 100)]
+    ds = build_summary(runs, frags)
+    assert math.isnan(ds["mean_tensile_damage_mass_weighted"].sel(impact_velocity=50.0).item())
+    assert ds["mean_tensile_damage_mass_weighted"].sel(impact_velocity=100.0).item() == \
+        pytest.approx(0.25)
+    assert math.isnan(ds["fragments_without_interior_interface"].sel(impact_velocity=50.0).item())
+
+
+def test_summary_fragment_rule(tmp_path):
+    cfg = _cfg(50, fragment_rule="two_of_three_broken")
+    runs = [make_run(tmp_path / "a.nc", 50, cfg=cfg)]
+    ds = build_summary(runs, [make_fragments(tmp_path / "fa.nc", 50, cfg=cfg,
+                                             rule="two_of_three_broken")])
+    assert ds.attrs["fragment_rule"] == "two_of_three_broken"
+    assert json.loads(ds.attrs["config"])["numerics"]["fragment_rule"] == "two_of_three_broken"
+    # the rule is post-processing: fragments made with another rule than the run's config
+    # names are fine (cdem fragments --rule), but the fragments of one study share a rule
+    other = make_fragments(tmp_path / "fo.nc", 50, cfg=cfg, rule="any_spring_intact")
+    assert build_summary(runs, [other]).attrs["fragment_rule"] == "any_spring_intact"
+    runs.append(make_run(tmp_path / "b.nc", 150, cfg=_cfg(150, fragment_rule="two_of_three_broken")))
+    mixed = [make_fragments(tmp_path / "fa.nc", 50, cfg=cfg, rule="two_of_three_broken"),
+             make_fragments(tmp_path / "fb.nc", 150, cfg=_cfg(150, fragment_rule="two_of_three_broken"),
+                            rule="any_spring_intact")]
+    with pytest.raises(SummaryInputError, match=r"fb\.nc.*fragment_rule"):
+        build_summary(runs, mixed)
 
 
 def test_summary_paper_reference(study):
@@ -228,6 +283,34 @@ def test_figures(study, tmp_path):
         assert len(data) > 5000, path
         assert data.startswith(PNG_MAGIC if path.suffix == ".png" else b"%PDF"), path
     assert sorted(p.name for p in outdir.iterdir()) == sorted(p.name for p in expected)
+
+
+def test_fig_grading_staircase(study, tmp_path):
+    from cdem.plot.figures import fig_grading
+
+    runs, frags = study
+    summary = build_summary(runs, frags)
+    # 150 m/s as written before the plotting positions: Fig. 6 derives them (mid-step)
+    old = make_fragments(tmp_path / "old.nc", 150, new=False)
+    datasets = [open_cdem_dataset(p, "fragments") for p in frags[1:]] + [
+        open_cdem_dataset(old, "fragments")]
+    fig = fig_grading(summary, datasets)
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "log" and "Mass passing" in ax.get_ylabel()
+    # per velocity: a staircase (steps-post line from 0 to 100 %) and the mid-step markers
+    d = np.array([0.5, 1.0, 2.0, 4.0])
+    passing = np.cumsum([10.0, 20.0, 30.0, 40.0])
+    mid = passing - np.array([10.0, 20.0, 30.0, 40.0]) / 2
+    steps = [ln for ln in ax.get_lines() if ln.get_drawstyle() == "steps-post"]
+    assert len(steps) == 3
+    for ln in steps:
+        np.testing.assert_allclose(ln.get_xdata(), np.r_[d[0], d])
+        np.testing.assert_allclose(ln.get_ydata(), np.r_[0.0, passing])
+    markers = [ln for ln in ax.get_lines() if ln.get_marker() == "." and ln.get_linestyle() == "None"
+               and len(ln.get_xdata()) == 4]
+    assert len(markers) == 3
+    for ln in markers:
+        np.testing.assert_allclose(ln.get_ydata(), mid)
 
 
 def test_figures_refuse_wrong_kind(study, tmp_path):

@@ -39,11 +39,12 @@ VELOCITIES = 2
 
 # Jobs of the default target when everything reruns (the config-file rules never do:
 # their only param is their content, which no code edit changes).
+FIGURES = {"figures": 1, "figures_3d": VELOCITIES, "figures_3d_panels": 1}
 EVERYTHING = {"mesh": 1, "warm_numba": 1, "simulate": VELOCITIES, "fragments": VELOCITIES,
-              "summary": 1, "figures": 1, "all": 1}
+              "summary": 1, **FIGURES, "all": 1}
 AFTER_SIM = {k: v for k, v in EVERYTHING.items() if k != "mesh"}
-AFTER_POST = {"fragments": VELOCITIES, "summary": 1, "figures": 1, "all": 1}
-AFTER_PLOT = {"figures": 1, "all": 1}
+AFTER_POST = {"fragments": VELOCITIES, "summary": 1, **FIGURES, "all": 1}
+AFTER_PLOT = {**FIGURES, "all": 1}
 
 EDIT = "\n# rerun-trigger test: an edit that changes nothing but the file's content\n"
 

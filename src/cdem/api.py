@@ -27,10 +27,11 @@ def make_mesh(cfg: dict, out_path) -> xr.Dataset:
     return xr.load_dataset(out_path)
 
 
-def fragments_file(run_path, out_path) -> xr.Dataset:
-    """Fragment table of a run file, written atomically."""
+def fragments_file(run_path, out_path, rule=None) -> xr.Dataset:
+    """Fragment table of a run file, written atomically (``rule``: the fragment rule,
+    default the run's ``numerics.fragment_rule``)."""
     run = open_cdem_dataset(run_path, "run")
-    ds = fragments_from_run(run)
+    ds = fragments_from_run(run, rule=rule)
     ds.attrs["source_run"] = str(run_path)
     write_netcdf_atomic(ds, out_path)
     return ds

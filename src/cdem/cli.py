@@ -82,7 +82,7 @@ def cmd_fragments(args):
     from .api import fragments_file
 
     _check_output(args.output)
-    ds = fragments_file(args.run, args.output)
+    ds = fragments_file(args.run, args.output, rule=args.rule)
     print(f"wrote {args.output}: {int(ds.fragment_count)} fragments, D50 = {1e3 * float(ds.d50):.3f} mm", file=sys.stderr)
 
 
@@ -351,6 +351,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("fragments", help="fragment table, grading curve and D50 of a run")
     p.add_argument("run")
+    p.add_argument("--rule", choices=["any_spring_intact", "two_of_three_broken"],
+                   help="fragment rule (default: the run's numerics.fragment_rule)")
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=cmd_fragments)
 

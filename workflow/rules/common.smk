@@ -152,9 +152,19 @@ def mesh_config_json():
     return json.dumps(_sections(velocities=None), sort_keys=True)
 
 
+#: Post-processing keys of the cdem config: left out of the run config files, so that
+#: changing them redoes the fragments, not the simulations.
+POST_KEYS = (("numerics", "fragment_rule"),)
+FRAGMENT_RULE = CDEM_CONFIG["numerics"]["fragment_rule"]
+
+
 def run_config_json(wildcards):
-    """What `cdem run` at one velocity depends on: the velocity list is just that one."""
-    return json.dumps(_sections(velocities=[VELOCITIES[wildcards.velocity]]), sort_keys=True)
+    """What `cdem run` at one velocity depends on: the velocity list is just that one, and
+    no post-processing key (POST_KEYS)."""
+    cfg = _sections(velocities=[VELOCITIES[wildcards.velocity]])
+    for section, key in POST_KEYS:
+        cfg[section].pop(key, None)
+    return json.dumps(cfg, sort_keys=True)
 
 
 def write_config_file(content_json, path, log):

@@ -153,6 +153,7 @@ rule convergence_fragments:
         case=CONV_CASE_REGEX,
     params:
         code=code_version("post"),
+        rule=FRAGMENT_RULE,
     log:
         os.path.join(CONV_RES, "logs", "fragments", "{case}.log"),
     benchmark:
@@ -160,7 +161,7 @@ rule convergence_fragments:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "cdem fragments {input.run} -o {output.fragments} > {log} 2>&1"
+        "cdem fragments {input.run} --rule {params.rule} -o {output.fragments} > {log} 2>&1"
 
 
 rule convergence_table:

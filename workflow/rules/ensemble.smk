@@ -90,6 +90,7 @@ rule ensemble_fragments:
         fragments=ENSEMBLE_FRAGMENTS,
     params:
         code=code_version("post"),
+        rule=FRAGMENT_RULE,
     log:
         logfile("ensemble", "seed{seed}", "fragments", "v{velocity}.log"),
     benchmark:
@@ -97,7 +98,7 @@ rule ensemble_fragments:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "cdem fragments {input.run} -o {output.fragments} > {log} 2>&1"
+        "cdem fragments {input.run} --rule {params.rule} -o {output.fragments} > {log} 2>&1"
 
 
 rule ensemble_member:

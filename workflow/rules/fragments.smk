@@ -8,6 +8,7 @@ rule fragments:
         fragments=FRAGMENTS,
     params:
         code=code_version("post"),
+        rule=FRAGMENT_RULE,
     log:
         logfile("fragments", "v{velocity}.log"),
     benchmark:
@@ -15,4 +16,4 @@ rule fragments:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "cdem fragments {input.run} -o {output.fragments} > {log} 2>&1"
+        "cdem fragments {input.run} --rule {params.rule} -o {output.fragments} > {log} 2>&1"

@@ -87,6 +87,7 @@ rule model_fragments:
         variant=MODEL_VARIANT_REGEX,
     params:
         code=code_version("post"),
+        rule=FRAGMENT_RULE,
     log:
         logfile("model_study", "{variant}", "seed{seed}", "fragments.log"),
     benchmark:
@@ -94,7 +95,7 @@ rule model_fragments:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "cdem fragments {input.run} -o {output.fragments} > {log} 2>&1"
+        "cdem fragments {input.run} --rule {params.rule} -o {output.fragments} > {log} 2>&1"
 
 
 rule model_contacts:

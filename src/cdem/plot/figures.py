@@ -136,18 +136,53 @@ def _finite(x, y):
 # ---------------------------------------------------------------------------
 # The figures
 # ---------------------------------------------------------------------------
+def _grading_staircase(ds):
+    """(size mm, passing %, plotting-position %) of a fragments dataset's grading curve.
+
+    The plotting positions are read from ``grading_plotting_position`` or, for files
+    written before it, derived from the staircase: the middle of each step.
+    """
+    size = np.asarray(ds["grading_size"].values, float) * 1e3
+    passing = np.asarray(ds["grading_passing"].values, float) * 100
+    if "grading_plotting_position" in ds:
+        position = np.asarray(ds["grading_plotting_position"].values, float) * 100
+    else:
+        position = 0.5 * (passing + np.concatenate([[0.0], passing[:-1]]))
+    keep = np.isfinite(size) & np.isfinite(passing) & (size > 0)
+    return size[keep], passing[keep], position[keep]
+
+
 def fig_grading(summary, fragments):
-    """Fig. 6: grading curves, mass passing (%) vs equivalent diameter (mm, log)."""
+    """Fig. 6: grading curves, mass passing (%) vs equivalent diameter (mm, log).
+
+    Each curve is the empirical mass distribution: a staircase that rises, at each
+    fragment size, by that size's share of the mass; small dots mark the plotting
+    positions (the middle of each step) through which D50 is interpolated, and an
+    open circle on the 50 % line marks our D50 (cdem.post.fragments.d50).
+    """
     fig, ax = _new_figure()
     for ds in _by_velocity(fragments):
         v = float(ds["impact_velocity"].values)
-        size, passing = _finite(ds["grading_size"].values * 1e3, ds["grading_passing"].values * 100)
-        keep = size > 0
-        ax.plot(size[keep], passing[keep], color=velocity_color(v), marker=".", markersize=3,
-                label=_vlabel(v))
+        color = velocity_color(v)
+        size, passing, position = _grading_staircase(ds)
+        if size.size:
+            x = np.concatenate([[size[0]], size])
+            y = np.concatenate([[0.0], passing])
+            ax.step(x, y, where="post", color=color, linewidth=1.3, label=_vlabel(v))
+            ax.plot(size, position, color=color, marker=".", markersize=2.5, linestyle="none")
+        if "d50" in ds and np.isfinite(float(ds["d50"].values)) and float(ds["d50"].values) > 0:
+            ax.plot([float(ds["d50"].values) * 1e3], [50.0], marker="o", markersize=6,
+                    markerfacecolor="white", markeredgecolor=color, markeredgewidth=1.5,
+                    linestyle="none", zorder=4)
     ax.axhline(50.0, color="0.6", linestyle=":", linewidth=1)
     ax.text(0.01, 50.0, " D50", transform=ax.get_yaxis_transform(), va="bottom", color="0.4")
     handles, labels = ax.get_legend_handles_labels()
+    from matplotlib.lines import Line2D
+
+    handles.append(Line2D([], [], color="0.3", marker=".", markersize=4, linestyle="none",
+                          label="plotting positions (mid-step)"))
+    handles.append(Line2D([], [], marker="o", markerfacecolor="white", markeredgecolor="0.3",
+                          linestyle="none", label="D50 (ours)"))
     if "paper_d50" in summary:
         for v, d in zip(summary["impact_velocity"].values, summary["paper_d50"].values):
             if np.isfinite(d):
@@ -157,7 +192,7 @@ def fig_grading(summary, fragments):
     ax.set_ylim(0, 102)
     ax.set_xlabel("Equivalent diameter (mm)")
     ax.set_ylabel("Mass passing (%)")
-    ax.set_title("Fig. 6  Grading curves")
+    ax.set_title("Fig. 6  Grading curves (empirical mass distribution)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(handles=handles, loc="upper left", fontsize="small")
     return fig
@@ -273,12 +308,22 @@ def fig_degrees_vs_velocity(summary):
 
 
 def fig_damage_factors(summary):
-    """Fig. 11: mean tensile and shear damage factors F_AT, F_AC vs impact velocity."""
+    """Fig. 11: mean tensile and shear damage factors F_AT, F_AC vs impact velocity.
+
+    F_AT, F_AC: plain means over the fragments with an interior interface (eqs. 18-21,
+    cdem.post.fragments); their mass-weighted means beside them where the summary has them.
+    """
     fig, ax = _new_figure()
     handles = _vs_velocity(ax, summary, [
         ("mean_tensile_damage", "tensile $F_{AT}$", "o", "-"),
         ("mean_shear_damage", "shear $F_{AC}$", "s", "--"),
     ], 1.0)
+    weighted = [(name, label, marker, ":") for name, label, marker in (
+        ("mean_tensile_damage_mass_weighted", "tensile, mass-weighted", "v"),
+        ("mean_shear_damage_mass_weighted", "shear, mass-weighted", "D"))
+        if name in summary and np.isfinite(np.asarray(summary[name].values, float)).any()]
+    if weighted:
+        handles += _vs_velocity(ax, summary, weighted, 1.0, paper=False)
     ax.set_ylim(bottom=0)
     ax.set_ylabel("Mean damage factor (1)")
     ax.set_title("Fig. 11  Mean damage factors of the fragments")

@@ -2,17 +2,24 @@
 
 Post-processing of a finished run (Liu, Feng, Lin 2022, eqs. 16-21):
 
-* fragments are the connected components of tets, two tets being joined across an
-  interior face while any of the face's three springs is unbroken;
+* fragments are the connected components of tets joined across interior faces; the
+  rule that decides whether a face joins its two tets is ``numerics.fragment_rule``
+  (:data:`FRAGMENT_RULES`): ``"any_spring_intact"`` (the default) joins them while
+  any of the face's three springs is unbroken, ``"two_of_three_broken"`` separates
+  them once two of the three springs are broken;
 * the characteristic size of a fragment is its equivalent sphere diameter
   (6 V / pi)^(1/3); a sieve-like size (the intermediate principal extent) is kept too;
-* the grading curve is the cumulative mass fraction passing vs size, D50 the size
-  at 50 % passing, interpolated linearly in log(size);
+* the grading curve is the empirical mass distribution: the staircase of the
+  cumulative mass fraction passing vs size (:func:`grading_curve`); D50 is its
+  mass-median with the mid-step plotting position (:func:`d50`, the rule stated
+  there), the same for the sieve size;
 * the per-fragment damage factor (eqs. 18-21) is F_Ai = sum(A_c F) / sum(A_c) over
-  the springs belonging to fragment i: its internal springs plus its broken
-  boundary springs (a boundary spring belongs to both fragments it separates),
-  with F = F_dt (tensile, eq. 20) or F = F_dc (shear, eq. 21); F_AT and F_AC
-  (eqs. 18-19) are the means over fragments.
+  the springs of the interior interfaces of fragment i: the springs of every face
+  whose two tets both belong to i (broken or not). Springs on faces between two
+  fragments do not count. F = F_dt (tensile, eq. 20) or F = F_dc (shear, eq. 21).
+  A fragment without an interior interface (a single tet) has no F_Ai (NaN) and
+  is left out of the means; F_AT and F_AC (eqs. 18-19) are the plain means over the
+  remaining fragments, mass-weighted means are stored beside them.
 
 Data conventions (the solver's): split node id = k * n_tets + e is corner k of tet e;
 spring s = 3 f + i is the i-th spring of interior face f, whose tets are face_tets[f].
@@ -24,10 +31,17 @@ import xarray as xr
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from cdem.variables import QUANTITIES
+
 RUN_VARIABLES = (
     "node_position", "node_velocity", "tet_volume", "face_tets",
     "spring_area", "spring_tensile_damage", "spring_shear_damage", "spring_broken",
 )
+
+#: Fragment rules (``numerics.fragment_rule``): the number of broken springs, of a
+#: face's three, at which the face stops joining its two tets.
+FRAGMENT_RULES = {"any_spring_intact": 3, "two_of_three_broken": 2}
+DEFAULT_FRAGMENT_RULE = "any_spring_intact"
 
 
 def _sum_by(index, values, n):
@@ -39,21 +53,27 @@ def _sum_by(index, values, n):
                      for j in range(values.shape[1])], axis=1)
 
 
-def label_fragments(n_tets, face_tets, spring_broken, tet_volume=None):
+def label_fragments(n_tets, face_tets, spring_broken, tet_volume=None,
+                    rule=DEFAULT_FRAGMENT_RULE):
     """Label the fragments: connected components of tets (MODEL.md section 5).
 
-    Two tets are joined across face f while any of its springs 3f, 3f+1, 3f+2 is
-    unbroken. Numbering is deterministic: by decreasing total volume if
-    `tet_volume` is given, ties (and the no-volume case) by the smallest tet index
-    in the fragment; label 0 is the largest fragment.
+    Two tets are joined across face f according to `rule` (:data:`FRAGMENT_RULES`):
+    ``"any_spring_intact"`` while any of its springs 3f, 3f+1, 3f+2 is unbroken,
+    ``"two_of_three_broken"`` while fewer than two of them are broken. Numbering is
+    deterministic: by decreasing total volume if `tet_volume` is given, ties (and
+    the no-volume case) by the smallest tet index in the fragment; label 0 is the
+    largest fragment.
 
     Returns labels (n_tets,) int64 in 0..n_fragments-1.
     """
+    if rule not in FRAGMENT_RULES:
+        raise ValueError(f"unknown fragment rule {rule!r}; expected one of "
+                         + ", ".join(repr(r) for r in FRAGMENT_RULES))
     face_tets = np.asarray(face_tets, dtype=np.int64).reshape(-1, 2)
     broken = np.asarray(spring_broken).reshape(-1, 3) != 0
     if broken.shape[0] != face_tets.shape[0]:
         raise ValueError("spring_broken must have 3 springs per face of face_tets")
-    joined = face_tets[~broken.all(axis=1)]
+    joined = face_tets[broken.sum(axis=1) < FRAGMENT_RULES[rule]]
     adjacency = coo_matrix((np.ones(len(joined)), (joined[:, 0], joined[:, 1])),
                            shape=(n_tets, n_tets))
     n_comp, comp = connected_components(adjacency, directed=False)
@@ -90,21 +110,42 @@ def _sieve_size(node_frag, node_position, n_frag):
     return np.sort(hi - lo, axis=1)[:, 1]
 
 
+def interior_damage(labels, face_tets, spring_area, spring_damage):
+    """Per-fragment damage factor over its interior interfaces (eqs. 18-21).
+
+    F_Ai = sum(A_c F) / sum(A_c) over the springs 3f, 3f+1, 3f+2 of every face f
+    whose two tets both carry label i (broken springs included: a crack inside a
+    fragment is its damage). Springs on faces between two fragments are not
+    counted. Returns (F_A (n_frag,), area (n_frag,)): NaN and 0 for a fragment
+    without an interior interface (a single tet).
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    n_frag = int(labels.max()) + 1 if labels.size else 0
+    face_tets = np.asarray(face_tets, dtype=np.int64).reshape(-1, 2)
+    frag_a = np.repeat(labels[face_tets[:, 0]], 3)     # spring s = 3 f + i
+    frag_b = np.repeat(labels[face_tets[:, 1]], 3)
+    inside = frag_a == frag_b
+    owner = frag_a[inside]
+    area = np.asarray(spring_area, dtype=float)[inside]
+    damage = np.asarray(spring_damage, dtype=float)[inside]
+    total = np.bincount(owner, weights=area, minlength=n_frag)
+    weighted = np.bincount(owner, weights=area * damage, minlength=n_frag)
+    n_springs = np.bincount(owner, minlength=n_frag)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n_springs > 0, weighted / total, np.nan), total
+
+
 def fragment_properties(labels, tet_volume, density, node_position, node_velocity,
-                        face_tets, spring_area, spring_tensile_damage, spring_shear_damage,
-                        spring_broken=None):
+                        face_tets, spring_area, spring_tensile_damage, spring_shear_damage):
     """Per-fragment size, mass, kinematics and damage factors.
 
     `labels` (n_tets,) must use every label 0..n_frag-1 (as `label_fragments` does).
     Returns a dict of arrays over fragments: n_tets, volume (sum of reference tet
     volumes), mass (rho V), equivalent_diameter (6V/pi)^(1/3), sieve_size,
     centroid and velocity (mass-weighted means over tets, (n_frag, 3)),
-    tensile_damage F_AT_i and shear_damage F_AC_i (eqs. 18-21; NaN for a fragment
-    with no springs).
-
-    A spring on a face between two different fragments counts in both, if broken
-    (`spring_broken`; when not given, such springs are all broken by the definition
-    of a fragment and are all counted).
+    tensile_damage F_AT_i and shear_damage F_AC_i over the fragment's interior
+    interfaces (:func:`interior_damage`; NaN for a fragment without one) and
+    interior_area (sum of A_c over those springs, 0 without one).
     """
     labels = np.asarray(labels, dtype=np.int64)
     n_tets = labels.size
@@ -128,30 +169,8 @@ def fragment_properties(labels, tet_volume, density, node_position, node_velocit
 
     node_frag = np.tile(labels, 4)
     sieve = _sieve_size(node_frag, pos, n_frag) if n_frag else np.zeros(0)
-
-    # springs of fragment i: internal (both tets in i) + broken boundary springs (both sides)
-    face_tets = np.asarray(face_tets, dtype=np.int64).reshape(-1, 2)
-    frag_a = np.repeat(labels[face_tets[:, 0]], 3)     # spring s = 3 f + i
-    frag_b = np.repeat(labels[face_tets[:, 1]], 3)
-    boundary = frag_a != frag_b
-    if spring_broken is not None:
-        boundary &= np.asarray(spring_broken) != 0
-        keep_a = (frag_a == frag_b) | boundary
-    else:
-        keep_a = np.ones(frag_a.size, dtype=bool)
-    owner = np.concatenate([frag_a[keep_a], frag_b[boundary]])
-    area = np.asarray(spring_area, dtype=float)
-    area = np.concatenate([area[keep_a], area[boundary]])
-
-    def area_mean(damage):
-        damage = np.asarray(damage, dtype=float)
-        damage = np.concatenate([damage[keep_a], damage[boundary]])
-        total = np.bincount(owner, weights=area, minlength=n_frag)
-        weighted = np.bincount(owner, weights=area * damage, minlength=n_frag)
-        n_springs = np.bincount(owner, minlength=n_frag)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(n_springs > 0, weighted / total, np.nan)
-
+    tensile, interior_area = interior_damage(labels, face_tets, spring_area, spring_tensile_damage)
+    shear, _ = interior_damage(labels, face_tets, spring_area, spring_shear_damage)
     return {
         "n_tets": n_per.astype(np.int64),
         "volume": volume,
@@ -160,76 +179,127 @@ def fragment_properties(labels, tet_volume, density, node_position, node_velocit
         "sieve_size": sieve,
         "centroid": centroid,
         "velocity": velocity,
-        "tensile_damage": area_mean(spring_tensile_damage),
-        "shear_damage": area_mean(spring_shear_damage),
+        "tensile_damage": tensile,
+        "shear_damage": shear,
+        "interior_area": interior_area,
     }
 
 
 def grading_curve(size, mass):
-    """Grading curve (Fig. 6): cumulative mass fraction passing vs size.
+    """Grading curve (Fig. 6): the empirical cumulative mass distribution.
 
-    Returns (sizes, passing): the distinct sizes ascending and the fraction of the
-    total mass in fragments of size <= each of them (equal sizes merged).
+    Returns (sizes, passing, position): the distinct sizes ascending (fragments of
+    equal size merged into one step), the fraction P_k of the total mass in
+    fragments of size <= sizes[k] (the top of the k-th step of the staircase), and
+    the plotting position p_k = P_{k-1} + w_k / 2 = (P_{k-1} + P_k) / 2 of each
+    size, at the middle of its own mass step (w_k the mass fraction at sizes[k],
+    P_{-1} = 0). All NaN for zero total mass.
     """
     size = np.asarray(size, dtype=float)
     mass = np.asarray(mass, dtype=float)
     sizes, inverse = np.unique(size, return_inverse=True)
     mass_at = np.bincount(inverse.ravel(), weights=mass, minlength=sizes.size)
     total = mass_at.sum()
-    passing = np.cumsum(mass_at) / total if total > 0 else np.full(sizes.size, np.nan)
-    return sizes, passing
+    if not total > 0:
+        nan = np.full(sizes.size, np.nan)
+        return sizes, nan, nan.copy()
+    passing = np.cumsum(mass_at) / total
+    position = passing - 0.5 * mass_at / total
+    return sizes, passing, position
 
 
 def d50(size, mass):
-    """D50: the size at 50 % mass passing, interpolated linearly in log(size).
+    """D50: mass-median size of the empirical grading curve, mid-step plotting position.
 
-    Between the two grading points that bracket 0.5; if the smallest size already
-    passes >= 50 %, that size (one intact sphere gives its own diameter). NaN for
-    no fragments or zero mass.
+    The rule: merge fragments of equal size, sort by size d_1 < ... < d_n, give size
+    d_k the plotting position p_k = P_{k-1} + w_k / 2 (w_k its mass fraction, P_k
+    the cumulative passing, so each size sits at the middle of its own mass step);
+    then D50 is log(d) interpolated linearly in p between the two plotting
+    positions that bracket 0.5 (p_k <= 0.5 <= p_{k+1}), clamped to d_1 if
+    0.5 <= p_1 and to d_n if 0.5 >= p_n.
+
+    What it gives: with equal masses, the sample median (the middle size, or the
+    geometric mean of the two middle ones); two fragments of equal mass give
+    sqrt(d_1 d_2). If the step of fragment k contains 50 % (P_{k-1} <= 0.5 <= P_k),
+    D50 lies between d_{k-1} and d_{k+1}: below d_k if 0.5 < p_k, above if
+    0.5 > p_k. For a largest fragment holding w > 1/2 of the mass,
+    p_n = 1 - w/2 and ln(d_n / D50) = (1 - w) / (w + w_{n-1}) ln(d_n / d_{n-1})
+    < (1 - w) / w ln(d_n / d_{n-1}): D50 approaches d_n as w -> 1. One fragment
+    gives its own size; NaN for no fragments or zero mass.
     """
-    sizes, passing = grading_curve(size, mass)
-    if sizes.size == 0 or not np.isfinite(passing[-1]):
+    sizes, _, position = grading_curve(size, mass)
+    if sizes.size == 0 or not np.isfinite(position[-1]):
         return float("nan")
-    j = int(np.argmax(passing >= 0.5))   # first point at or above 50 %
-    if j == 0 or passing[j] == 0.5:
-        return float(sizes[j])
-    p0, p1 = passing[j - 1], passing[j]
+    if 0.5 <= position[0]:
+        return float(sizes[0])
+    if 0.5 >= position[-1]:
+        return float(sizes[-1])
+    k = int(np.searchsorted(position, 0.5, side="right")) - 1   # p_k <= 0.5 < p_{k+1}
+    p0, p1 = position[k], position[k + 1]
     t = (0.5 - p0) / (p1 - p0)
-    return float(np.exp(np.log(sizes[j - 1]) + t * (np.log(sizes[j]) - np.log(sizes[j - 1]))))
+    return float(np.exp(np.log(sizes[k]) + t * (np.log(sizes[k + 1]) - np.log(sizes[k]))))
 
 
-def mean_damage(tensile_damage, shear_damage):
-    """Mean damage factors over fragments, F_AT and F_AC (eqs. 18-19), NaN ignored.
+def mean_damage(tensile_damage, shear_damage, weights=None):
+    """Mean damage factors over fragments, F_AT and F_AC (eqs. 18-19).
 
-    Returns (F_AT, F_AC); each NaN if no fragment has springs.
+    The mean of F_Ai over the fragments where it is finite (those with an interior
+    interface); with `weights` (e.g. the fragment masses) the weighted mean over
+    them. Returns (F_AT, F_AC); each NaN if no fragment has a finite value.
     """
-    def nanmean(x):
+    def mean(x):
         x = np.asarray(x, dtype=float)
-        x = x[np.isfinite(x)]
-        return float(x.mean()) if x.size else float("nan")
-    return nanmean(tensile_damage), nanmean(shear_damage)
+        keep = np.isfinite(x)
+        if not keep.any():
+            return float("nan")
+        if weights is None:
+            return float(x[keep].mean())
+        w = np.asarray(weights, dtype=float)[keep]
+        return float(np.sum(w * x[keep]) / np.sum(w)) if np.sum(w) > 0 else float("nan")
+    return mean(tensile_damage), mean(shear_damage)
 
 
 def _var(dims, data, units, long_name, **extra):
     return xr.Variable(dims, data, {"units": units, "long_name": long_name, **extra})
 
 
-def fragments_dataset(labels, props, impact_velocity=None, attrs=None):
+def _q(dims, data, name, **extra):
+    """A variable with the units and long_name of `name` in cdem.variables.QUANTITIES."""
+    units, long_name = QUANTITIES[name]
+    return _var(dims, data, units, long_name, **extra)
+
+
+_D50_COMMENT = ("mass-median of the empirical grading curve: each distinct size at the "
+                "middle of its own mass step, log(size) interpolated between these "
+                "plotting positions, clamped to the smallest/largest size (cdem.post.fragments.d50)")
+_DAMAGE_COMMENT = ("over the springs of the faces inside each fragment (both tets in it); "
+                   "fragments without an interior interface are left out")
+
+
+def fragments_dataset(labels, props, impact_velocity=None, attrs=None,
+                      rule=DEFAULT_FRAGMENT_RULE):
     """Build the fragments dataset (CF units and long_name on every variable).
 
     Dimensions: `fragment`, `xyz` (3), `tet`, `grading_point` (grading curve of the
     equivalent diameter) and `grading_sieve_point` (grading curve of the sieve
     size; its own dimension since the two curves have different numbers of
     distinct sizes). `impact_velocity` (m/s) is stored as a scalar if given;
-    `attrs` become the dataset attributes.
+    `attrs` become the dataset attributes, plus ``fragment_rule`` = `rule` (the
+    rule `labels` were made with).
     """
     mass = np.asarray(props["mass"], dtype=float)
     total = float(mass.sum())
-    g_size, g_pass = grading_curve(props["equivalent_diameter"], mass)
-    s_size, s_pass = grading_curve(props["sieve_size"], mass)
-    f_at, f_ac = mean_damage(props["tensile_damage"], props["shear_damage"])
+    g_size, g_pass, g_pos = grading_curve(props["equivalent_diameter"], mass)
+    s_size, s_pass, s_pos = grading_curve(props["sieve_size"], mass)
+    tensile = np.asarray(props["tensile_damage"], dtype=float)
+    shear = np.asarray(props["shear_damage"], dtype=float)
+    f_at, f_ac = mean_damage(tensile, shear)
+    f_at_m, f_ac_m = mean_damage(tensile, shear, weights=mass)
+    has_interior = np.isfinite(tensile)
+    interior_area = props.get("interior_area")
     frag = ("fragment",)
     vec = ("fragment", "xyz")
+    gp, sp = ("grading_point",), ("grading_sieve_point",)
     v = {
         "fragment_n_tets": _var(frag, props["n_tets"], "1", "number of tetrahedra in fragment"),
         "fragment_volume": _var(frag, props["volume"], "m3", "fragment volume (reference tet volumes)"),
@@ -240,45 +310,69 @@ def fragments_dataset(labels, props, impact_velocity=None, attrs=None):
                                     "intermediate principal extent of fragment (sieve size)"),
         "fragment_centroid": _var(vec, props["centroid"], "m", "mass-weighted fragment centroid"),
         "fragment_velocity": _var(vec, props["velocity"], "m s-1", "mass-weighted fragment velocity"),
-        "fragment_tensile_damage": _var(frag, props["tensile_damage"], "1",
-                                        "fragment tensile damage factor F_AT_i (eqs. 18, 20)"),
-        "fragment_shear_damage": _var(frag, props["shear_damage"], "1",
-                                      "fragment shear damage factor F_AC_i (eqs. 19, 21)"),
-        "grading_size": _var(("grading_point",), g_size, "m",
-                             "equivalent diameter of grading curve point"),
-        "grading_passing": _var(("grading_point",), g_pass, "1",
+        "fragment_tensile_damage": _q(frag, tensile, "fragment_tensile_damage",
+                                      comment="NaN: no interior interface (single tet)"),
+        "fragment_shear_damage": _q(frag, shear, "fragment_shear_damage",
+                                    comment="NaN: no interior interface (single tet)"),
+        "grading_size": _var(gp, g_size, "m", "equivalent diameter of grading curve point"),
+        "grading_passing": _var(gp, g_pass, "1",
                                 "mass fraction passing (equivalent diameter <= grading_size)"),
-        "grading_sieve_size": _var(("grading_sieve_point",), s_size, "m",
-                                   "sieve size of grading curve point"),
-        "grading_sieve_passing": _var(("grading_sieve_point",), s_pass, "1",
+        "grading_plotting_position": _q(gp, g_pos, "grading_plotting_position"),
+        "grading_sieve_size": _var(sp, s_size, "m", "sieve size of grading curve point"),
+        "grading_sieve_passing": _var(sp, s_pass, "1",
                                       "mass fraction passing (sieve size <= grading_sieve_size)"),
-        "d50": _var((), d50(props["equivalent_diameter"], mass), "m",
-                    "equivalent diameter at 50 % mass passing (log interpolation)"),
-        "d50_sieve": _var((), d50(props["sieve_size"], mass), "m",
-                          "sieve size at 50 % mass passing (log interpolation)"),
-        "fragment_count": _var((), np.int64(mass.size), "1", "number of fragments"),
-        "largest_fragment_mass_fraction": _var((), mass.max() / total if mass.size and total > 0
-                                               else np.nan, "1",
-                                               "mass of largest fragment / total mass"),
-        "mean_tensile_damage": _var((), f_at, "1", "mean tensile damage factor F_AT (eq. 18)"),
-        "mean_shear_damage": _var((), f_ac, "1", "mean shear damage factor F_AC (eq. 19)"),
+        "grading_sieve_plotting_position": _q(sp, s_pos, "grading_sieve_plotting_position"),
+        "d50": _q((), d50(props["equivalent_diameter"], mass), "d50", comment=_D50_COMMENT),
+        "d50_sieve": _q((), d50(props["sieve_size"], mass), "d50_sieve", comment=_D50_COMMENT),
+        "fragment_count": _q((), np.int64(mass.size), "fragment_count"),
+        "fragments_without_interior_interface": _q(
+            (), np.int64(np.count_nonzero(~has_interior)), "fragments_without_interior_interface"),
+        "fragments_with_interior_interface": _q(
+            (), np.int64(np.count_nonzero(has_interior)), "fragments_with_interior_interface"),
+        "largest_fragment_mass_fraction": _q((), mass.max() / total if mass.size and total > 0
+                                             else np.nan, "largest_fragment_mass_fraction"),
+        "mean_tensile_damage": _q((), f_at, "mean_tensile_damage", comment=_DAMAGE_COMMENT),
+        "mean_shear_damage": _q((), f_ac, "mean_shear_damage", comment=_DAMAGE_COMMENT),
+        "mean_tensile_damage_mass_weighted": _q((), f_at_m, "mean_tensile_damage_mass_weighted",
+                                                comment=_DAMAGE_COMMENT),
+        "mean_shear_damage_mass_weighted": _q((), f_ac_m, "mean_shear_damage_mass_weighted",
+                                              comment=_DAMAGE_COMMENT),
         "total_mass": _var((), total, "kg", "total mass of all fragments"),
         "tet_fragment": _var(("tet",), np.asarray(labels, dtype=np.int64), "1",
                              "fragment label of each tetrahedron (0 = largest)"),
     }
+    if interior_area is not None:
+        v["fragment_interior_spring_area"] = _q(frag, np.asarray(interior_area, float),
+                                                "fragment_interior_spring_area")
     if impact_velocity is not None:
-        v["impact_velocity"] = _var((), float(impact_velocity), "m s-1", "impact velocity")
-    return xr.Dataset(v, attrs=dict(attrs or {}))
+        v["impact_velocity"] = _q((), float(impact_velocity), "impact_velocity")
+    return xr.Dataset(v, attrs={**dict(attrs or {}), "fragment_rule": rule})
 
 
-def fragments_from_run(run_ds):
+def fragment_rule_of(config):
+    """The fragment rule of a config dict: numerics.fragment_rule, default if missing."""
+    rule = (config.get("numerics") or {}).get("fragment_rule", DEFAULT_FRAGMENT_RULE)
+    if rule not in FRAGMENT_RULES:
+        raise ValueError(f"numerics.fragment_rule = {rule!r}; expected one of "
+                         + ", ".join(repr(r) for r in FRAGMENT_RULES))
+    return rule
+
+
+def fragments_from_run(run_ds, rule=None):
     """Fragments dataset of a run dataset (what `cdem fragments run.nc` writes).
 
-    Reads the variables in RUN_VARIABLES and the density from the run's JSON
-    `config` attribute (material.density); raises ValueError naming any missing
-    one. Copies `impact_velocity` if present and the attributes `config`,
-    `cdem_version`, `git_commit`; sets `cdem_kind = "fragments"` and `source_run`
-    (the run's file name if xarray knows it, else ""; the caller may overwrite it).
+    ``rule`` (a :data:`FRAGMENT_RULES` key) overrides the run's numerics.fragment_rule:
+    the fragment rule is post-processing, so a study of rules reuses the same runs
+    (the fragments' ``config`` attribute then carries the rule used).
+
+    Reads the variables in RUN_VARIABLES, the density (material.density) and the
+    fragment rule (numerics.fragment_rule; the default "any_spring_intact" when
+    the key is missing, e.g. a run written before it existed) from the run's JSON
+    `config` attribute; raises ValueError naming any missing variable or a
+    missing config. Copies `impact_velocity` if present and the attributes
+    `config`, `cdem_version`, `git_commit`; sets `cdem_kind = "fragments"`,
+    `fragment_rule` and `source_run` (the run's file name if xarray knows it,
+    else ""; the caller may overwrite it).
     """
     what = str(run_ds.encoding.get("source", "")) or "run dataset"
     missing = [name for name in RUN_VARIABLES if name not in run_ds.variables]
@@ -286,17 +380,21 @@ def fragments_from_run(run_ds):
         raise ValueError(f"{what}: run dataset lacks variable(s): {', '.join(missing)}")
     if "config" not in run_ds.attrs:
         raise ValueError(f"{what}: run dataset lacks attribute: config")
-    density = float(json.loads(run_ds.attrs["config"])["material"]["density"])
+    config = json.loads(run_ds.attrs["config"])
+    density = float(config["material"]["density"])
+    if rule is not None:
+        config.setdefault("numerics", {})["fragment_rule"] = rule
+    rule = fragment_rule_of(config)
     a = {name: np.asarray(run_ds[name].values) for name in RUN_VARIABLES}
     n_tets = a["tet_volume"].size
-    labels = label_fragments(n_tets, a["face_tets"], a["spring_broken"], a["tet_volume"])
+    labels = label_fragments(n_tets, a["face_tets"], a["spring_broken"], a["tet_volume"],
+                             rule=rule)
     props = fragment_properties(labels, a["tet_volume"], density, a["node_position"],
                                 a["node_velocity"], a["face_tets"], a["spring_area"],
-                                a["spring_tensile_damage"], a["spring_shear_damage"],
-                                a["spring_broken"])
-    attrs = {k: run_ds.attrs[k] for k in ("config", "cdem_version", "git_commit")
-             if k in run_ds.attrs}
+                                a["spring_tensile_damage"], a["spring_shear_damage"])
+    attrs = {k: run_ds.attrs[k] for k in ("cdem_version", "git_commit") if k in run_ds.attrs}
+    attrs["config"] = json.dumps(config, sort_keys=True)
     source = str(run_ds.encoding.get("source", ""))
     attrs.update(cdem_kind="fragments", source_run=source.replace("\\", "/").split("/")[-1])
     impact = run_ds["impact_velocity"].values if "impact_velocity" in run_ds.variables else None
-    return fragments_dataset(labels, props, impact_velocity=impact, attrs=attrs)
+    return fragments_dataset(labels, props, impact_velocity=impact, attrs=attrs, rule=rule)

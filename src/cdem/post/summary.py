@@ -2,8 +2,10 @@
 
 :func:`build_summary` reads the run datasets (``cdem run``) and the fragments
 datasets (``cdem fragments``) of one study and collects, per impact velocity,
-the final fracture and damage degrees, D50, the mean damage factors, the
-fragment statistics, the final value of every energy normalised by the initial
+the final fracture and damage degrees, D50, the mean damage factors (plain and
+mass-weighted), the fragment statistics (with the number of fragments that have
+no interior interface and so no damage factor; the fragment rule in the
+attributes), the final value of every energy normalised by the initial
 kinetic energy, the worst energy-balance residual and the cost of the run.
 Beside them it stores the numbers the paper reports (MODEL.md section 6) as
 ``paper_<name>`` variables (NaN where the paper gives none), so that a figure or
@@ -52,6 +54,15 @@ FRAGMENTS_REQUIRED = (
     "impact_velocity",
 )
 
+#: Fragment scalars added after the first fragments files: carried when present,
+#: NaN where a fragments file predates them (the workflow regenerates such files).
+FRAGMENTS_OPTIONAL = (
+    "fragments_without_interior_interface",
+    "fragments_with_interior_interface",
+    "mean_tensile_damage_mass_weighted",
+    "mean_shear_damage_mass_weighted",
+)
+
 #: The paper's numbers (MODEL.md section 6), SI / fractions: {name: {velocity: value}}.
 PAPER_VALUES = {
     "d50": {100.0: 3.19e-3, 150.0: 0.84e-3},
@@ -79,7 +90,7 @@ _META = {
     name: QUANTITIES[name]
     for name in ("d50", "d50_sieve", "fracture_degree", "damage_degree", "mean_tensile_damage", "mean_shear_damage",
                  "fragment_count", "largest_fragment_mass_fraction", "initial_kinetic_energy", "wall_time", "n_tets",
-                 "n_steps", "time_step")
+                 "n_steps", "time_step") + FRAGMENTS_OPTIONAL
 }
 _META.update({
     "energy_residual_fraction": ("1", "final energy residual / initial kinetic energy"),
@@ -142,6 +153,14 @@ def _without_velocities(cfg):
     if isinstance(cfg.get("scene"), dict):
         cfg["scene"].pop("velocities", None)
     cfg.pop("workflow", None)
+    return cfg
+
+
+def _without_post(cfg):
+    """Copy of a config without the post-processing keys a fragments file may set itself."""
+    cfg = json.loads(json.dumps(cfg))
+    if isinstance(cfg.get("numerics"), dict):
+        cfg["numerics"].pop("fragment_rule", None)
     return cfg
 
 
@@ -209,6 +228,8 @@ def _fragments_row(ds):
         "largest_fragment_mass_fraction": float(_scalar(ds, "largest_fragment_mass_fraction")),
         "mean_tensile_damage": float(_scalar(ds, "mean_tensile_damage")),
         "mean_shear_damage": float(_scalar(ds, "mean_shear_damage")),
+        **{name: float(_scalar(ds, name)) if name in ds.variables else math.nan
+           for name in FRAGMENTS_OPTIONAL},
     }
 
 
@@ -263,16 +284,21 @@ def build_summary(run_paths, fragment_paths):
                 f"{frag_path}: fragments at impact_velocity {frag_velocity:g} m/s, but its run "
                 f"{run_path} is at {velocity:g} m/s")
         if "config" in frag.attrs:
-            diff = _config_differences(cfg, _config(frag, frag_path, filled))
+            diff = _config_differences(_without_post(cfg), _without_post(_config(frag, frag_path, filled)))
             if diff:
                 raise SummaryInputError(
                     f"{frag_path}: config differs from its run {run_path}: " + "; ".join(diff))
+        rule = frag.attrs.get("fragment_rule", "any_spring_intact")
+        if rows and rule != rows[0]["fragment_rule"]:
+            raise SummaryInputError(
+                f"{frag_path}: fragments made with fragment_rule {rule!r}, but {rows[0]['fragments']} "
+                f"with {rows[0]['fragment_rule']!r}")
         for other in rows:
             if abs(other["impact_velocity"] - velocity) <= _VELOCITY_TOL:
                 raise SummaryInputError(
                     f"{run_path}: impact_velocity {velocity:g} m/s already given by {other['run']}")
         row = {"impact_velocity": velocity, "run": Path(run_path).name,
-               "fragments": Path(frag_path).name}
+               "fragments": Path(frag_path).name, "fragment_rule": rule}
         row.update(_run_row(run, run_path))
         row.update(_fragments_row(frag))
         rows.append(row)
@@ -310,6 +336,7 @@ def build_summary(run_paths, fragment_paths):
                                              {"units": "m s-1", "long_name": "impact velocity"})}
 
     study_cfg = json.loads(json.dumps(first_cfg))
+    study_cfg.setdefault("numerics", {})["fragment_rule"] = rows[0]["fragment_rule"]
     if isinstance(study_cfg.get("scene"), dict):
         study_cfg["scene"]["velocities"] = [float(v) for v in velocities]
     attrs = provenance_attrs(study_cfg, kind="summary")
@@ -320,6 +347,7 @@ def build_summary(run_paths, fragment_paths):
                  "kinetic energy E0. paper_* variables: the values Liu et al. 2022 report "
                  "(NaN where none)."),
     )
+    attrs["fragment_rule"] = rows[0]["fragment_rule"]
     if filled:
         attrs["config_filled_defaults"] = ", ".join(sorted(filled))
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)

@@ -231,8 +231,10 @@ class SpringState(NamedTuple):
     broken: np.ndarray  # (S,) int8: 1 once σt or c reached zero (a contact from then on)
     strength_t: np.ndarray  # (S,) current σt for the elastic pass (σt0 while undamaged), Pa
     strength_c: np.ndarray  # (S,) current c for the elastic pass (c0 while undamaged), Pa
-    w_fracture: np.ndarray  # (S,) cumulative fracture (softening) work, J (eqs. 10-11)
-    w_friction: np.ndarray  # (S,) cumulative Coulomb slip work, J (eqs. 12-14)
+    rate_t: np.ndarray  # (S,) tensile strain rate of eq. (5) by the measure, current or running max, 1/s
+    rate_c: np.ndarray  # (S,) shear strain rate of eq. (5), 1/s
+    w_fracture: np.ndarray  # (S,) cumulative work of softening of the intact spring, J (eqs. 10-11)
+    w_friction: np.ndarray  # (S,) cumulative Coulomb slip work of the broken spring, J (eqs. 12-14)
     force: np.ndarray  # (3, S + 1) force on node B (node A gets −force); column S stays 0
 
 
@@ -249,6 +251,7 @@ class InterfaceLaw(NamedTuple):
     e_t: float  # rate exponent e2 of σt (eq. 5)
     e_s: float  # rate exponent e1 of c (eq. 5)
     rate_scaled_gf: bool  # Gf scaled with the rate-enhanced peak (not the paper's choice)
+    rate_from_state: bool  # eq. (5)'s rate from SpringState.rate_t/rate_c (False: the spring's own current rate)
 
 
 @nb.njit(inline="always", cache=True)
@@ -363,6 +366,170 @@ def faces_aligned(x, b0, b1, b2, nx, ny, nz):
     return mx * nx + my * ny + mz * nz >= 0.9 * math.sqrt(mx * mx + my * my + mz * mz)
 
 
+# strain-rate measures of eq. (5) (numerics.strain_rate_measure)
+RATE_SPRING, RATE_FACE, RATE_PRINCIPAL, RATE_CENTROID = 0, 1, 2, 3
+RATE_MEASURES = {"spring": RATE_SPRING, "face": RATE_FACE, "principal": RATE_PRINCIPAL, "centroid": RATE_CENTROID}
+
+
+@nb.njit(inline="always", cache=True)
+def velocity_gradient(x, v, grad, e, n):
+    """L = Ḟ F⁻¹ of block ``e`` in the current configuration (1/s), row-major: exactly the
+    spin (L = −Lᵀ, D = 0) in a rigid rotation, so the rate measures are objective."""
+    f00, f01, f02, f10, f11, f12, f20, f21, f22 = deformation_gradient(x, grad, e, n)
+    g00, g01, g02, g10, g11, g12, g20, g21, g22 = deformation_gradient(v, grad, e, n)  # Ḟ
+    c00 = f11 * f22 - f12 * f21  # cofactors: F⁻¹ = adj(F) / det F
+    c01 = f02 * f21 - f01 * f22
+    c02 = f01 * f12 - f02 * f11
+    c10 = f12 * f20 - f10 * f22
+    c11 = f00 * f22 - f02 * f20
+    c12 = f02 * f10 - f00 * f12
+    c20 = f10 * f21 - f11 * f20
+    c21 = f01 * f20 - f00 * f21
+    c22 = f00 * f11 - f01 * f10
+    inv = 1.0 / (f00 * c00 + f01 * c10 + f02 * c20)
+    return (
+        (g00 * c00 + g01 * c10 + g02 * c20) * inv,
+        (g00 * c01 + g01 * c11 + g02 * c21) * inv,
+        (g00 * c02 + g01 * c12 + g02 * c22) * inv,
+        (g10 * c00 + g11 * c10 + g12 * c20) * inv,
+        (g10 * c01 + g11 * c11 + g12 * c21) * inv,
+        (g10 * c02 + g11 * c12 + g12 * c22) * inv,
+        (g20 * c00 + g21 * c10 + g22 * c20) * inv,
+        (g20 * c01 + g21 * c11 + g22 * c21) * inv,
+        (g20 * c02 + g21 * c12 + g22 * c22) * inv,
+    )
+
+
+@nb.njit(inline="always", cache=True)
+def mean_velocity_gradient(x, v, grad, ea, eb, n):
+    """D̄ = sym(L̄) (six components xx, yy, zz, xy, xz, yz) and the spin W̄ = skew(L̄)
+    (three components xy, xz, yz) of L̄ = (L_A + L_B) / 2 of blocks ``ea``, ``eb``."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = velocity_gradient(x, v, grad, ea, n)
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = velocity_gradient(x, v, grad, eb, n)
+    return (
+        0.5 * (a00 + b00),
+        0.5 * (a11 + b11),
+        0.5 * (a22 + b22),
+        0.25 * (a01 + a10 + b01 + b10),
+        0.25 * (a02 + a20 + b02 + b20),
+        0.25 * (a12 + a21 + b12 + b21),
+        0.25 * (a01 - a10 + b01 - b10),
+        0.25 * (a02 - a20 + b02 - b20),
+        0.25 * (a12 - a21 + b12 - b21),
+    )
+
+
+@nb.njit(inline="always", cache=True)
+def extreme_eigenvalues(d00, d11, d22, d01, d02, d12):
+    """Largest and smallest eigenvalue of a symmetric 3×3 tensor (closed form)."""
+    q = (d00 + d11 + d22) / 3.0
+    p1 = d01 * d01 + d02 * d02 + d12 * d12
+    p2 = (d00 - q) ** 2 + (d11 - q) ** 2 + (d22 - q) ** 2 + 2.0 * p1
+    if p2 <= 1e-30 * (q * q + 1e-300):
+        return q, q
+    p = math.sqrt(p2 / 6.0)
+    b00, b11, b22 = (d00 - q) / p, (d11 - q) / p, (d22 - q) / p
+    b01, b02, b12 = d01 / p, d02 / p, d12 / p
+    r = 0.5 * (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02))
+    r = min(1.0, max(-1.0, r))
+    phi = math.acos(r) / 3.0
+    return q + 2.0 * p * math.cos(phi), q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+
+
+@nb.njit(**JIT)
+def interface_strain_rates(x, v, grad, normal, face_tets, geom, st, measure, running_max):
+    """Tensile and shear strain rates ε̇, γ̇ (1/s) of eq. (5) at every interface, by ``measure``:
+
+    * ``RATE_SPRING``: the spring's own opening and sliding rates over L,
+      max(Δv·n, 0)/L and |Δv − (Δv·n) n|/L (per spring);
+    * ``RATE_FACE``: the two blocks' mean rate of deformation D̄ projected on the face:
+      max(n·D̄·n, 0) and the engineering shear rate 2 |D̄n − (n·D̄·n) n|;
+    * ``RATE_PRINCIPAL``: the largest principal rate of D̄, max(λ1, 0), and the largest
+      engineering shear rate λ1 − λ3;
+    * ``RATE_CENTROID``: the relative velocity Δv of the two block centroids over their
+      distance d (d = c_B − c_A): stretching max(d·Δv, 0)/|d|², and the sliding rate
+      |(I − nn)(Δv − W̄ d)|/|d| with the blocks' mean spin W̄ taken out.
+
+    Velocity gradients are taken in the current configuration (:func:`velocity_gradient`),
+    so every measure is zero in a rigid motion.
+
+    Only springs still undamaged (no softening started) are updated: ``running_max``
+    keeps the largest rate seen so far, otherwise the current rate is stored.
+    """
+    n = grad.shape[1]
+    nf = face_tets.shape[0]
+    # the state arrays by name, outside the loop (see spring_law)
+    rate_t, rate_c, softening_t, softening_c = st.rate_t, st.rate_c, st.softening_t, st.softening_c
+    for f in prange(nf):
+        nx = normal[0, f]
+        ny = normal[1, f]
+        nz = normal[2, f]
+        ea = face_tets[f, 0]
+        eb = face_tets[f, 1]
+        et = 0.0
+        gt = 0.0
+        if measure == RATE_FACE or measure == RATE_PRINCIPAL:
+            d00, d11, d22, d01, d02, d12, w01, w02, w12 = mean_velocity_gradient(x, v, grad, ea, eb, n)
+            if measure == RATE_FACE:
+                tx = d00 * nx + d01 * ny + d02 * nz
+                ty = d01 * nx + d11 * ny + d12 * nz
+                tz = d02 * nx + d12 * ny + d22 * nz
+                dnn = tx * nx + ty * ny + tz * nz
+                tx -= dnn * nx
+                ty -= dnn * ny
+                tz -= dnn * nz
+                et = max(dnn, 0.0)
+                gt = 2.0 * math.sqrt(tx * tx + ty * ty + tz * tz)
+            else:
+                l1, l3 = extreme_eigenvalues(d00, d11, d22, d01, d02, d12)
+                et = max(l1, 0.0)
+                gt = l1 - l3
+        elif measure == RATE_CENTROID:
+            cx = 0.0
+            cy = 0.0
+            cz = 0.0
+            wx = 0.0
+            wy = 0.0
+            wz = 0.0
+            for k in range(4):
+                cx += 0.25 * (x[0, k * n + eb] - x[0, k * n + ea])
+                cy += 0.25 * (x[1, k * n + eb] - x[1, k * n + ea])
+                cz += 0.25 * (x[2, k * n + eb] - x[2, k * n + ea])
+                wx += 0.25 * (v[0, k * n + eb] - v[0, k * n + ea])
+                wy += 0.25 * (v[1, k * n + eb] - v[1, k * n + ea])
+                wz += 0.25 * (v[2, k * n + eb] - v[2, k * n + ea])
+            d2 = cx * cx + cy * cy + cz * cz
+            et = max(cx * wx + cy * wy + cz * wz, 0.0) / d2  # stretching of the centroid line
+            # transverse part of Δv without the blocks' mean spin (objective): (I - nn)(Δv - W̄ d)
+            d00, d11, d22, d01, d02, d12, w01, w02, w12 = mean_velocity_gradient(x, v, grad, ea, eb, n)
+            rx = wx - (w01 * cy + w02 * cz)
+            ry = wy - (-w01 * cx + w12 * cz)
+            rz = wz - (-w02 * cx - w12 * cy)
+            rn = rx * nx + ry * ny + rz * nz
+            rx -= rn * nx
+            ry -= rn * ny
+            rz -= rn * nz
+            gt = math.sqrt((rx * rx + ry * ry + rz * rz) / d2)
+        for i in range(3):
+            s = 3 * f + i
+            if measure == RATE_SPRING:
+                a = geom.node_a[s]
+                b = geom.node_b[s]
+                dvx = v[0, b] - v[0, a]
+                dvy = v[1, b] - v[1, a]
+                dvz = v[2, b] - v[2, a]
+                dvn = dvx * nx + dvy * ny + dvz * nz
+                dvx -= dvn * nx
+                dvy -= dvn * ny
+                dvz -= dvn * nz
+                et = max(dvn, 0.0) / geom.length[s]
+                gt = math.sqrt(dvx * dvx + dvy * dvy + dvz * dvz) / geom.length[s]
+            if softening_t[s] == 0:
+                rate_t[s] = max(rate_t[s], et) if running_max else et
+            if softening_c[s] == 0:
+                rate_c[s] = max(rate_c[s], gt) if running_max else gt
+
+
 @nb.njit(inline="always", cache=True)
 def touching(x, geom, normal, s, nx, ny, nz):
     """The node pair of broken spring ``s`` is in contact: close (:func:`pair_apart`) and
@@ -387,9 +554,13 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
     afterwards; once σt or c reaches zero the spring is broken (F_dt = F_dc = 1) and
     becomes a contact of its node pair: compression while the pair overlaps along the
     normal, Coulomb friction |Fs| <= Fn tan φ, no tension.  The work dissipated in a
-    step where a spring yields is :func:`dissipated_work`; the Coulomb part of slip on
-    intact springs goes to friction, the rest (softening of σt and c, and the stored
-    energy a breaking spring can no longer hold) is fracture work.
+    step where a spring yields is :func:`dissipated_work`: on an intact spring it is
+    fracture energy W_PC (eqs. 10-11: the softening of σt and c, the Coulomb part of its
+    slip and the stored energy a breaking spring can no longer hold); on a broken one it
+    is friction W_R (eqs. 12-14, which count friction on broken springs only).  The
+    peak strength of eq. (5) takes the rate of ``st.rate_t`` / ``st.rate_c`` (the
+    configured measure, :func:`interface_strain_rates`) or, with ``law.rate_from_state``
+    off, the spring's own opening and slip rates over L in this step.
     """
     tan_phi = law.tan_phi
     # the state arrays by name, outside the loop: numba's parallel loops do not write
@@ -397,6 +568,7 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
     fn, fs, u_pn, u_ps = st.fn, st.fs, st.u_pn, st.u_ps
     softening_t, softening_c, peak_t, peak_c, broken = st.softening_t, st.softening_c, st.peak_t, st.peak_c, st.broken
     strength_t, strength_c, w_fracture, w_friction, force = st.strength_t, st.strength_c, st.w_fracture, st.w_friction, st.force
+    rate_t, rate_c = st.rate_t, st.rate_c
     for j in prange(active.shape[0]):
         s = active[j]
         f = s // 3
@@ -421,7 +593,6 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
             s2 = sx * sx + sy * sy + sz * sz
             was_broken = broken[s] != 0
             yielded = False
-            slip_friction = 0.0
             s_trial = 0.0
             s_new = 0.0
             if was_broken:
@@ -452,7 +623,8 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
                     elif -n_force <= law.tensile_strength * area or law.e_t == 0.0:
                         st_peak = law.tensile_strength
                     else:
-                        st_peak = rate_peak(law.tensile_strength, max(dun, 0.0) * inv_rate, law.e_t)
+                        rate = rate_t[s] if law.rate_from_state else max(dun, 0.0) * inv_rate
+                        st_peak = rate_peak(law.tensile_strength, rate, law.e_t)
                     gft = fracture_energy(law.gf_t, st_peak, law.tensile_strength, law.rate_scaled_gf)
                     h_t, sigma_t = linear_softening(st_peak, gft, u_pn[s])
                     t_trial = -n_force
@@ -476,10 +648,14 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
                     elif s_trial <= n_force * tan_phi + law.cohesion * area or law.e_s == 0.0:
                         c_peak = law.cohesion
                     else:
-                        dsx = dux - dun * nx  # slip increment: the shear rate of eq. (5)
-                        dsy = duy - dun * ny
-                        dsz = duz - dun * nz
-                        c_peak = rate_peak(law.cohesion, math.sqrt(dsx * dsx + dsy * dsy + dsz * dsz) * inv_rate, law.e_s)
+                        if law.rate_from_state:
+                            rate = rate_c[s]
+                        else:  # the spring's own slip rate over L
+                            dsx = dux - dun * nx
+                            dsy = duy - dun * ny
+                            dsz = duz - dun * nz
+                            rate = math.sqrt(dsx * dsx + dsy * dsy + dsz * dsz) * inv_rate
+                        c_peak = rate_peak(law.cohesion, rate, law.e_s)
                     gfs = fracture_energy(law.gf_s, c_peak, law.cohesion, law.rate_scaled_gf)
                     h_s, c = linear_softening(c_peak, gfs, u_ps[s])
                     limit = max(0.0, n_force * tan_phi + c * area)
@@ -494,7 +670,6 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
                             dus = (s_trial - limit) / ks + (c / h_s if h_s < math.inf else 0.0)
                             broken[s] = 1
                         s_new = max(0.0, n_force * tan_phi + c_new * area)
-                        slip_friction = max(0.0, n_force) * tan_phi * dus
                         u_ps[s] += dus
                     # current strengths for the elastic pass's check (static while undamaged)
                     if softening_t[s] != 0:
@@ -522,12 +697,10 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
             gz = n_force * nz + sz
             if yielded:
                 w = dissipated_work(fn_old, s_old2, n_force, s_new, kn, ks, force[:, s], gx, gy, gz, dux, duy, duz)
-                if was_broken:
+                if was_broken:  # friction of a broken interface, eqs. (12)-(14)
                     w_friction[s] += w
-                else:
-                    wf = min(max(w, 0.0), slip_friction)
-                    w_friction[s] += wf
-                    w_fracture[s] += w - wf
+                else:  # softening work of an intact spring, its Coulomb part included: eqs. (10)-(11)
+                    w_fracture[s] += w
             fn[s] = n_force
             fs[0, s] = sx
             fs[1, s] = sy
@@ -538,15 +711,27 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
 
 
 @nb.njit(**JIT)
+def block_mean_velocity(v, v_mean):
+    """Mean velocity (3, n_tets) of the four nodes of every block (gather, no race)."""
+    n = v_mean.shape[1]
+    for e in prange(n):
+        for i in range(3):
+            v_mean[i, e] = 0.25 * (v[i, e] + v[i, n + e] + v[i, 2 * n + e] + v[i, 3 * n + e])
+
+
+@nb.njit(**JIT)
 def node_update(
     x, v, dt, f_block, force, node_spring, node_sign, mass, k_wall, wall_friction,
-    wall_fn, wall_ft, w_wall_friction, damping, w_damping, v_mid, record,
+    wall_fn, wall_ft, w_wall_friction, damping, w_damping, v_mid, record, v_ref,
 ):
     """Sum the forces on each node, add the rigid plane z = 0 and local damping, step.
 
     Plane: penalty normal force k_wall·(−z) for z < 0 and an incremental tangential
     spring of the same stiffness capped by Coulomb friction.  Local damping (Cundall):
-    F_d = −c_d |F| sign(v) per DOF.  Semi-implicit Euler: v += a dt, x += v dt.
+    F_d = −c_d |F| sign(v − v_ref) per DOF, with ``v_ref`` (3, n_tets) the reference velocity
+    of each node's block: zero for the classical form (``numerics.damping: local``), the
+    block's mean velocity for the Galilean-invariant one (``local_relative``, see
+    :func:`block_mean_velocity`).  Semi-implicit Euler: v += a dt, x += v dt.
     With ``record`` the mid-step velocity (v_old + v_new)/2 is stored in ``v_mid``.
     """
     nn = mass.shape[0]
@@ -590,10 +775,14 @@ def node_update(
         fx += tx
         fy += ty
         fz += fnw
-        # local damping on the unbalanced force
-        dx = -damping * abs(fx) * (1.0 if vx > 0.0 else (-1.0 if vx < 0.0 else 0.0))
-        dy = -damping * abs(fy) * (1.0 if vy > 0.0 else (-1.0 if vy < 0.0 else 0.0))
-        dz = -damping * abs(fz) * (1.0 if vz > 0.0 else (-1.0 if vz < 0.0 else 0.0))
+        # local damping on the unbalanced force, against the velocity relative to v_ref
+        e = p % v_ref.shape[1]
+        rx = vx - v_ref[0, e]
+        ry = vy - v_ref[1, e]
+        rz = vz - v_ref[2, e]
+        dx = -damping * abs(fx) * (1.0 if rx > 0.0 else (-1.0 if rx < 0.0 else 0.0))
+        dy = -damping * abs(fy) * (1.0 if ry > 0.0 else (-1.0 if ry < 0.0 else 0.0))
+        dz = -damping * abs(fz) * (1.0 if rz > 0.0 else (-1.0 if rz < 0.0 else 0.0))
         inv_m = dt / mass[p]
         vnx = vx + (fx + dx) * inv_m
         vny = vy + (fy + dy) * inv_m

@@ -47,6 +47,9 @@ _PARAMETER_KEYS = {
     "objective_stress": ("numerics", "objective_stress"),
     "time_step_method": ("numerics", "time_step_method"),
     "mass_scaling_dt": ("numerics", "mass_scaling_dt"),
+    "strain_rate_measure": ("numerics", "strain_rate_measure"),
+    "strain_rate_memory": ("numerics", "strain_rate_memory"),
+    "damping": ("numerics", "damping"),
 }
 
 
@@ -85,6 +88,9 @@ class Parameters:
     objective_stress: bool = _default("objective_stress")
     time_step_method: str = _default("time_step_method")
     mass_scaling_dt: float | None = _default("mass_scaling_dt")
+    strain_rate_measure: str = _default("strain_rate_measure")
+    strain_rate_memory: str = _default("strain_rate_memory")
+    damping: str = _default("damping")
 
     @classmethod
     def from_config(cls, cfg: dict) -> "Parameters":
@@ -149,7 +155,14 @@ class Simulation:
             cohesion=float(p.cohesion), tan_phi=float(self.tan_phi), gf_t=float(p.tensile_fracture_energy),
             gf_s=float(p.shear_fracture_energy), e_t=float(p.rate_exponent_tensile),
             e_s=float(p.rate_exponent_shear), rate_scaled_gf=bool(p.rate_scaled_fracture_energy),
+            rate_from_state=not (p.strain_rate_measure == "spring" and p.strain_rate_memory == "current"),
         )
+        if p.strain_rate_measure not in kernels.RATE_MEASURES:
+            raise ValueError(f"numerics.strain_rate_measure = {p.strain_rate_measure!r}: must be one of "
+                             f"{', '.join(kernels.RATE_MEASURES)}")
+        if p.damping not in ("local", "local_relative"):
+            raise ValueError(f"numerics.damping = {p.damping!r}: must be 'local' or 'local_relative'")
+        self.rate_measure = kernels.RATE_MEASURES[p.strain_rate_measure]
         self.lumped_mass = self.mass  # before mass scaling
         self.added_mass_fraction = 0.0
         if p.mass_scaling_dt is not None:  # selective mass scaling of the nodes below the target step
@@ -176,10 +189,12 @@ class Simulation:
             softening_t=np.zeros(ns, np.int8), softening_c=np.zeros(ns, np.int8),
             peak_t=np.zeros(ns), peak_c=np.zeros(ns), broken=np.zeros(ns, np.int8),
             strength_t=np.full(ns, p.tensile_strength), strength_c=np.full(ns, p.cohesion),
-            w_fracture=np.zeros(ns), w_friction=np.zeros(ns),
+            rate_t=np.zeros(ns), rate_c=np.zeros(ns), w_fracture=np.zeros(ns), w_friction=np.zeros(ns),
             force=np.zeros((3, ns + 1)),
         )
         self.active = np.zeros(ns, np.bool_)  # scratch: springs handed to kernels.spring_law
+        # reference velocity of the local damping per block: 0 (classical) or the block's mean
+        self.v_damping_ref = np.zeros((3, b.n_tets if p.damping == "local_relative" else 1))
         self.wall_fn = np.zeros(nn)
         self.wall_ft = np.zeros((2, nn))
         self.w_wall_friction = np.zeros(nn)
@@ -228,10 +243,12 @@ class Simulation:
             record = record_last and i == n - 1
             block_kernel(self.x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, record)
             self.update_springs(self.v, self.dt)
+            if p.damping == "local_relative":
+                kernels.block_mean_velocity(self.v, self.v_damping_ref)
             kernels.node_update(
                 self.x, self.v, self.dt, self.f_block, self.spring_force, b.node_spring, b.node_sign, self.mass,
                 self.k_wall, p.wall_friction, self.wall_fn, self.wall_ft, self.w_wall_friction, p.local_damping,
-                self.w_damping, self.v_mid, record,
+                self.w_damping, self.v_mid, record, self.v_damping_ref,
             )
         self.n_steps += n
         self.time = self.n_steps * self.dt
@@ -239,7 +256,11 @@ class Simulation:
     def update_springs(self, v: np.ndarray, dt: float) -> None:
         """Interface springs for the node velocities ``v`` over ``dt`` (eqs. 2-5):
         face normals, the vectorised elastic trial, then the full law where needed."""
-        kernels.face_normals(self.x, self.blocks.face_nodes, self.normal)
+        b = self.blocks
+        kernels.face_normals(self.x, b.face_nodes, self.normal)
+        if self.law.rate_from_state:  # eq. (5)'s rates by numerics.strain_rate_measure
+            kernels.interface_strain_rates(self.x, v, b.grad, self.normal, b.face_tets, self.geometry, self.springs,
+                                           self.rate_measure, self.params.strain_rate_memory == "max")
         kernels.elastic_springs(v, dt, self.normal, self.geometry, self.springs, self.law, self.active)
         active = np.flatnonzero(self.active).astype(np.int32)
         kernels.spring_law(self.x, v, dt, self.normal, self.geometry, self.springs, self.law, active)
@@ -321,7 +342,7 @@ class Simulation:
     # state that carries over from step to step (all else is recomputed every step)
     STATE = (
         "x", "v", "fn", "fs", "u_pn", "u_ps", "softening_t", "softening_c", "peak_t", "peak_c", "broken",
-        "strength_t", "strength_c",
+        "strength_t", "strength_c", "rate_t", "rate_c",
         "w_fracture", "w_friction", "spring_force", "wall_fn", "wall_ft", "w_wall_friction", "w_damping",
     )
 
