@@ -66,7 +66,7 @@ def test_snakemake_validate_fills_defaults():
     assert cfg["material"]["density"] == 3200.0
     assert cfg["numerics"]["fracture"] is True
     assert cfg["scene"]["duration"] == pytest.approx(150.67e-6)
-    with pytest.raises(Exception):
+    with pytest.raises(Exception):  # noqa: B017 (snakemake raises its own WorkflowError)
         utils.validate({"numerics": {"time_step_factor": 1.5}}, str(SCHEMA_PATH))
 
 

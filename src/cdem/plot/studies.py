@@ -39,8 +39,8 @@ def stability_figure(ds, paths):
     fig, axes = plt.subplots(1, len(vel), figsize=(4.8 * len(vel) + 1.5, 3.8), sharey=True, squeeze=False)
     for ax, v in zip(axes[0], vel):
         sub = ds.sel(impact_velocity=v)
-        for j, a in enumerate(alphas):
-            for k, fk in enumerate(f):
+        for j in range(len(alphas)):
+            for k in range(len(f)):
                 stable = bool(sub["stable"].values[j, k])
                 res = float(sub["max_energy_residual"].values[j, k])
                 poor = stable and res > RESIDUAL_FLAG

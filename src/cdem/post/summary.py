@@ -22,12 +22,13 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from cdem.variables import ENERGY_LONG_NAMES, ENERGY_NAMES, QUANTITIES
+
 PAPER_CITATION = (
     "Liu, Feng, Lin (2022), Analysis of 3D brittle particle impact crushing "
     "characteristics based on CDEM, Chinese Journal of Computational Mechanics 39(3)"
 )
 
-from cdem.variables import ENERGY_LONG_NAMES, ENERGY_NAMES, QUANTITIES
 
 #: Variables a run dataset must have for the summary.
 RUN_REQUIRED = ENERGY_NAMES + (

@@ -93,7 +93,7 @@ class Parameters:
     damping: str = _default("damping")
 
     @classmethod
-    def from_config(cls, cfg: dict) -> "Parameters":
+    def from_config(cls, cfg: dict) -> Parameters:
         """The parameters of a resolved config (a key missing from ``cfg`` takes its default)."""
         values = {}
         for field, (section, key) in _PARAMETER_KEYS.items():

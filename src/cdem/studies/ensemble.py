@@ -142,7 +142,7 @@ def build_ensemble(member_paths, seeds, spread=1.0):
         raise EnsembleInputError(f"{len(member_paths)} member summaries for {len(seeds)} seeds")
     members = []
     velocities = None
-    for path, seed in zip(member_paths, seeds):
+    for path in member_paths:
         ds = open_cdem_dataset(path, "summary")
         v = np.asarray(ds["impact_velocity"].values, float)
         if velocities is None:

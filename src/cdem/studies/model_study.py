@@ -225,7 +225,7 @@ def model_study_markdown(ms):
              "mean depth (µm) | max / h | volume involved (%) | volume, > 10 % of h (%) | rel. KE / E0 (%) |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for i, name in enumerate(names):
-        def c(q, sc=1.0, d=3):
+        def c(q, sc=1.0, d=3, i=i):
             key = f"contact_{q}"
             return fmt_number(float(np.nanmean(ms[key].values[i])) * sc, d) if key in ms else "—"
         rows.append(f"| {name} | {c('count', d=4)} | {c('count_never_adjacent', d=4)} | "

@@ -1,0 +1,165 @@
+#!/usr/bin/env python
+"""Whole-run benchmark: one full 150 m/s impact, timed per phase and per kernel, beside
+a bare kernel timed in the same process.
+
+    python benchmarks/bench_run.py                         # paper mesh (79,901 target tets), 1 and 2 threads
+    python benchmarks/bench_run.py --tets 11422 --threads 2
+    python benchmarks/bench_run.py --set numerics.time_step_method=power --set mesh.optimize=netgen
+
+For each thread count it runs the impact over the whole ``--duration`` (default the
+paper's 150.67 µs) exactly as ``cdem run`` does (statistics every output interval), with
+every numba kernel wrapped by a timer, and reports:
+
+* the number of steps, the time step and the wall time of the run;
+* ns per tet-step in each phase of the paper (I contact 0-5 µs, II damage and breaking
+  5-20 µs, III fragments flying after 20 µs) and over the whole run;
+* the time inside each kernel (ns per tet-step, whole run);
+* the same ratios against the *bare kernel*: the model's own three passes (blocks,
+  elastic springs, node update) on the same mesh with nothing that breaks (fracture
+  off, no damping, no plane contact), timed in the same process right before the run.
+  The bare kernel is the floor of the present data layout; "x bare" is how far the
+  full physics is from it.
+
+Wall times depend on the machine and on what else runs on it: the load average at the
+start is printed beside the numbers.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics as pystats
+import sys
+import time
+
+PHASES = (("I contact", 0.0, 5e-6), ("II breaking", 5e-6, 20e-6), ("III flight", 20e-6, float("inf")))
+
+
+def _wrap_kernels(spent):
+    """Replace every jitted kernel of cdem.sim.kernels by a timed wrapper; returns an undo."""
+    from cdem.sim import kernels
+
+    originals = {n: f for n, f in vars(kernels).items() if hasattr(f, "py_func") and hasattr(f, "signatures")}
+    pc = time.perf_counter
+
+    def wrap(name, fn):
+        def timed(*args, **kw):
+            t0 = pc()
+            out = fn(*args, **kw)
+            spent[name] = spent.get(name, 0.0) + pc() - t0
+            return out
+        return timed
+
+    for n, f in originals.items():
+        setattr(kernels, n, wrap(n, f))
+
+    def undo():
+        for n, f in originals.items():
+            setattr(kernels, n, f)
+    return undo
+
+
+def bare_kernel_ns(points, tets, steps=200):
+    """ns per tet-step of the three passes with nothing breaking: fracture off, no damping,
+    the sphere held above the plane (no contact)."""
+    from cdem.sim.solver import Parameters, Simulation
+    from cdem.sim.topology import build_blocks
+
+    blocks = build_blocks(points, tets)
+    sim = Simulation(blocks, Parameters(fracture=False, local_damping=0.0), wall=False)
+    sim.v[2] = -1.0
+    sim.step(5)  # compiled and warm
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        sim.step(steps)
+        times.append(time.perf_counter() - t0)
+    return pystats.median(times) / (steps * blocks.n_tets) * 1e9
+
+
+def timed_run(cfg, points, tets, velocity):
+    """The run of ``cdem run`` with kernel timers and per-output-chunk wall times."""
+    from cdem.sim.solver import Parameters, impact_simulation
+
+    params = Parameters.from_config(cfg)
+    sim = impact_simulation(points, tets, params, velocity)
+    marks = []  # (simulated time, wall time) at every output
+
+    def progress(t, done, total, wall):
+        marks.append((t, wall, done))
+
+    spent = {}
+    undo = _wrap_kernels(spent)
+    try:
+        t0 = time.perf_counter()
+        sim.run(cfg["scene"]["duration"], cfg["scene"]["output_interval"], progress=progress)
+        wall = time.perf_counter() - t0
+    finally:
+        undo()
+    return sim, wall, marks, spent
+
+
+def phase_split(marks, n_tets):
+    """ns per tet-step in each phase, from the wall time and steps between outputs."""
+    out = {}
+    prev_t, prev_w, prev_n = 0.0, 0.0, 0
+    acc = {name: [0.0, 0] for name, _, _ in PHASES}
+    for t, w, n in marks:
+        mid = 0.5 * (prev_t + t)
+        for name, lo, hi in PHASES:
+            if lo <= mid < hi:
+                acc[name][0] += w - prev_w
+                acc[name][1] += n - prev_n
+        prev_t, prev_w, prev_n = t, w, n
+    for name, (w, n) in acc.items():
+        out[name] = 1e9 * w / (n * n_tets) if n else float("nan")
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--tets", type=int, default=79901, help="mesh.target_tets (default: the paper's 79,901)")
+    ap.add_argument("--velocity", type=float, default=150.0)
+    ap.add_argument("--duration", type=float, default=150.67e-6)
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="config override")
+    ap.add_argument("--json", help="also write the results as JSON")
+    args = ap.parse_args(argv)
+
+    import numba
+
+    from cdem.config import load_config
+    from cdem.mesh import mesh_from_config
+
+    cfg = load_config(None, [f"mesh.target_tets={args.tets}", f"scene.duration={args.duration}", *args.set])
+    t0 = time.perf_counter()
+    points, tets, _ = mesh_from_config(cfg)
+    t_mesh = time.perf_counter() - t0
+    results = {"config_overrides": args.set, "n_tets": int(len(tets)), "mesh_s": t_mesh,
+               "velocity": args.velocity, "duration": args.duration, "threads": {}}
+    print(f"mesh: {len(tets)} tets in {t_mesh:.1f} s; load average {os.getloadavg()[0]:.2f}", flush=True)
+    for nt in args.threads:
+        numba.set_num_threads(nt)
+        bare = bare_kernel_ns(points, tets)
+        sim, wall, marks, spent = timed_run(cfg, points, tets, args.velocity)
+        n = sim.blocks.n_tets
+        total = 1e9 * wall / (sim.n_steps * n)
+        phases = phase_split(marks, n)
+        kernels = {k: 1e9 * v / (sim.n_steps * n) for k, v in sorted(spent.items(), key=lambda kv: -kv[1])}
+        res = dict(bare_ns=bare, steps=int(sim.n_steps), dt=float(sim.dt), wall_s=wall, ns_per_tet_step=total,
+                   phases_ns=phases, kernels_ns=kernels, fracture_degree=float(sim.statistics()["fracture_degree"]),
+                   loadavg=os.getloadavg()[0])
+        results["threads"][str(nt)] = res
+        print(f"\n{nt} thread(s): {sim.n_steps} steps of {sim.dt:.3e} s in {wall:.1f} s "
+              f"({total:.1f} ns/tet-step = {total / bare:.2f} x bare {bare:.1f}); final D_f {res['fracture_degree']:.3f}")
+        for name, value in phases.items():
+            print(f"  {name:<12} {value:8.1f} ns/tet-step  ({value / bare:.2f} x bare)")
+        print("  kernels: " + ", ".join(f"{k} {v:.1f}" for k, v in kernels.items()), flush=True)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
