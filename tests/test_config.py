@@ -43,6 +43,8 @@ def test_defaults_match_model_and_validate():
     expected["numerics"].update(EXTRA_NUMERICS)
     expected["scene"]["snapshot_times"] = []  # extra key: state snapshots
     expected["mesh"]["optimize"] = "default"  # extra key: gmsh optimiser (docs/stable_step.md)
+    expected["mesh"]["algorithm"] = "delaunay"  # extra keys: gmsh volume algorithm and topology seed
+    expected["mesh"]["gmsh_seed"] = 0
     assert DEFAULTS == expected
     validate(DEFAULTS)
     assert load_config() == expected

@@ -1,10 +1,11 @@
 """Tests of cdem.mesh: gmsh sphere, Kuhn box, UGRID netCDF round trip and checks."""
+import hashlib
 import math
 
 import numpy as np
 import pytest
 
-from cdem.config import load_config
+from cdem.config import ConfigError, load_config
 from cdem.io import CdemInputError, write_netcdf_atomic
 from cdem.mesh import (box_mesh, boundary_nodes, mesh_dataset, mesh_from_config, read_mesh,
                        sphere_mesh, tet_faces, tet_quality, tet_volumes, write_mesh)
@@ -170,3 +171,91 @@ def test_mesh_from_config():
     points, tets, info = mesh_from_config(cfg)
     assert info["diameter"] == 0.02 and points[:, 2].max() == pytest.approx(0.02)
     assert (tet_volumes(points, tets) > 0).all()
+
+
+# sha256 of points.tobytes() + tets.tobytes() of the default 1.5 mm mesh and of the
+# optimize='hxt' 1 mm mesh, saved with the code before mesh.algorithm / mesh.gmsh_seed.
+REFERENCE_SHA256 = {
+    "default_1.5mm": "c7e52c27eb6cf0bf481b609b2892581b47704b70e107ae43a60e55a2daf19804",
+    "hxt_1.0mm": "33fe6924fd68d8085f1285b33d09bf39f955820eeb7971e9bf0d6798ed2c308f",
+}
+
+
+def _sha(points, tets):
+    return hashlib.sha256(points.tobytes() + tets.tobytes()).hexdigest()
+
+
+def test_defaults_reproduce_earlier_meshes_bit_for_bit():
+    gmsh = pytest.importorskip("gmsh")
+    if gmsh.__version__ != "4.15.2":
+        pytest.skip(f"reference hashes are of gmsh 4.15.2, not {gmsh.__version__}")
+    points, tets, info = mesh_from_config(load_config(overrides=["mesh.element_size=1.5e-3"]))
+    assert _sha(points, tets) == REFERENCE_SHA256["default_1.5mm"]
+    assert info["algorithm"] == "delaunay" and info["gmsh_seed"] == 0
+    points, tets, info = sphere_mesh(D, element_size=1e-3, algorithm="hxt")  # = the old optimize='hxt'
+    assert _sha(points, tets) == REFERENCE_SHA256["hxt_1.0mm"] and info["algorithm"] == "hxt"
+    p2, t2, _ = sphere_mesh(D, element_size=1e-3, optimize="hxt")
+    assert np.array_equal(p2, points) and np.array_equal(t2, tets)
+
+
+def _node_keys(points):
+    """Node positions in the sphere's frame (nm), as a set: shared by two meshes only where they coincide."""
+    return set(map(tuple, np.round(points * 1e9).astype(np.int64)))
+
+
+@pytest.mark.parametrize("algorithm", ["delaunay", "hxt"])
+def test_gmsh_seed_changes_topology(algorithm):
+    h = 1e-3
+    meshes = {s: sphere_mesh(D, element_size=h, algorithm=algorithm, gmsh_seed=s) for s in (0, 1, 2)}
+    again = sphere_mesh(D, element_size=h, algorithm=algorithm, gmsh_seed=2)
+    assert np.array_equal(again[0], meshes[2][0]) and np.array_equal(again[1], meshes[2][1])  # reproducible
+    n0 = len(meshes[0][1])
+    for s, (points, tets, info) in meshes.items():
+        assert info["gmsh_seed"] == s and info["algorithm"] == algorithm
+        assert (tet_volumes(points, tets) > 0).all()
+        assert abs(len(tets) - n0) <= 0.03 * n0  # same size field: same count within 3 %
+        assert abs(tet_volumes(points, tets).sum() / SPHERE_VOLUME - 1) < 0.03
+        assert points[:, 2].min() == 0.0
+        assert np.linalg.norm(points - [0, 0, R], axis=1).max() <= R * (1 + 1e-9)
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        (pa, ta, _), (pb, tb, _) = meshes[a], meshes[b]
+        # not the same mesh, nor a rigid motion of it: the sorted tet volumes differ ...
+        va, vb = np.sort(tet_volumes(pa, ta)), np.sort(tet_volumes(pb, tb))
+        assert len(va) != len(vb) or not np.allclose(va, vb, rtol=1e-6, atol=0)
+        # ... and (both in the sphere's own frame) hardly any node coincides
+        shared = len(_node_keys(pa) & _node_keys(pb)) / min(len(pa), len(pb))
+        assert shared < 0.2, (a, b, shared)
+
+
+def test_gmsh_seed_and_mesh_seed_compose():
+    p1, t1, _ = sphere_mesh(D, element_size=1.5e-3, gmsh_seed=1)
+    p2, t2, info = sphere_mesh(D, element_size=1.5e-3, gmsh_seed=1, seed=5)
+    assert np.array_equal(t1, t2) and not np.allclose(p1, p2)  # mesh.seed: same topology, moved nodes
+    assert (tet_volumes(p2, t2) > 0).all() and info["seed"] == 5 and info["gmsh_seed"] == 1
+
+
+def test_algorithm_hxt_and_netgen():
+    points, tets, info = sphere_mesh(D, element_size=1e-3, algorithm="hxt")
+    assert (tet_volumes(points, tets) > 0).all() and info["algorithm"] == "hxt"
+    delaunay = sphere_mesh(D, element_size=1e-3)[1]
+    assert len(tets) != len(delaunay)
+    netgen = sphere_mesh(D, element_size=1.5e-3, optimize="netgen", gmsh_seed=1)
+    assert (tet_volumes(netgen[0], netgen[1]) > 0).all() and netgen[2]["algorithm"] == "delaunay"
+    with pytest.raises(ValueError, match=r"mesh\.algorithm = 'hxt' with mesh\.optimize = 'netgen'"):
+        sphere_mesh(D, element_size=1e-3, algorithm="hxt", optimize="netgen")
+
+
+def test_bad_algorithm_and_gmsh_seed_are_named():
+    with pytest.raises(ValueError, match=r"mesh\.algorithm = 'tetgen'"):
+        sphere_mesh(D, element_size=1e-3, algorithm="tetgen")
+    with pytest.raises(ValueError, match=r"mesh\.gmsh_seed = -1"):
+        sphere_mesh(D, element_size=1e-3, gmsh_seed=-1)
+    with pytest.raises(ConfigError, match=r"mesh\.algorithm = 'tetgen'"):
+        load_config(overrides=["mesh.algorithm=tetgen"])
+    with pytest.raises(ConfigError, match=r"mesh\.gmsh_seed = -2"):
+        load_config(overrides=["mesh.gmsh_seed=-2"])
+    with pytest.raises(ConfigError, match=r"mesh\.gmsh_seed"):
+        load_config(overrides=["mesh.gmsh_seed=1.5"])
+    cfg = load_config(overrides=["mesh.element_size=2.5e-3", "mesh.algorithm=hxt", "mesh.gmsh_seed=3"])
+    _, _, info = mesh_from_config(cfg)
+    assert info["algorithm"] == "hxt" and info["gmsh_seed"] == 3

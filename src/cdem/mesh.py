@@ -22,6 +22,7 @@ from cdem.io import CdemInputError, netcdf_attrs, open_cdem_dataset, provenance_
 _TETS_PER_H3 = 5.0
 _TARGET_TOL = 0.02
 _MAX_GMSH_CALLS = 8
+_MAX_GMSH_SEED = 2**31 - 2  # gmsh's Mesh.RandomSeed (1 + gmsh_seed) is a C int
 
 # ``mesh.optimize``: gmsh's volume algorithm and optimisers (docs/stable_step.md)
 OPTIMIZERS = {
@@ -30,6 +31,23 @@ OPTIMIZERS = {
     "hxt": {"Mesh.Algorithm3D": 10},  # HXT instead of Delaunay
     "threshold": {"Mesh.OptimizeThreshold": 0.5},  # gmsh's optimiser on every tet of quality < 0.5 (default 0.3)
 }
+
+# ``mesh.algorithm``: gmsh's ``Mesh.Algorithm3D`` (``optimize: hxt`` overrides it with HXT;
+# ``optimize: netgen`` leaves an HXT mesh unchanged, so that pair is refused)
+ALGORITHMS = {"delaunay": 1, "hxt": 10}
+
+
+def gmsh_seed_rotation(gmsh_seed):
+    """Rotation matrix (3, 3) of the geometry for ``mesh.gmsh_seed`` (identity for 0).
+
+    A uniformly random rotation from numpy ``default_rng([gmsh_seed, 0x67736564])``: a
+    stream of its own, unrelated to the ``mesh.seed`` rotation of :func:`_randomise`.
+    """
+    if not gmsh_seed:
+        return np.eye(3)
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.random(random_state=np.random.default_rng([int(gmsh_seed), 0x67736564])).as_matrix()
 
 
 def tet_volumes(points, tets):
@@ -101,10 +119,22 @@ def mean_edge_length(points, tets):
     return float(np.linalg.norm(points[e[:, 1]] - points[e[:, 0]], axis=1).mean())
 
 
-def _gmsh_sphere(radius, h, optimize="default"):
+def _gmsh_sphere(radius, h, optimize="default", algorithm="delaunay", gmsh_seed=0):
     """Tet-mesh a sphere of ``radius`` centred at (0, 0, radius) with gmsh at size ``h``.
 
-    ``optimize`` names a set of gmsh options of :data:`OPTIMIZERS`.
+    ``optimize`` names a set of gmsh options of :data:`OPTIMIZERS`, ``algorithm`` the
+    volume algorithm of :data:`ALGORITHMS` (``optimize="hxt"`` overrides it).
+    ``gmsh_seed > 0`` gives a mesh of another topology from the same size field:
+    gmsh's ``Mesh.RandomSeed`` is ``1 + gmsh_seed`` (1, gmsh's default, for 0) and the
+    geometry is rotated about its centre by :func:`gmsh_seed_rotation` before meshing,
+    the nodes rotated back after, so the mesh keeps its frame.  Measured (gmsh 4.15.2):
+    ``Mesh.RandomSeed`` changes the surface mesh, hence the whole mesh, for most seeds
+    but not all (RandomSeed 0 = 1; 3 and 4, 8 and 11 give the same surface at the
+    paper's h = 0.31 mm, so with HXT, whose volume depends on the surface only, the
+    same mesh); the rotation alone changes the whole mesh at h = 0.31 mm but not at
+    1.5 mm (gmsh meshes the sphere in its own parametrisation, rotation-invariant up to
+    round-off).  Together: gmsh_seed 0-8 give 9 different meshes at h = 0.31 and 1.0 mm
+    for both algorithms; at 1.5 mm (~800 tets) Delaunay gives one pair alike (2 = 3).
 
     Returns ``(points, tets)`` with compact 0-based numbering (unused nodes
     dropped) and positive orientation, plus the gmsh version.  Single-threaded
@@ -120,8 +150,8 @@ def _gmsh_sphere(radius, h, optimize="default"):
         for key in ("General.NumThreads", "Mesh.MaxNumThreads1D", "Mesh.MaxNumThreads2D", "Mesh.MaxNumThreads3D"):
             opt(key, 1)
         opt("Mesh.Algorithm", 6)  # Frontal-Delaunay (surfaces)
-        opt("Mesh.Algorithm3D", 1)  # Delaunay (volume)
-        opt("Mesh.RandomSeed", 1)
+        opt("Mesh.Algorithm3D", ALGORITHMS[algorithm])  # 1 = Delaunay (volume), 10 = HXT
+        opt("Mesh.RandomSeed", 1 + int(gmsh_seed))
         opt("Mesh.Optimize", 1)
         opt("Mesh.ElementOrder", 1)
         opt("Mesh.MeshSizeFromCurvature", 0)
@@ -134,6 +164,11 @@ def _gmsh_sphere(radius, h, optimize="default"):
             opt(key, value)
         gmsh.model.add("sphere")
         vol = gmsh.model.occ.addSphere(0.0, 0.0, radius, radius)
+        rot = gmsh_seed_rotation(gmsh_seed)
+        if gmsh_seed:
+            rotvec = _rotvec(rot)
+            angle = float(np.linalg.norm(rotvec))
+            gmsh.model.occ.rotate([(3, vol)], 0.0, 0.0, radius, *(rotvec / angle), angle)
         gmsh.model.occ.synchronize()
         gmsh.model.mesh.generate(3)
         types, _, elem_nodes = gmsh.model.mesh.getElements(3, vol)
@@ -144,6 +179,9 @@ def _gmsh_sphere(radius, h, optimize="default"):
     finally:
         gmsh.finalize()
     coords = coords.reshape(-1, 3)
+    if gmsh_seed:  # back to the sphere's own frame: p -> R^T (p - c) + c
+        centre = np.array([0.0, 0.0, radius])
+        coords = (coords - centre) @ rot + centre
     conn = np.asarray(elem_nodes[0], dtype=np.int64).reshape(-1, 4)
     lookup = np.full(int(node_tags.max()) + 1, -1, dtype=np.int64)
     lookup[node_tags.astype(np.int64)] = np.arange(len(node_tags))
@@ -153,7 +191,14 @@ def _gmsh_sphere(radius, h, optimize="default"):
     return points, orient_positive(points, tets), version
 
 
-def _size_for_target(radius, target, optimize="default"):
+def _rotvec(rot):
+    """Rotation vector (axis x angle) of a rotation matrix."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(rot).as_rotvec()
+
+
+def _size_for_target(radius, target, optimize="default", algorithm="delaunay", gmsh_seed=0):
     """Mesh at the element size whose tet count is within 2 % of ``target``.
 
     Tet count ~ h^-3: starts from an empirical estimate and updates the size with
@@ -165,7 +210,7 @@ def _size_for_target(radius, target, optimize="default"):
     h = (_TETS_PER_H3 * volume / target) ** (1.0 / 3.0)
     history, best = [], None
     for _ in range(_MAX_GMSH_CALLS):
-        points, tets, version = _gmsh_sphere(radius, h, optimize)
+        points, tets, version = _gmsh_sphere(radius, h, optimize, algorithm, gmsh_seed)
         n = len(tets)
         err = abs(n - target) / target
         if best is None or err < best[0]:
@@ -227,7 +272,8 @@ def spatial_order(points, tets, bits=10):
     return np.argsort(key, kind="stable")
 
 
-def sphere_mesh(diameter, element_size=None, target_tets=None, seed=0, optimize="default"):
+def sphere_mesh(diameter, element_size=None, target_tets=None, seed=0, optimize="default",
+                algorithm="delaunay", gmsh_seed=0):
     """Linear tet mesh of a sphere of ``diameter`` (m) resting on z = 0.
 
     The sphere is centred at (0, 0, R) and the mesh is shifted so that its
@@ -238,30 +284,44 @@ def sphere_mesh(diameter, element_size=None, target_tets=None, seed=0, optimize=
     (surface nodes stay on the sphere, so the volume is unchanged); ``seed 0``
     leaves gmsh's mesh as is.  ``optimize`` selects gmsh's volume algorithm and
     optimisers (:data:`OPTIMIZERS`; ``"default"`` = the meshes of every earlier
-    version, ``"netgen"`` adds Netgen's optimiser).  Tets are ordered along a space-filling curve
+    version, ``"netgen"`` adds Netgen's optimiser).  ``algorithm`` is gmsh's volume
+    algorithm (:data:`ALGORITHMS`: ``"delaunay"``, the default, or ``"hxt"``) and
+    ``gmsh_seed > 0`` a mesh of another topology from the same size field (another
+    ``Mesh.RandomSeed`` and a seed-derived orientation of the geometry while meshing,
+    :func:`_gmsh_sphere`); ``algorithm="delaunay", gmsh_seed=0`` are the meshes of
+    every earlier version bit for bit.  Tets are ordered along a space-filling curve
     (:func:`spatial_order`) for memory locality in the solver.
 
     Returns ``(points (n, 3) float64, tets (m, 4) int64, info)``; ``info`` holds
     ``element_size``, ``n_tets``, ``n_nodes``, ``seed``, ``gmsh_version``,
     ``min_quality`` and ``mean_quality`` (3 r_in / r_circ), ``mean_edge_length``,
     ``min_edge_length``, ``volume``, ``diameter``, ``target_tets`` (0 if unused),
-    ``optimize`` and ``min_altitude`` (smallest :func:`tet_altitudes`).  The quality
+    ``optimize``, ``algorithm`` (the volume algorithm used), ``gmsh_seed`` and
+    ``min_altitude`` (smallest :func:`tet_altitudes`).  The quality
     3 r_in / r_circ is gmsh's "gamma".
     """
     if optimize not in OPTIMIZERS:
         raise ValueError(f"mesh.optimize = {optimize!r}: must be one of {', '.join(OPTIMIZERS)}")
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"mesh.algorithm = {algorithm!r}: must be one of {', '.join(ALGORITHMS)}")
+    if isinstance(gmsh_seed, bool) or int(gmsh_seed) != gmsh_seed or not 0 <= gmsh_seed <= _MAX_GMSH_SEED:
+        raise ValueError(f"mesh.gmsh_seed = {gmsh_seed!r}: must be an integer in 0..{_MAX_GMSH_SEED}")
+    gmsh_seed = int(gmsh_seed)
+    if algorithm == "hxt" and optimize == "netgen":  # measured: bit for bit the plain HXT mesh
+        raise ValueError("mesh.algorithm = 'hxt' with mesh.optimize = 'netgen': gmsh 4.15 applies no Netgen "
+                         "optimisation to HXT meshes (the mesh is HXT's own); use algorithm 'delaunay'")
     radius = 0.5 * float(diameter)
     if not radius > 0:
         raise ValueError(f"diameter must be > 0, got {diameter}")
     if target_tets is not None:
         if int(target_tets) < 4:
             raise ValueError(f"target_tets must be >= 4, got {target_tets}")
-        h, points, tets, version = _size_for_target(radius, int(target_tets), optimize)
+        h, points, tets, version = _size_for_target(radius, int(target_tets), optimize, algorithm, gmsh_seed)
     else:
         if element_size is None or not element_size > 0:
             raise ValueError(f"element_size must be > 0, got {element_size}")
         h = float(element_size)
-        points, tets, version = _gmsh_sphere(radius, h, optimize)
+        points, tets, version = _gmsh_sphere(radius, h, optimize, algorithm, gmsh_seed)
     tets = tets[spatial_order(points, tets)]  # before the seeded rotation: same topology for every seed
     if seed:
         points = _randomise(points, tets, np.array([0.0, 0.0, radius]), h, int(seed))
@@ -283,6 +343,8 @@ def sphere_mesh(diameter, element_size=None, target_tets=None, seed=0, optimize=
         "min_edge_length": float(lengths.min()),
         "volume": float(tet_volumes(points, tets).sum()),
         "optimize": str(optimize),
+        "algorithm": "hxt" if OPTIMIZERS[optimize].get("Mesh.Algorithm3D") == 10 else str(algorithm),
+        "gmsh_seed": gmsh_seed,
         "min_altitude": float(tet_altitudes(points, tets).min()),
     }
     return points, tets, info
@@ -410,4 +472,5 @@ def mesh_from_config(cfg):
     """Sphere mesh for a resolved config: ``scene.diameter`` and the ``mesh`` section."""
     m = cfg["mesh"]
     return sphere_mesh(cfg["scene"]["diameter"], element_size=m["element_size"],
-                       target_tets=m["target_tets"], seed=m["seed"], optimize=m.get("optimize", "default"))
+                       target_tets=m["target_tets"], seed=m["seed"], optimize=m.get("optimize", "default"),
+                       algorithm=m.get("algorithm", "delaunay"), gmsh_seed=m.get("gmsh_seed", 0))
