@@ -272,6 +272,40 @@ def cmd_study_report(args):
         print(model_study_markdown(xr.load_dataset(args.model_study)))
 
 
+def cmd_study_paper_match_gate(args):
+    import json
+
+    from .studies.paper_match import gate_from_files
+
+    _check_output(args.output)
+    _threads(args.threads)
+    g = gate_from_files(args.config, args.set or (), args.mesh, args.damping, args.local_damping, args.output,
+                        velocity=args.velocity, contact_time=args.contact_time, end_time=args.end_time,
+                        boost=args.boost, velocity_tolerance=args.velocity_tolerance,
+                        damping_energy_tolerance=args.damping_energy_tolerance)
+    print(json.dumps({k: g[k] for k in ("damping_level", "com_velocity_difference_norm",
+                                         "damping_energy_difference_fraction", "pass")}), file=sys.stderr)
+
+
+def cmd_study_paper_match_status(args):
+    import json
+
+    from .studies.paper_match import run_status
+
+    st = run_status(args.setting, args.velocity, args.run, args.log)
+    _write_text(args.output, json.dumps(st, indent=1) + "\n")
+    print(json.dumps(st), file=sys.stderr)
+
+
+def cmd_study_paper_match(args):
+    from .studies.paper_match import table_markdown, write_table
+
+    _check_output(args.output)
+    table = write_table(args.study, args.candidates or [], args.summaries or [], args.gates, args.output,
+                        args.csv, args.markdown, args.a3, args.today, args.status or [])
+    print(table_markdown(table), file=sys.stderr)
+
+
 def _add_study_parsers(sub):
     study = sub.add_parser("study", help="table and figure steps of the studies (called by the workflow)")
     ss = study.add_subparsers(dest="study", required=True)
@@ -329,6 +363,39 @@ def _add_study_parsers(sub):
     p.add_argument("--ensemble")
     p.add_argument("--model-study")
     p.set_defaults(func=cmd_study_report)
+    p = ss.add_parser("paper-match-gate", help="gate A4 of the paper-match study: Galilean invariance of the damping")
+    _add_config(p)
+    p.add_argument("--mesh", required=True)
+    p.add_argument("--damping", required=True, choices=["local", "local_relative"])
+    p.add_argument("--local-damping", type=float, required=True, help="c_d")
+    p.add_argument("--velocity", type=float, default=25.0, help="impact velocity of the elastic run, m/s")
+    p.add_argument("--contact-time", type=float, default=20.0e-6, help="time at which the plane is removed, s")
+    p.add_argument("--end-time", type=float, default=150.67e-6, help="end of the free flight, s")
+    p.add_argument("--boost", type=float, default=100.0, help="velocity added along x, m/s")
+    p.add_argument("--velocity-tolerance", type=float, default=1.0, help="m/s")
+    p.add_argument("--damping-energy-tolerance", type=float, default=0.01, help="fraction of E0")
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("-o", "--output", required=True, help="JSON file")
+    p.set_defaults(func=cmd_study_paper_match_gate)
+    p = ss.add_parser("paper-match-status", help="status JSON of one paper-match run (diverged or not)")
+    p.add_argument("--setting", required=True, help="run setting (candidate without the fragment rule)")
+    p.add_argument("--velocity", type=float, required=True)
+    p.add_argument("--run", required=True, help="run file (empty: the run diverged)")
+    p.add_argument("--log", required=True, help="log of the run (the divergence message is taken from it)")
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_study_paper_match_status)
+    p = ss.add_parser("paper-match", help="table of a paper-match stage (scores, admissibility, ranking)")
+    p.add_argument("--study", required=True, help="config/paper_match.yaml")
+    p.add_argument("--candidates", nargs="*", help="candidate names, one per summary")
+    p.add_argument("--summaries", nargs="*", help="summary files (an empty file: a run of it diverged)")
+    p.add_argument("--gates", nargs="+", required=True, help="A4 gate JSON files, one per damping level")
+    p.add_argument("--a3", help="JUnit XML of the rigid-rotation test (gate A3)")
+    p.add_argument("--today", help="today's config file (A5)")
+    p.add_argument("--status", nargs="*", help="run status JSON files (which runs diverged)")
+    p.add_argument("-o", "--output", required=True, help="netCDF table")
+    p.add_argument("--csv")
+    p.add_argument("--markdown")
+    p.set_defaults(func=cmd_study_paper_match)
 
 
 def build_parser() -> argparse.ArgumentParser:

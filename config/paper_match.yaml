@@ -1,0 +1,40 @@
+# Paper-match identification study (docs/paper_match.md, pre-registered, with
+# Amendment 1), workflow/rules/paper_match.smk.  Two commands:
+#   snakemake paper_match_gates --cores 2     # gates A3 and A4 on the S1a mesh
+#   snakemake paper_match_s1a --cores 2       # the runs of the candidates that passed
+# The levels below are the pre-registration's and may not be changed.  Every
+# other setting is today's (config/config.yaml); A5 checks it.
+
+stage: s1a                # which stage `snakemake paper_match` builds (S1b/S2 follow S1a)
+top_s1a: 8                # S1a keeps the 8 best admissible candidates for S1b (Amendment 1.1)
+threads_per_run: 1        # numba threads per run (2 runs side by side on 2 cores)
+velocities: [25, 50, 75, 100, 125, 150]   # m/s, all six at every stage
+
+# Mesh of each stage (section.key: value, given to `cdem mesh` and every run)
+mesh:
+  s1a: {mesh.element_size: 1.0e-3, mesh.seed: 0}   # ~2.6k tets (Amendment 1.1)
+
+# Candidate factors of section 1: full factorial 4 x 2 x 7 x 2 = 112 candidates,
+# 56 run settings (the fragment rule is post-processing).
+factors:
+  strain_rate_measure: [spring, face, principal, centroid]
+  strain_rate_memory: [current, max]
+  damping:                  # c_d = 0 is one level (Amendment 1.4)
+    - {damping: local, local_damping: 0.0}
+    - {damping: local, local_damping: 0.01}
+    - {damping: local, local_damping: 0.02}
+    - {damping: local, local_damping: 0.05}
+    - {damping: local_relative, local_damping: 0.01}
+    - {damping: local_relative, local_damping: 0.02}
+    - {damping: local_relative, local_damping: 0.05}
+  fragment_rule: [any_spring_intact, two_of_three_broken]
+
+# Gate A4 (section 3.1): elastic 25 m/s impact to 20 us, then without the plane to
+# 150.67 us, with and without 100 m/s added along x.
+gate:
+  velocity: 25.0
+  contact_time: 20.0e-6
+  end_time: 150.67e-6
+  boost: 100.0
+  velocity_tolerance: 1.0          # m/s, besides the boost
+  damping_energy_tolerance: 0.01   # fraction of E0

@@ -1,0 +1,373 @@
+"""The paper-match study machinery (docs/paper_match.md): candidates, scoring and ranking
+on hand-made summaries (expected numbers worked out by hand below), admissibility, the
+stage table, the held-out checks, the A4 Galilean gate on a tiny mesh, dry runs."""
+import json
+import math
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from cdem.config import load_config
+from cdem.studies import paper_match as pm
+
+REPO = Path(__file__).resolve().parents[1]
+STUDY = pm.load_paper_match_config(REPO / "config" / "paper_match.yaml", [25, 50, 75, 100, 125, 150])
+VELOCITIES = [25.0, 50.0, 75.0, 100.0, 125.0, 150.0]
+
+
+def summary(overrides=None, velocities=VELOCITIES, cfg=None, rule="any_spring_intact", residual=0.001):
+    """A summary dataset with the variables the scoring reads; ``overrides``:
+    {(quantity, velocity): value}.  Defaults meet every calibration target."""
+    base = {
+        "largest_fragment_mass_fraction": dict(zip(VELOCITIES, [1.0, 0.95, 0.8, 0.3, 0.1, 0.05])),
+        "fracture_degree": dict(zip(VELOCITIES, [0.0001, 0.01, 0.05, 0.2, 0.35, 0.48])),
+        "damage_degree": dict(zip(VELOCITIES, [0.03, 0.08, 0.2, 0.4, 0.52, 0.61])),
+        "mean_tensile_damage": dict(zip(VELOCITIES, [0.02, 0.05, 0.15, 0.35, 0.5, 0.59])),
+        "mean_shear_damage": dict(zip(VELOCITIES, [0.01, 0.03, 0.1, 0.3, 0.45, 0.55])),
+        "d50": dict(zip(VELOCITIES, [9.0e-3, 8.5e-3, 6e-3, 3.19e-3, 1.6e-3, 0.84e-3])),
+    }
+    for (q, v), x in (overrides or {}).items():
+        base[q][v] = x
+    data = {q: ("impact_velocity", np.array([vals[v] for v in velocities])) for q, vals in base.items()}
+    data["max_abs_energy_residual_fraction"] = ("impact_velocity", np.full(len(velocities), residual))
+    if cfg is None:
+        cfg = load_config(str(REPO / "config" / "config.yaml"), ())
+        cfg.pop("workflow")
+    return xr.Dataset(data, coords={"impact_velocity": np.array(velocities)},
+                      attrs={"config": json.dumps(cfg), "fragment_rule": rule, "cdem_kind": "summary"})
+
+
+def passing_gates(levels=None):
+    return {lv.name: {"damping_level": lv.name, "pass": True if levels is None else lv.name in levels}
+            for lv in STUDY["factors"]["damping"]}
+
+
+A3_ALL = {m: True for m in pm.RATE_MEASURES}
+
+
+# ---------------------------------------------------------------------------
+# Candidates
+# ---------------------------------------------------------------------------
+def test_candidate_factorial():
+    cands = pm.candidates(STUDY["factors"])
+    assert len(cands) == 4 * 2 * 7 * 2 == 112
+    assert len({c.name for c in cands}) == 112
+    assert len(pm.dynamic_candidates(STUDY["factors"])) == 56
+    names = {c.name for c in cands}
+    assert {"face-max-rel0.02-all3", "centroid-current-cd0-2of3", "spring-current-cl0.05-all3"} <= names
+    today = [c for c in cands if c.is_today]
+    assert [c.name for c in today] == ["spring-current-cl0.05-all3"]
+    assert {lv.name for lv in STUDY["factors"]["damping"]} == {
+        "cd0", "cl0.01", "cl0.02", "cl0.05", "rel0.01", "rel0.02", "rel0.05"}
+    c = next(c for c in cands if c.name == "principal-max-rel0.01-2of3")
+    assert c.factors_changed() == 4
+    assert c.run_sets() == ["numerics.strain_rate_measure=principal", "numerics.strain_rate_memory=max",
+                            "numerics.damping=local_relative", "numerics.local_damping=0.01"]
+    # c_d = 0: one level whatever the form (Amendment 1.4), and a change from today's 0.05
+    assert pm.damping_label("local_relative", 0.0) == pm.damping_label("local", 0.0) == "cd0"
+    assert next(c for c in cands if c.name == "spring-current-cd0-all3").factors_changed() == 1
+
+
+def test_targets_are_the_preregistered_ones():
+    t = {x.id: x for x in pm.TARGETS}
+    assert (t["C1"].quantity, t["C1"].velocity, t["C1"].lower, t["C1"].scale) == (
+        "largest_fragment_mass_fraction", 25.0, 0.99, 0.01)
+    assert (t["C2"].upper, t["C2"].scale, t["C2"].paper) == (0.005, 0.005, 0.0001)
+    assert (t["C3"].upper, t["C3"].scale, t["C3"].paper) == (0.10, 0.10, 0.02)
+    assert (t["C4"].upper, t["C4"].scale, t["C4"].paper) == (0.10, 0.10, 0.01)
+    assert (t["C5"].velocity, t["C5"].lower, t["C5"].scale) == (50.0, 0.90, 0.10)
+    assert (t["C6"].lower, t["C6"].upper, t["C6"].scale, t["C6"].paper) == (2.39e-3, 3.99e-3, 0.80e-3, 3.19e-3)
+    assert sorted(pm.HELD_OUT) == sorted(f"H{i}" for i in range(1, 13))
+
+
+# ---------------------------------------------------------------------------
+# Scoring
+# ---------------------------------------------------------------------------
+def test_score_all_passed_and_tie_break():
+    ds = summary({("fracture_degree", 25.0): 0.002, ("mean_tensile_damage", 25.0): 0.05,
+                  ("mean_shear_damage", 25.0): 0.03, ("d50", 100.0): 3.0e-3})
+    s = pm.score(ds)
+    assert s["n_passed"] == 6 and all(s["passed"].values())
+    assert s["distance"] == 0.0
+    # ((0.002-0.0001)/0.005)^2 + ((0.05-0.02)/0.1)^2 + ((0.03-0.01)/0.1)^2 + ((3.0-3.19)/0.8)^2
+    #  = 0.1444 + 0.09 + 0.04 + 0.05640625
+    assert s["tie_break"] == pytest.approx(0.33080625, rel=1e-12)
+
+
+def test_score_violations_and_distance():
+    ds = summary({("largest_fragment_mass_fraction", 25.0): 0.97,  # 0.02 short: r = 2
+                  ("fracture_degree", 25.0): 0.010,  # 0.005 over: r = 1
+                  ("largest_fragment_mass_fraction", 50.0): 0.75,  # 0.15 short: r = 1.5
+                  ("d50", 100.0): 4.79e-3})  # 0.8 mm over: r = 1
+    s = pm.score(ds)
+    assert s["passed"] == {"C1": False, "C2": False, "C3": True, "C4": True, "C5": False, "C6": False}
+    assert s["n_passed"] == 2
+    assert s["residuals"]["C1"] == pytest.approx(2.0)
+    assert s["residuals"]["C5"] == pytest.approx(1.5)
+    assert s["distance"] == pytest.approx(math.sqrt(4 + 1 + 2.25 + 1))
+    # below the D50 band: 1.99 mm is 0.4 mm short, r = 0.5
+    low = pm.score(summary({("d50", 100.0): 1.99e-3}))
+    assert low["residuals"]["C6"] == pytest.approx(0.5) and low["n_passed"] == 5
+
+
+def test_bounds_are_inclusive_and_missing_values_fail():
+    s = pm.score(summary({("largest_fragment_mass_fraction", 25.0): 0.99, ("fracture_degree", 25.0): 0.005,
+                          ("mean_tensile_damage", 25.0): 0.10, ("largest_fragment_mass_fraction", 50.0): 0.90,
+                          ("d50", 100.0): 2.39e-3}))
+    assert s["n_passed"] == 6
+    assert pm.score(summary({("d50", 100.0): 3.99e-3}))["n_passed"] == 6
+    missing = pm.score(summary({("mean_shear_damage", 25.0): math.nan}))
+    assert not missing["passed"]["C4"] and missing["distance"] == math.inf
+    no_100 = pm.score(summary(velocities=[25.0, 50.0, 75.0, 125.0, 150.0]))
+    assert not no_100["passed"]["C6"]
+
+
+def test_rank_order_and_ties():
+    scores = {
+        "a": dict(n_passed=5, distance=0.5, tie_break=1.0, factors_changed=1),
+        "b": dict(n_passed=6, distance=0.0, tie_break=2.0, factors_changed=3),
+        "c": dict(n_passed=6, distance=0.0, tie_break=2.0, factors_changed=1),  # fewer changes than b
+        "d": dict(n_passed=6, distance=0.0, tie_break=0.5, factors_changed=4),  # best tie-break
+        "e": dict(n_passed=5, distance=0.5, tie_break=1.0, factors_changed=1),  # equal to a in everything
+        "f": dict(n_passed=5, distance=0.2, tie_break=9.0, factors_changed=2),
+    }
+    r = pm.rank(scores)
+    assert r == {"d": 1, "c": 2, "b": 3, "f": 4, "a": 5, "e": 5}
+
+
+# ---------------------------------------------------------------------------
+# Admissibility
+# ---------------------------------------------------------------------------
+def cand(name):
+    return next(c for c in pm.candidates(STUDY["factors"]) if c.name == name)
+
+
+def today_cfg():
+    return load_config(str(REPO / "config" / "config.yaml"), ())
+
+
+def candidate_cfg(c):
+    cfg = today_cfg()
+    cfg.pop("workflow")
+    cfg["numerics"].update(c.factors())
+    cfg["mesh"]["element_size"] = 1.0e-3
+    return cfg
+
+
+def test_admissibility_gates():
+    c = cand("face-max-rel0.02-all3")
+    ok = pm.admissibility(summary(cfg=candidate_cfg(c)), c, VELOCITIES, passing_gates(), A3_ALL, today_cfg())
+    assert ok["admissible"] and ok["reasons"] == ""
+    # A1: 0.6 % E0 somewhere
+    a1 = pm.admissibility(summary(cfg=candidate_cfg(c), residual=0.006), c, VELOCITIES, passing_gates(), A3_ALL)
+    assert not a1["admissible"] and not a1["a1"] and a1["reasons"].startswith("A1")
+    # A2: a velocity missing, or no summary at all
+    a2 = pm.admissibility(summary(cfg=candidate_cfg(c), velocities=VELOCITIES[:-1]), c, VELOCITIES,
+                          passing_gates(), A3_ALL)
+    assert not a2["a2"] and "150" in a2["reasons"]
+    assert not pm.admissibility(None, c, VELOCITIES, passing_gates(), A3_ALL)["admissible"]
+    # A4: its damping level failed the gate; A3: its measure failed the rotation test
+    a4 = pm.admissibility(summary(cfg=candidate_cfg(c)), c, VELOCITIES, passing_gates(["cd0"]), A3_ALL)
+    assert not a4["a4"] and not a4["admissible"]
+    a3 = pm.admissibility(summary(cfg=candidate_cfg(c)), c, VELOCITIES, passing_gates(), dict(A3_ALL, face=False))
+    assert not a3["a3"] and not a3["admissible"]
+    # A5: another key changed, or the run is not at the candidate's levels
+    other = candidate_cfg(c)
+    other["material"]["tensile_strength"] = 13.0e6
+    a5 = pm.admissibility(summary(cfg=other), c, VELOCITIES, passing_gates(), A3_ALL, today_cfg())
+    assert not a5["a5"] and "material.tensile_strength" in a5["reasons"]
+    wrong = pm.admissibility(summary(cfg=candidate_cfg(cand("face-max-rel0.05-all3"))), c, VELOCITIES,
+                             passing_gates(), A3_ALL, today_cfg())
+    assert not wrong["a5"] and "local_damping" in wrong["reasons"]
+
+
+def test_a3_from_junit(tmp_path):
+    cases = "".join(f'<testcase name="test_measures_are_zero_in_rigid_rotation[{m}]"/>' for m in ("spring", "face"))
+    cases += '<testcase name="test_measures_are_zero_in_rigid_rotation[centroid]"><failure message="x"/></testcase>'
+    path = tmp_path / "a3.xml"
+    path.write_text(f"<testsuites><testsuite>{cases}</testsuite></testsuites>")
+    assert pm.a3_from_junit(path) == {"spring": True, "face": True, "principal": False, "centroid": False}
+
+
+def test_run_status(tmp_path):
+    log = tmp_path / "v25.log"
+    log.write_text("cdem run: error: run diverged at t = 3.000 us (step 10): ...\n")
+    empty = tmp_path / "v25.nc"
+    empty.write_bytes(b"")
+    st = pm.run_status("face-max-cd0", 25, empty, log)
+    assert st["diverged"] and st["message"].startswith("cdem run: error: run diverged")
+    empty.write_bytes(b"CDF")
+    assert not pm.run_status("face-max-cd0", 25, empty, log)["diverged"]
+
+
+# ---------------------------------------------------------------------------
+# The stage table
+# ---------------------------------------------------------------------------
+def test_table(tmp_path):
+    from cdem.io import write_netcdf_atomic
+
+    good, close, bad = cand("face-max-rel0.02-all3"), cand("spring-current-cd0-all3"), cand("face-max-cl0.05-all3")
+    summaries = {
+        good.name: summary(cfg=candidate_cfg(good)),
+        close.name: summary({("d50", 100.0): 4.19e-3}, cfg=candidate_cfg(close)),
+        cand("face-max-rel0.02-2of3").name: summary(cfg=candidate_cfg(good), rule="two_of_three_broken",
+                                                    residual=0.01),
+        bad.name: summary(cfg=candidate_cfg(bad)),  # run although its gate failed: still excluded
+        cand("centroid-max-rel0.01-all3").name: None,  # diverged
+    }
+    study = dict(STUDY, top_s1a=1)
+    gates = passing_gates(["cd0", "rel0.01", "rel0.02", "rel0.05"])
+    t = pm.build_table(study, summaries, gates, A3_ALL, today_cfg(),
+                       statuses=[{"setting": "centroid-max-rel0.01", "velocity": 75.0, "diverged": True,
+                                  "message": "run diverged at t = 9 us"}])
+    assert t.sizes == {"candidate": 112, "target": 6}
+    at = lambda var, name: t[var].sel(candidate=name).values.item()  # noqa: E731
+    assert at("rank", good.name) == 1 and at("selected", good.name) == 1
+    assert at("rank", close.name) == 2 and at("selected", close.name) == 0
+    assert at("distance", close.name) == pytest.approx(0.25)
+    assert at("targets_passed", close.name) == 5
+    assert at("rank", "face-max-rel0.02-2of3") == 0 and at("a1_pass", "face-max-rel0.02-2of3") == 0
+    assert at("rank", bad.name) == 0 and at("a4_pass", bad.name) == 0
+    assert "A2" in at("exclusion_reasons", "centroid-max-rel0.01-all3")
+    assert "diverged" in at("exclusion_reasons", "centroid-max-rel0.01-all3")
+    assert at("targets_passed", "principal-current-cl0.01-all3") == -1  # not run
+    for name, var in t.variables.items():
+        assert "long_name" in var.attrs, name
+        if var.dtype.kind in "fiu" and name not in t.coords:
+            assert "units" in var.attrs, name
+    assert t.attrs["cdem_kind"] == "paper_match" and "git_commit" in t.attrs
+    path = write_netcdf_atomic(t, tmp_path / "s1a.nc")
+    back = xr.load_dataset(path)
+    assert int(back["rank"].sel(candidate=good.name)) == 1
+    df = pm.table_frame(t)
+    assert list(df["candidate"][:2]) == [good.name, close.name]
+    md = pm.table_markdown(t)
+    assert "| 1 * | face-max-rel0.02-all3 |" in md and "Excluded candidates" in md
+
+
+def test_write_table_cli(tmp_path):
+    """``cdem study paper-match`` from files (a summary written by the test, an empty one
+    standing for a diverged candidate)."""
+    from cdem.cli import main
+    from cdem.io import write_netcdf_atomic
+
+    good = cand("face-max-rel0.02-all3")
+    s = write_netcdf_atomic(summary(cfg=candidate_cfg(good)), tmp_path / "good.nc")
+    empty = tmp_path / "diverged.nc"
+    empty.write_bytes(b"")
+    gates = []
+    for lv in STUDY["factors"]["damping"]:
+        p = tmp_path / f"{lv.name}.json"
+        p.write_text(json.dumps({"damping_level": lv.name, "pass": not lv.name.startswith("cl")}))
+        gates.append(str(p))
+    a3 = tmp_path / "a3.xml"
+    a3.write_text("<testsuite>" + "".join(f'<testcase name="test_measures_are_zero_in_rigid_rotation[{m}]"/>'
+                                          for m in pm.RATE_MEASURES) + "</testsuite>")
+    out = tmp_path / "s1a.nc"
+    rc = main(["study", "paper-match", "--study", str(REPO / "config" / "paper_match.yaml"),
+               "--today", str(REPO / "config" / "config.yaml"), "--gates", *gates, "--a3", str(a3),
+               "--candidates", good.name, "face-max-rel0.05-all3", "--summaries", str(s), str(empty),
+               "-o", str(out), "--csv", str(tmp_path / "s1a.csv"), "--markdown", str(tmp_path / "s1a.md")])
+    assert rc == 0
+    t = xr.load_dataset(out)
+    assert int(t["rank"].sel(candidate=good.name)) == 1
+    assert int(t["admissible"].sel(candidate="face-max-rel0.05-all3")) == 0
+    assert "A2" in str(t["exclusion_reasons"].sel(candidate="face-max-rel0.05-all3").values)
+    assert (tmp_path / "s1a.csv").read_text().startswith("candidate,rank")
+    assert "face-max-rel0.02-all3" in (tmp_path / "s1a.md").read_text()
+
+
+# ---------------------------------------------------------------------------
+# Held-out checks (computed only on S2 runs; here on hand-made numbers)
+# ---------------------------------------------------------------------------
+def test_held_out():
+    ds = summary({("fracture_degree", 125.0): 0.36, ("mean_tensile_damage", 50.0): 0.15})
+    for name, vals in {"kinetic_energy": [0.9, 0.1, 0.05, 0.04, 0.03, 0.03],
+                       "element_strain_energy": [0.01] * 6, "spring_strain_energy": [0.005] * 6,
+                       "spring_fracture_energy": [0.01, 0.15, 0.16, 0.17, 0.18, 0.19],
+                       "friction_energy": [0.0, 0.45, 0.5, 0.52, 0.53, 0.53],
+                       "damping_energy": [0.07, 0.12, 0.15, 0.2, 0.22, 0.23]}.items():
+        ds[f"{name}_fraction"] = ("impact_velocity", np.array(vals))
+    h = pm.held_out(ds)
+    assert all(h[f"H{i}"]["pass"] for i in range(1, 7))  # the defaults are the paper's numbers
+    # H8: 3.19 > 1.6 > 0.84 and 1.59 > 0.76
+    assert h["H8"]["pass"]
+    # H9: increments of D_f 0.0099, 0.04, 0.15, 0.16, 0.12 rise, then fall; those of F_AT
+    # 0.13, 0.0, 0.2, 0.15, 0.09 do not
+    assert h["H9"]["fracture_degree"] and h["H9"]["damage_degree"] and h["H9"]["mean_shear_damage"]
+    assert not h["H9"]["mean_tensile_damage"] and not h["H9"]["pass"]
+    assert h["H10"]["pass"]
+    # H11: W_D - W_PC = -0.03, -0.01, 0.03, 0.04, 0.04 over v >= 50: not strictly rising
+    assert h["H11"]["friction_largest"] and not h["H11"]["damping_minus_fracture_rising"]
+    assert h["H12"]["pass"] is None  # needs the runs' histories
+    assert h["H7"]["section_4_1"] is False and h["H7"]["section_3_2"] is True
+    assert pm._rise_then_fall([0, 1, 3, 6, 8, 9]) and not pm._rise_then_fall([0, 1, 2, 3, 4, 5])
+
+
+# ---------------------------------------------------------------------------
+# Gate A4 on a tiny mesh
+# ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def tiny():
+    from cdem.mesh import sphere_mesh
+
+    cfg = load_config(str(REPO / "config" / "config.yaml"), ())
+    cfg.pop("workflow")
+    points, tets, _ = sphere_mesh(0.010, element_size=3e-3)  # ~90 tets
+    return cfg, points, tets
+
+
+def gate(tiny, damping, c_d):
+    cfg, points, tets = tiny
+    return pm.galilean_gate(cfg, points, tets, damping, c_d, contact_time=10e-6, end_time=40e-6)
+
+
+def test_gate_without_damping_passes(tiny):
+    g = gate(tiny, "local", 0.0)
+    assert g["pass"] and g["damping_energy_difference_fraction"] == 0.0
+    assert g["com_velocity_difference_norm"] < 1e-9  # momentum is conserved exactly up to round-off
+    assert g["boosted"]["com_velocity"][0] == pytest.approx(g["rest"]["com_velocity"][0] + 100.0)
+
+
+def test_gate_classical_damping_fails(tiny):
+    g = gate(tiny, "local", 0.05)
+    assert not g["pass"] and not g["velocity_pass"]
+    assert g["com_velocity_difference"][0] < -1.0  # braked along the boost
+
+
+def test_gate_relative_damping_passes(tiny):
+    g = gate(tiny, "local_relative", 0.01)
+    assert g["pass"], g
+    assert g["com_velocity_difference_norm"] < 1e-6
+
+
+def test_gate_cli(tmp_path):
+    from cdem.cli import main
+
+    mesh = tmp_path / "mesh.nc"
+    assert main(["mesh", "--set", "mesh.element_size=3e-3", "-o", str(mesh)]) == 0
+    out = tmp_path / "gate.json"
+    assert main(["study", "paper-match-gate", "--config", str(REPO / "config" / "config.yaml"), "--mesh", str(mesh),
+                 "--damping", "local", "--local-damping", "0", "--contact-time", "5e-6", "--end-time", "8e-6",
+                 "-o", str(out)]) == 0
+    g = json.loads(out.read_text())
+    assert g["pass"] and g["damping_level"] == "cd0" and g["mesh"] == str(mesh)
+    assert json.loads(g["config"])["numerics"]["fracture"] is False
+
+
+# ---------------------------------------------------------------------------
+# Workflow (dry runs)
+# ---------------------------------------------------------------------------
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+def test_dry_run_gates(tmp_path):
+    proc = subprocess.run(["snakemake", "-n", "--cores", "2", "paper_match_gates", "--config",
+                           f"workflow={{results: {tmp_path}}}"], cwd=REPO, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    out = proc.stdout + proc.stderr
+    assert "paper_match_gate" in out and "paper_match_a3" in out
+    assert "paper_match_s1a_run" not in out

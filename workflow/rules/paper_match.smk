@@ -1,0 +1,246 @@
+# Paper-match identification study (docs/paper_match.md, pre-registered, Amendment 1;
+# config/paper_match.yaml; cdem.studies.paper_match).  Not part of `rule all`.
+#
+#   snakemake paper_match_gates --cores 2   # gates only: A3 (rigid-rotation test, JUnit
+#                                           # XML) and A4 (Galilean gate, one JSON per
+#                                           # damping level) on the S1a mesh
+#   snakemake paper_match_s1a --cores 2     # S1a: gates, then the runs of every candidate
+#                                           # whose damping level passed A4 and whose rate
+#                                           # measure passed A3, x 6 velocities, fragments
+#                                           # under both rules, summaries, the table
+#   snakemake paper_match --cores 2         # the stage of config/paper_match.yaml (s1a)
+#
+# The gates are Snakemake checkpoints: the DAG of the runs is built from their results,
+# so one command is enough (the first is for looking at the gates before spending the
+# compute).  A dry run of paper_match_s1a before the gates exist shows the gates and
+# the table job only ("DAG of jobs will be updated after completion").
+#
+# A run that diverges (SimulationDiverged; gate A2) does not stop the study: its run,
+# fragments and summary files are left empty and its status JSON says why; the table
+# marks the candidate inadmissible (A2).  Any other failure fails the job.
+#
+# Outputs under <results>/paper_match/: s1a/mesh.nc, s1a/a3.xml, s1a/gates/<level>.json,
+# s1a/runs/<setting>/v<velocity>.{nc,status.json}, s1a/fragments/<setting>/<rule>/
+# v<velocity>.nc, s1a/summaries/<setting>/<rule>.nc, s1a.{nc,csv,md}.  Every setting but
+# the four factors is today's (config/config.yaml: A5 compares against it, so run the
+# study without --config/--configfile overrides of the cdem sections).
+
+include: "paper_match_common.smk"
+
+
+wildcard_constraints:
+    setting=r"(spring|face|principal|centroid)-(current|max)-(cd0|cl[0-9.]+|rel[0-9.]+)",
+    rule=r"any_spring_intact|two_of_three_broken",
+    level=r"cd0|cl[0-9.]+|rel[0-9.]+",
+
+
+rule paper_match:
+    input:
+        pm_require_velocities(*PM_STAGE_OUTPUTS[PM["stage"]]),
+
+
+rule paper_match_gates:
+    input:
+        PM_S1A_A3,
+        PM_S1A_GATES,
+
+
+rule paper_match_s1a:
+    input:
+        pm_require_velocities(PM_S1A_TABLE, PM_S1A_CSV, PM_S1A_MARKDOWN),
+
+
+rule paper_match_warmup:
+    # compiles the kernels that only non-default factor levels reach (the rate-measure
+    # kernel, the block mean velocity of local_relative) once, before the runs read the
+    # numba cache side by side (see mesh.smk, warm_numba)
+    input:
+        mesh=WARM_MESH,
+        numba_cache=WARM_RUN,
+    output:
+        run=PM_WARM,
+    params:
+        duration=WORKFLOW["warmup_duration"],
+        code=code_version("sim"),
+    threads: 1
+    log:
+        logfile("paper_match", "warmup.log"),
+    benchmark:
+        benchfile("paper_match", "warmup.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "NUMBA_NUM_THREADS={threads} cdem run --mesh {input.mesh} --velocity 50"
+        " --set numerics.strain_rate_measure=face --set numerics.strain_rate_memory=max"
+        " --set numerics.damping=local_relative"
+        " --set scene.duration={params.duration} --set scene.output_interval={params.duration}"
+        " --threads {threads} --quiet -o {output.run} > {log} 2>&1"
+
+
+rule paper_match_s1a_mesh:
+    input:
+        cfg=MESH_CONFIG,
+    output:
+        mesh=PM_S1A_MESH,
+    params:
+        sets=PM_MESH_SET,
+        code=code_version("mesh"),
+    threads: 1
+    log:
+        logfile("paper_match", "s1a", "mesh.log"),
+    benchmark:
+        benchfile("paper_match", "s1a", "mesh.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem mesh --config {input.cfg} {params.sets} -o {output.mesh} > {log} 2>&1"
+
+
+checkpoint paper_match_a3:
+    # gate A3 (Amendment 1.2): the rigid-rotation objectivity test of every rate measure;
+    # a failing case is recorded in the XML (the job itself succeeds)
+    input:
+        test="tests/test_rate_measures.py",
+    output:
+        xml=PM_S1A_A3,
+    params:
+        case="test_measures_are_zero_in_rigid_rotation",
+        code=code_version("sim"),
+    threads: 1
+    log:
+        logfile("paper_match", "s1a", "a3.log"),
+    benchmark:
+        benchfile("paper_match", "s1a", "a3.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "python -m pytest -q -p no:cacheprovider '{input.test}::{params.case}' --junitxml={output.xml}"
+        " > {log} 2>&1 || test -s {output.xml}"
+
+
+checkpoint paper_match_gate:
+    # gate A4 (section 3.1, Amendment 1.2) of one damping level, on the S1a mesh
+    input:
+        cfg=MESH_CONFIG,
+        mesh=PM_S1A_MESH,
+        numba_cache=PM_WARM,
+    output:
+        gate=PM_S1A_GATE,
+    params:
+        sets=PM_MESH_SET,
+        damping=lambda wildcards: PM_LEVELS[wildcards.level].damping,
+        local_damping=lambda wildcards: repr(PM_LEVELS[wildcards.level].local_damping),
+        gate=" ".join(f"--{k.replace('_', '-')} {v!r}" for k, v in PM_GATE.items()),
+        code=code_version("sim", "studies"),
+    threads: PM["threads_per_run"]
+    log:
+        logfile("paper_match", "s1a", "gates", "{level}.log"),
+    benchmark:
+        benchfile("paper_match", "s1a", "gates", "{level}.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "NUMBA_NUM_THREADS={threads} cdem study paper-match-gate --config {input.cfg} {params.sets}"
+        " --mesh {input.mesh} --damping {params.damping} --local-damping {params.local_damping}"
+        " {params.gate} --threads {threads} -o {output.gate} > {log} 2>&1"
+
+
+rule paper_match_s1a_run:
+    input:
+        cfg=RUN_CONFIG,
+        mesh=PM_S1A_MESH,
+        numba_cache=PM_WARM,
+    output:
+        run=PM_S1A_RUN,
+        status=PM_S1A_STATUS,
+    params:
+        velocity=lambda wildcards: PM_VELOCITIES[wildcards.velocity],
+        sets=pm_run_sets,
+        checkpoint_file=lambda wildcards, output: os.path.join(
+            os.path.dirname(output.run), f".{os.path.basename(output.run)}.checkpoint.npz"),
+        code=code_version("sim"),
+    threads: PM["threads_per_run"]
+    log:
+        logfile("paper_match", "s1a", "runs", "{setting}", "v{velocity}.log"),
+    benchmark:
+        benchfile("paper_match", "s1a", "runs", "{setting}", "v{velocity}.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        # a diverged run (A2) leaves an empty run file and says so in its status JSON
+        "( NUMBA_NUM_THREADS={threads} cdem run --config {input.cfg} {params.sets} --mesh {input.mesh}"
+        " --velocity {params.velocity} --threads {threads} --quiet -o {output.run} > {log} 2>&1"
+        " || ( grep -q 'run diverged' {log} && : > {output.run} && rm -f '{params.checkpoint_file}' ) )"
+        " && cdem study paper-match-status --setting {wildcards.setting} --velocity {params.velocity}"
+        " --run {output.run} --log {log} -o {output.status} 2>> {log}"
+
+
+rule paper_match_s1a_fragments:
+    input:
+        run=PM_S1A_RUN,
+    output:
+        fragments=PM_S1A_FRAGMENTS,
+    params:
+        code=code_version("post"),
+    threads: 1
+    log:
+        logfile("paper_match", "s1a", "fragments", "{setting}", "{rule}", "v{velocity}.log"),
+    benchmark:
+        benchfile("paper_match", "s1a", "fragments", "{setting}", "{rule}", "v{velocity}.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "if [ -s {input.run} ]; then"
+        " cdem fragments {input.run} --rule {wildcards.rule} -o {output.fragments} > {log} 2>&1;"
+        " else : > {output.fragments}; echo 'run diverged: empty placeholder' > {log}; fi"
+
+
+rule paper_match_s1a_summary:
+    input:
+        runs=expand(PM_S1A_RUN, velocity=list(PM_VELOCITIES), allow_missing=True),
+        fragments=expand(PM_S1A_FRAGMENTS, velocity=list(PM_VELOCITIES), allow_missing=True),
+    output:
+        summary=PM_S1A_SUMMARY,
+    params:
+        present=pm_present_test,
+        code=code_version("post"),
+    threads: 1
+    log:
+        logfile("paper_match", "s1a", "summaries", "{setting}", "{rule}.log"),
+    benchmark:
+        benchfile("paper_match", "s1a", "summaries", "{setting}", "{rule}.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "if {params.present}; then"
+        " cdem summary --runs {input.runs} --fragments {input.fragments} -o {output.summary} > {log} 2>&1;"
+        " else : > {output.summary}; echo 'a run diverged: empty placeholder' > {log}; fi"
+
+
+rule paper_match_s1a_table:
+    input:
+        study=PM_CONFIG_FILE,
+        today=PM_TODAY_FILE,
+        a3=PM_S1A_A3,
+        gates=PM_S1A_GATES,
+        summaries=pm_s1a_summaries,
+        status=pm_s1a_statuses,
+    output:
+        table=PM_S1A_TABLE,
+        csv=PM_S1A_CSV,
+        markdown=PM_S1A_MARKDOWN,
+    params:
+        candidates=lambda wildcards: " ".join(c.name for c in pm_screened(wildcards)),
+        code=code_version("studies", "post"),
+    threads: 1
+    log:
+        logfile("paper_match", "s1a", "table.log"),
+    benchmark:
+        benchfile("paper_match", "s1a", "table.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem study paper-match --study {input.study} --today {input.today} --a3 {input.a3}"
+        " --gates {input.gates} --candidates {params.candidates} --summaries {input.summaries}"
+        " --status {input.status} -o {output.table} --csv {output.csv} --markdown {output.markdown}"
+        " > {log} 2>&1"
