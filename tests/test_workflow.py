@@ -234,3 +234,47 @@ def test_end_to_end_rerun_triggers(e2e):
     config = (*args[:3], "numerics={local_damping: 0.02}", *args[3:])
     counts = job_counts(snakemake("-n", *config).stdout)
     assert counts.get("simulate") == 2 and counts.get("figures") == 1, counts
+
+
+def test_every_output_opens_with_plain_xarray(e2e):
+    """Datasets tools read without help: plain xr.open_dataset (default time and timedelta
+    decoding) opens every netCDF output; every variable has CF units and a long_name;
+    time is in seconds without a calendar standard_name; flags carry their meanings."""
+    import warnings
+
+    import xarray as xr
+
+    results, _, _ = e2e
+    paths = sorted(results.rglob("*.nc"))
+    assert len(paths) >= 6
+    for path in paths:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # no decoding warnings either
+            ds = xr.open_dataset(path)
+        with ds:
+            assert ds.attrs.get("cdem_version") and ds.attrs.get("git_commit"), path
+            for name, var in ds.variables.items():
+                if name == "mesh" or var.dtype.kind in "OSU":  # UGRID dummy, strings
+                    continue
+                assert "units" in var.attrs, f"{path}: {name} has no units"
+                assert var.attrs.get("long_name"), f"{path}: {name} has no long_name"
+                assert var.attrs.get("standard_name") not in ("time", "speed"), f"{path}: {name}"
+            if "time" in ds.variables:
+                assert ds["time"].dtype.kind == "f" and ds["time"].attrs["units"] == "s", path
+            if "spring_broken" in ds.variables:
+                assert ds["spring_broken"].attrs["flag_meanings"] == "intact broken", path
+
+
+def test_end_to_end_figures_3d_and_report(e2e, tmp_path):
+    results, args, _ = e2e
+    for name in ("fig04_fragments", "fig05_damage"):
+        for suffix in ("", "_v50", "_v150"):
+            path = results / "figures" / f"{name}{suffix}.png"
+            assert path.read_bytes().startswith(b"\x89PNG") and path.stat().st_size > 5000, path
+    assert "impact velocity (m/s)" in (results / "summary.csv").read_text().splitlines()[0]
+    report = tmp_path / "report.html"
+    snakemake(*args, "--report", str(report), timeout=120)
+    text = report.read_text(errors="replace")
+    assert report.stat().st_size > 100_000
+    for caption in ("Fig. 4", "Fig. 5", "Fig. 6", "Fig. 12", "run table"):
+        assert caption in text, caption
