@@ -13,11 +13,12 @@ a fresh NUMBA_CACHE_DIR).
     python benchmarks/bench_kernel.py --quick         # 5k-tet smoke run
     python benchmarks/bench_kernel.py --json out.json
 """
+
 from __future__ import annotations
 
 import argparse
-import json
 import copy
+import json
 import math
 import os
 import platform
@@ -84,6 +85,7 @@ def _kernel_split(sim, chunks) -> dict[str, float]:
             out = fn(*args, **kw)
             spent[name] += pc() - t0
             return out
+
         return timed
 
     try:
@@ -110,10 +112,12 @@ def _code_version() -> str:
 
     src = os.path.dirname(os.path.abspath(cdem.__file__))
     try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=src, capture_output=True,
-                              text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "."], cwd=src, capture_output=True,
-                               text=True, check=True).stdout.split("\n")
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=src, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "."], cwd=src, capture_output=True, text=True, check=True
+        ).stdout.split("\n")
         files = sorted(os.path.basename(ln[3:]) for ln in dirty if ln.strip())
         return head + (f"+dirty({', '.join(files)})" if files else "")
     except (OSError, subprocess.CalledProcessError):
@@ -262,10 +266,14 @@ def print_report(results: list[dict], comp: dict | None, threads: list[int], flu
             f"{r['full_run_steps']:>15} {r['output_interval_steps']:>12}"
         )
     print()
-    print("All physics on (fracture, wall, damping, statistics every 0.5 us); median of "
-          f"{REPS} x {results[0]['timed_steps'] if results else 0} steps after {ADVANCE_STEPS} steps of impact")
-    hdr = (f"{'n_tets':>8} {'thr':>3} {'ns/tet-step':>12} {'(best)':>7} {'target':>7} {'bare':>6} {'steps/s':>9} "
-           f"{'full run':>10}")
+    print(
+        "All physics on (fracture, wall, damping, statistics every 0.5 us); median of "
+        f"{REPS} x {results[0]['timed_steps'] if results else 0} steps after {ADVANCE_STEPS} steps of impact"
+    )
+    hdr = (
+        f"{'n_tets':>8} {'thr':>3} {'ns/tet-step':>12} {'(best)':>7} {'target':>7} {'bare':>6} {'steps/s':>9} "
+        f"{'full run':>10}"
+    )
     print(hdr)
     for r in results:
         for nt in threads:
@@ -286,7 +294,9 @@ def print_report(results: list[dict], comp: dict | None, threads: list[int], flu
     for r in results:
         s = r["kernel_split_1thread_ns"]
         rest = r["threads"]["1"]["ns_per_tet_step"] - s["sum"] if "1" in r["threads"] else float("nan")
-        print(f"{r['n_tets']:>8} {s['block']:>8.1f} {s['spring']:>8.1f} {s['node']:>8.1f} {s['sum']:>8.1f} {rest:>9.1f}")
+        print(
+            f"{r['n_tets']:>8} {s['block']:>8.1f} {s['spring']:>8.1f} {s['node']:>8.1f} {s['sum']:>8.1f} {rest:>9.1f}"
+        )
         print(f"{'':>8} " + ", ".join(f"{n} {v:.1f}" for n, v in r["kernels_1thread_ns"].items()))
     print()
     for r in results:
@@ -307,10 +317,16 @@ def print_compile(comp: dict | None) -> None:
         c, w = comp["cold"], comp["cached"]
         print()
         print("numba compile (tiny 48-tet model, first step in a fresh process)")
-        print(f"  cold cache   : first step {c['first_step_s']:7.2f} s   (import {c['import_s']:.2f} s, process {c['process_wall_s']:.1f} s)")
-        print(f"  cached       : first step {w['first_step_s']:7.2f} s   (import {w['import_s']:.2f} s, process {w['process_wall_s']:.1f} s)")
-        print(f"  compile time : {comp['compile_s']:7.2f} s   cached run compile-free: {comp['cached_is_compile_free']}"
-              f" (cache hits {sum(w['cache_hits'].values())}, misses {sum(w['cache_misses'].values())})")
+        print(
+            f"  cold cache   : first step {c['first_step_s']:7.2f} s   (import {c['import_s']:.2f} s, process {c['process_wall_s']:.1f} s)"
+        )
+        print(
+            f"  cached       : first step {w['first_step_s']:7.2f} s   (import {w['import_s']:.2f} s, process {w['process_wall_s']:.1f} s)"
+        )
+        print(
+            f"  compile time : {comp['compile_s']:7.2f} s   cached run compile-free: {comp['cached_is_compile_free']}"
+            f" (cache hits {sum(w['cache_hits'].values())}, misses {sum(w['cache_misses'].values())})"
+        )
 
 
 def main(argv=None) -> int:
@@ -318,9 +334,13 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 40000, 80000], help="target tet counts")
     ap.add_argument("--steps", type=int, default=200, help="timed steps per repetition")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="numba thread counts")
-    ap.add_argument("--advance", type=int, default=ADVANCE_STEPS,
-                    help="steps into the 150 m/s impact before timing (300: fracture onset; "
-                         "3000: fragmentation, about half the springs broken)")
+    ap.add_argument(
+        "--advance",
+        type=int,
+        default=ADVANCE_STEPS,
+        help="steps into the 150 m/s impact before timing (300: fracture onset; "
+        "3000: fragmentation, about half the springs broken)",
+    )
     ap.add_argument("--quick", action="store_true", help="5k-tet smoke run")
     ap.add_argument("--no-compile", action="store_true", help="skip the compile-time subprocesses")
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
@@ -335,8 +355,10 @@ def main(argv=None) -> int:
         print(f"note: only {avail} numba threads available; skipping {sorted(set(args.threads) - set(threads))}")
     code = _code_version()
     load0 = _loadavg()
-    print(f"cdem kernel benchmark: python {platform.python_version()}, numba {numba.__version__}, "
-          f"{os.cpu_count()} CPUs; code {code}; load average {load0}")
+    print(
+        f"cdem kernel benchmark: python {platform.python_version()}, numba {numba.__version__}, "
+        f"{os.cpu_count()} CPUs; code {code}; load average {load0}"
+    )
 
     results = []
     for n in sizes:
@@ -358,17 +380,29 @@ def main(argv=None) -> int:
         layer = "unknown"
     load1 = _loadavg()
     print_compile(comp)
-    print(f"\nthreading layer {layer}; load average before {load0}, after {load1} "
-          f"(other processes on the machine inflate the figures)")
+    print(
+        f"\nthreading layer {layer}; load average before {load0}, after {load1} "
+        f"(other processes on the machine inflate the figures)"
+    )
     if args.json:
         payload = dict(
-            machine=dict(cpus=os.cpu_count(), python=platform.python_version(), numba=numba.__version__,
-                         threading_layer=layer, platform=platform.platform(),
-                         loadavg_before=load0, loadavg_after=load1),
+            machine=dict(
+                cpus=os.cpu_count(),
+                python=platform.python_version(),
+                numba=numba.__version__,
+                threading_layer=layer,
+                platform=platform.platform(),
+                loadavg_before=load0,
+                loadavg_after=load1,
+            ),
             code_version=code,
             reference_ns=dict(target=TARGET_NS, bare_kernel=BARE_KERNEL_NS),
-            duration_s=DURATION, output_interval_s=OUTPUT_INTERVAL, velocity=VELOCITY, reps=REPS,
-            sizes=results, compile=comp,
+            duration_s=DURATION,
+            output_interval_s=OUTPUT_INTERVAL,
+            velocity=VELOCITY,
+            reps=REPS,
+            sizes=results,
+            compile=comp,
         )
         with open(args.json, "w") as fh:
             json.dump(payload, fh, indent=2)

@@ -23,6 +23,7 @@ every numba kernel wrapped by a timer, and reports:
 Wall times depend on the machine and on what else runs on it: the load average at the
 start is printed beside the numbers.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,6 +49,7 @@ def _wrap_kernels(spent):
             out = fn(*args, **kw)
             spent[name] = spent.get(name, 0.0) + pc() - t0
             return out
+
         return timed
 
     for n, f in originals.items():
@@ -56,6 +58,7 @@ def _wrap_kernels(spent):
     def undo():
         for n, f in originals.items():
             setattr(kernels, n, f)
+
     return undo
 
 
@@ -135,8 +138,14 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     points, tets, _ = mesh_from_config(cfg)
     t_mesh = time.perf_counter() - t0
-    results = {"config_overrides": args.set, "n_tets": int(len(tets)), "mesh_s": t_mesh,
-               "velocity": args.velocity, "duration": args.duration, "threads": {}}
+    results = {
+        "config_overrides": args.set,
+        "n_tets": int(len(tets)),
+        "mesh_s": t_mesh,
+        "velocity": args.velocity,
+        "duration": args.duration,
+        "threads": {},
+    }
     print(f"mesh: {len(tets)} tets in {t_mesh:.1f} s; load average {os.getloadavg()[0]:.2f}", flush=True)
     for nt in args.threads:
         numba.set_num_threads(nt)
@@ -146,12 +155,22 @@ def main(argv=None) -> int:
         total = 1e9 * wall / (sim.n_steps * n)
         phases = phase_split(marks, n)
         kernels = {k: 1e9 * v / (sim.n_steps * n) for k, v in sorted(spent.items(), key=lambda kv: -kv[1])}
-        res = dict(bare_ns=bare, steps=int(sim.n_steps), dt=float(sim.dt), wall_s=wall, ns_per_tet_step=total,
-                   phases_ns=phases, kernels_ns=kernels, fracture_degree=float(sim.statistics()["fracture_degree"]),
-                   loadavg=os.getloadavg()[0])
+        res = dict(
+            bare_ns=bare,
+            steps=int(sim.n_steps),
+            dt=float(sim.dt),
+            wall_s=wall,
+            ns_per_tet_step=total,
+            phases_ns=phases,
+            kernels_ns=kernels,
+            fracture_degree=float(sim.statistics()["fracture_degree"]),
+            loadavg=os.getloadavg()[0],
+        )
         results["threads"][str(nt)] = res
-        print(f"\n{nt} thread(s): {sim.n_steps} steps of {sim.dt:.3e} s in {wall:.1f} s "
-              f"({total:.1f} ns/tet-step = {total / bare:.2f} x bare {bare:.1f}); final D_f {res['fracture_degree']:.3f}")
+        print(
+            f"\n{nt} thread(s): {sim.n_steps} steps of {sim.dt:.3e} s in {wall:.1f} s "
+            f"({total:.1f} ns/tet-step = {total / bare:.2f} x bare {bare:.1f}); final D_f {res['fracture_degree']:.3f}"
+        )
         for name, value in phases.items():
             print(f"  {name:<12} {value:8.1f} ns/tet-step  ({value / bare:.2f} x bare)")
         print("  kernels: " + ", ".join(f"{k} {v:.1f}" for k, v in kernels.items()), flush=True)

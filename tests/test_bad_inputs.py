@@ -6,6 +6,7 @@ already there (including a previous output) are byte-for-byte and mtime
 unchanged.  All refusals must happen before any work: the config, the
 velocity, the mesh and the output path are checked before the solver starts.
 """
+
 import shutil
 import subprocess
 import sys
@@ -97,74 +98,122 @@ RUN = ("run", "--mesh", "{d}/mesh.nc", "--velocity", "50", "-o", "{d}/out.nc", "
 
 CLI_CASES = {
     # config keys: typed, range-checked, unknown keys with a suggestion
-    "unknown_key": (RUN + ("--set", "numerics.time_step_fator=0.5"),
-                    ["numerics.time_step_fator", "did you mean 'numerics.time_step_factor'"]),
-    "negative_density_in_file": (RUN + ("--config", "{d}/negative_density.yaml"),
-                                 ["material.density", "-3200", "must be > 0"]),
-    "poisson_half": (RUN + ("--set", "material.poisson_ratio=0.5"),
-                     ["material.poisson_ratio", "must be < 0.5", "incompressible"]),
-    "time_step_factor_above_stability": (RUN + ("--set", "numerics.time_step_factor=1.5"),
-                                         ["numerics.time_step_factor", "must be <= 1", "stability"]),
-    "time_step_factor_zero": (RUN + ("--set", "numerics.time_step_factor=0"),
-                              ["numerics.time_step_factor", "must be > 0"]),
-    "output_interval_above_duration": (RUN + ("--set", "scene.output_interval=2e-6"),
-                                       ["scene.output_interval", "must be <=", "scene.duration"]),
-    "string_for_number": (RUN + ("--set", "material.density=abc"),
-                          ["material.density", "'abc'", "must be a number"]),
+    "unknown_key": (
+        RUN + ("--set", "numerics.time_step_fator=0.5"),
+        ["numerics.time_step_fator", "did you mean 'numerics.time_step_factor'"],
+    ),
+    "negative_density_in_file": (
+        RUN + ("--config", "{d}/negative_density.yaml"),
+        ["material.density", "-3200", "must be > 0"],
+    ),
+    "poisson_half": (
+        RUN + ("--set", "material.poisson_ratio=0.5"),
+        ["material.poisson_ratio", "must be < 0.5", "incompressible"],
+    ),
+    "time_step_factor_above_stability": (
+        RUN + ("--set", "numerics.time_step_factor=1.5"),
+        ["numerics.time_step_factor", "must be <= 1", "stability"],
+    ),
+    "time_step_factor_zero": (
+        RUN + ("--set", "numerics.time_step_factor=0"),
+        ["numerics.time_step_factor", "must be > 0"],
+    ),
+    "output_interval_above_duration": (
+        RUN + ("--set", "scene.output_interval=2e-6"),
+        ["scene.output_interval", "must be <=", "scene.duration"],
+    ),
+    "string_for_number": (RUN + ("--set", "material.density=abc"), ["material.density", "'abc'", "must be a number"]),
     "non_finite_number": (RUN + ("--set", "scene.duration=.inf"), ["scene.duration", "must be finite"]),
     "integer_key_float": (RUN + ("--set", "mesh.seed=1.5"), ["mesh.seed", "must be an integer"]),
-    "malformed_set_no_equals": (RUN + ("--set", "material.density"),
-                                ["malformed override 'material.density'", "section.key=value"]),
+    "malformed_set_no_equals": (
+        RUN + ("--set", "material.density"),
+        ["malformed override 'material.density'", "section.key=value"],
+    ),
     "invalid_yaml": (RUN + ("--config", "{d}/bad.yaml"), ["bad.yaml", "invalid YAML", "line"]),
     "config_not_a_mapping": (RUN + ("--config", "{d}/list.yaml"), ["list.yaml", "must be a mapping"]),
     "missing_config": (RUN + ("--config", "{d}/nope.yaml"), ["nope.yaml", "not found"]),
     # command-line values
-    "negative_velocity": (("run", "--mesh", "{d}/mesh.nc", "--velocity", "-5", "-o", "{d}/out.nc", *TINY),
-                          ["--velocity -5", "must be a finite number > 0"]),
-    "zero_velocity": (("run", "--mesh", "{d}/mesh.nc", "--velocity", "0", "-o", "{d}/out.nc", *TINY),
-                      ["--velocity 0", "> 0"]),
-    "velocity_not_a_number": (("run", "--mesh", "{d}/mesh.nc", "--velocity", "fast", "-o", "{d}/out.nc"),
-                              ["--velocity", "invalid float value: 'fast'"]),
+    "negative_velocity": (
+        ("run", "--mesh", "{d}/mesh.nc", "--velocity", "-5", "-o", "{d}/out.nc", *TINY),
+        ["--velocity -5", "must be a finite number > 0"],
+    ),
+    "zero_velocity": (
+        ("run", "--mesh", "{d}/mesh.nc", "--velocity", "0", "-o", "{d}/out.nc", *TINY),
+        ["--velocity 0", "> 0"],
+    ),
+    "velocity_not_a_number": (
+        ("run", "--mesh", "{d}/mesh.nc", "--velocity", "fast", "-o", "{d}/out.nc"),
+        ["--velocity", "invalid float value: 'fast'"],
+    ),
     "zero_threads": (RUN + ("--threads", "0"), ["--threads 0", "must be >= 1"]),
-    "output_is_a_directory": (("run", "--mesh", "{d}/mesh.nc", "--velocity", "50", "-o", "{d}/outdir", *TINY),
-                              ["outdir", "is a directory"]),
-    "output_under_a_file": (("run", "--mesh", "{d}/mesh.nc", "--velocity", "50", "-o", "{d}/mesh.nc/x.nc",
-                             *TINY), ["mesh.nc/x.nc", "is not a directory"]),
+    "output_is_a_directory": (
+        ("run", "--mesh", "{d}/mesh.nc", "--velocity", "50", "-o", "{d}/outdir", *TINY),
+        ["outdir", "is a directory"],
+    ),
+    "output_under_a_file": (
+        ("run", "--mesh", "{d}/mesh.nc", "--velocity", "50", "-o", "{d}/mesh.nc/x.nc", *TINY),
+        ["mesh.nc/x.nc", "is not a directory"],
+    ),
     # mesh files
-    "missing_mesh": (("run", "--mesh", "{d}/nope.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
-                     ["nope.nc", "no such mesh file"]),
-    "corrupt_mesh": (("run", "--mesh", "{d}/garbage.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
-                     ["garbage.nc", "not a readable netCDF file"]),
-    "empty_mesh_file": (("run", "--mesh", "{d}/empty.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
-                        ["empty.nc", "not a readable netCDF file"]),
-    "foreign_netcdf_as_mesh": (("run", "--mesh", "{d}/foreign.nc", "--velocity", "50", "-o", "{d}/out.nc",
-                                *TINY), ["foreign.nc", "not written by cdem"]),
-    "run_file_as_mesh": (("run", "--mesh", "{d}/run.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
-                         ["run.nc", "'run' dataset, expected 'mesh'"]),
-    "inverted_tet": (("run", "--mesh", "{d}/inverted.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
-                     ["inverted.nc", "1 tets have non-positive volume", "inverted", "tet 5"]),
-    "degenerate_tet": (("run", "--mesh", "{d}/degenerate.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
-                       ["degenerate.nc", "non-positive volume", "tet 3"]),
-    "mesh_missing_variable": (("run", "--mesh", "{d}/no_node_z.nc", "--velocity", "50", "-o", "{d}/out.nc",
-                               *TINY), ["no_node_z.nc", "missing", "node_z"]),
+    "missing_mesh": (
+        ("run", "--mesh", "{d}/nope.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
+        ["nope.nc", "no such mesh file"],
+    ),
+    "corrupt_mesh": (
+        ("run", "--mesh", "{d}/garbage.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
+        ["garbage.nc", "not a readable netCDF file"],
+    ),
+    "empty_mesh_file": (
+        ("run", "--mesh", "{d}/empty.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
+        ["empty.nc", "not a readable netCDF file"],
+    ),
+    "foreign_netcdf_as_mesh": (
+        ("run", "--mesh", "{d}/foreign.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
+        ["foreign.nc", "not written by cdem"],
+    ),
+    "run_file_as_mesh": (
+        ("run", "--mesh", "{d}/run.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
+        ["run.nc", "'run' dataset, expected 'mesh'"],
+    ),
+    "inverted_tet": (
+        ("run", "--mesh", "{d}/inverted.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
+        ["inverted.nc", "1 tets have non-positive volume", "inverted", "tet 5"],
+    ),
+    "degenerate_tet": (
+        ("run", "--mesh", "{d}/degenerate.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
+        ["degenerate.nc", "non-positive volume", "tet 3"],
+    ),
+    "mesh_missing_variable": (
+        ("run", "--mesh", "{d}/no_node_z.nc", "--velocity", "50", "-o", "{d}/out.nc", *TINY),
+        ["no_node_z.nc", "missing", "node_z"],
+    ),
     # cdem mesh
-    "mesh_negative_element_size": (("mesh", "--set", "mesh.element_size=-1e-3", "-o", "{d}/new_mesh.nc"),
-                                   ["mesh.element_size", "must be > 0"]),
-    "mesh_output_is_a_directory": (("mesh", "--set", "mesh.element_size=4e-3", "-o", "{d}/outdir"),
-                                   ["outdir", "is a directory"]),
+    "mesh_negative_element_size": (
+        ("mesh", "--set", "mesh.element_size=-1e-3", "-o", "{d}/new_mesh.nc"),
+        ["mesh.element_size", "must be > 0"],
+    ),
+    "mesh_output_is_a_directory": (
+        ("mesh", "--set", "mesh.element_size=4e-3", "-o", "{d}/outdir"),
+        ["outdir", "is a directory"],
+    ),
     # cdem fragments
-    "fragments_of_a_mesh": (("fragments", "{d}/mesh.nc", "-o", "{d}/out.nc"),
-                            ["mesh.nc", "'mesh' dataset, expected 'run'"]),
-    "fragments_of_a_missing_file": (("fragments", "{d}/nope.nc", "-o", "{d}/out.nc"),
-                                    ["nope.nc", "no such file"]),
-    "fragments_of_a_foreign_file": (("fragments", "{d}/foreign.nc", "-o", "{d}/out.nc"),
-                                    ["foreign.nc", "not written by cdem"]),
+    "fragments_of_a_mesh": (
+        ("fragments", "{d}/mesh.nc", "-o", "{d}/out.nc"),
+        ["mesh.nc", "'mesh' dataset, expected 'run'"],
+    ),
+    "fragments_of_a_missing_file": (("fragments", "{d}/nope.nc", "-o", "{d}/out.nc"), ["nope.nc", "no such file"]),
+    "fragments_of_a_foreign_file": (
+        ("fragments", "{d}/foreign.nc", "-o", "{d}/out.nc"),
+        ["foreign.nc", "not written by cdem"],
+    ),
     # cdem inspect, cdem summary
     "inspect_foreign_file": (("inspect", "{d}/foreign.nc"), ["foreign.nc", "not written by cdem"]),
     "inspect_corrupt_file": (("inspect", "{d}/garbage.nc"), ["garbage.nc", "not a readable netCDF file"]),
     "inspect_missing_file": (("inspect", "{d}/nope.nc"), ["nope.nc", "no such file"]),
-    "summary_of_a_mesh": (("summary", "--runs", "{d}/mesh.nc", "--fragments", "{d}/mesh.nc", "-o", "{d}/out.nc"),
-                          ["mesh.nc", "'mesh' dataset, expected 'run'"]),
+    "summary_of_a_mesh": (
+        ("summary", "--runs", "{d}/mesh.nc", "--fragments", "{d}/mesh.nc", "-o", "{d}/out.nc"),
+        ["mesh.nc", "'mesh' dataset, expected 'run'"],
+    ),
 }
 
 
@@ -197,11 +246,14 @@ def test_real_process_exit_code_and_previous_output_untouched(files):
     """Through a real ``cdem`` process: exit status 2, one clean line, out.nc unchanged."""
     out = files / "out.nc"
     before = snapshot(files)
-    for extra, key in ((["--set", "numerics.time_step_factor=1.5"], "numerics.time_step_factor = 1.5"),
-                       (["--velocity", "-5"], "--velocity -5")):
+    for extra, key in (
+        (["--set", "numerics.time_step_factor=1.5"], "numerics.time_step_factor = 1.5"),
+        (["--velocity", "-5"], "--velocity -5"),
+    ):
         argv = ["run", "--mesh", files / "inverted.nc", "--velocity", "50", "-o", out, "--quiet", *TINY, *extra]
-        proc = subprocess.run([sys.executable, "-m", "cdem.cli", *map(str, argv)], capture_output=True,
-                              text=True, timeout=120)
+        proc = subprocess.run(
+            [sys.executable, "-m", "cdem.cli", *map(str, argv)], capture_output=True, text=True, timeout=120
+        )
         assert proc.returncode == 2, proc.stderr
         assert "Traceback" not in proc.stderr
         assert proc.stderr.startswith("cdem run: error: "), proc.stderr
@@ -223,11 +275,15 @@ def test_validation_of_the_bad_mesh_fixtures_themselves(files):
 WORKFLOW_CASES = {
     "negative_velocity": (["--config", "scene={velocities: [50, -5]}"], ["scene.velocities[1]", "must be > 0"]),
     "zero_velocity": (["--config", "scene={velocities: [0]}"], ["scene.velocities[0]", "must be > 0"]),
-    "unknown_key": (["--config", "numerics={time_step_fator: 0.5}"],
-                    ["numerics.time_step_fator", "did you mean 'numerics.time_step_factor'"]),
+    "unknown_key": (
+        ["--config", "numerics={time_step_fator: 0.5}"],
+        ["numerics.time_step_fator", "did you mean 'numerics.time_step_factor'"],
+    ),
     "string_for_number": (["--config", "material={density: abc}"], ["material.density", "must be a number"]),
-    "time_step_factor_zero": (["--config", "numerics={time_step_factor: 0}"],
-                              ["numerics.time_step_factor", "must be > 0"]),
+    "time_step_factor_zero": (
+        ["--config", "numerics={time_step_factor: 0}"],
+        ["numerics.time_step_factor", "must be > 0"],
+    ),
     "poisson_half_in_file": (["--configfile", "{d}/poisson.yaml"], ["material.poisson_ratio", "must be < 0.5"]),
     "missing_configfile": (["--configfile", "{d}/nope.yaml"], ["nope.yaml"]),
 }
@@ -247,8 +303,13 @@ def test_workflow_bad_input_stops_before_any_job(case, tmp_path):
     # --config must come last: it takes several values
     config = ["--config"] + (args[1:] if args[0] == "--config" else [])
     other = args if args[0] != "--config" else []
-    proc = subprocess.run([SNAKEMAKE, "--cores", "1", *other, *config, f"workflow={{results: {results}}}"],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [SNAKEMAKE, "--cores", "1", *other, *config, f"workflow={{results: {results}}}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     out = proc.stdout + proc.stderr
     assert proc.returncode != 0, out
     for text in expected:

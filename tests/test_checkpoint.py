@@ -1,5 +1,6 @@
 """Interrupted runs: a run killed with SIGKILL resumes from its checkpoint and gives
 the same dataset as an uninterrupted run; outputs are never half-written."""
+
 import os
 import signal
 import subprocess
@@ -32,8 +33,22 @@ def case(tmp_path_factory):
 
 
 def cdem_run(d, out, **kw):
-    cmd = [sys.executable, "-m", "cdem.cli", "run", "--config", str(d / "c.yaml"), "--mesh", str(d / "mesh.nc"),
-           "--velocity", "150", "--threads", "1", "-o", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "cdem.cli",
+        "run",
+        "--config",
+        str(d / "c.yaml"),
+        "--mesh",
+        str(d / "mesh.nc"),
+        "--velocity",
+        "150",
+        "--threads",
+        "1",
+        "-o",
+        str(out),
+    ]
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, **kw)
 

@@ -1,4 +1,5 @@
 """Tests of cdem.config: defaults, YAML loading, overrides, validation messages."""
+
 import copy
 import json
 
@@ -9,27 +10,47 @@ from cdem.config import DEFAULTS, SCHEMA_PATH, ConfigError, config_json, load_co
 # MODEL.md section 8, verbatim values.
 MODEL_SECTION_8 = {
     "material": {
-        "density": 3200.0, "youngs_modulus": 60.0e9, "poisson_ratio": 0.25,
-        "cohesion": 36.0e6, "tensile_strength": 12.0e6, "friction_angle": 40.0,
-        "dilation_angle": 10.0, "tensile_fracture_energy": 100.0,
-        "shear_fracture_energy": 500.0, "rate_exponent_tensile": 0.3333,
+        "density": 3200.0,
+        "youngs_modulus": 60.0e9,
+        "poisson_ratio": 0.25,
+        "cohesion": 36.0e6,
+        "tensile_strength": 12.0e6,
+        "friction_angle": 40.0,
+        "dilation_angle": 10.0,
+        "tensile_fracture_energy": 100.0,
+        "shear_fracture_energy": 500.0,
+        "rate_exponent_tensile": 0.3333,
         "rate_exponent_shear": 0.3333,
     },
     "scene": {
-        "diameter": 0.010, "velocities": [25, 50, 75, 100, 125, 150],
-        "duration": 150.67e-6, "output_interval": 0.5e-6, "wall_friction": 0.839,
+        "diameter": 0.010,
+        "velocities": [25, 50, 75, 100, 125, 150],
+        "duration": 150.67e-6,
+        "output_interval": 0.5e-6,
+        "wall_friction": 0.839,
     },
     "mesh": {"element_size": 0.6e-3, "target_tets": None, "seed": 0},
     "numerics": {
-        "spring_stiffness_factor": 10.0, "time_step_factor": 0.5,
-        "local_damping": 0.05, "fracture": True,
+        "spring_stiffness_factor": 10.0,
+        "time_step_factor": 0.5,
+        "local_damping": 0.05,
+        "fracture": True,
     },
 }
-EXTRA_NUMERICS = {"wall_stiffness_factor": 1.0, "rate_scaled_fracture_energy": False,
-                  "blowup_energy_factor": 10.0, "max_energy_residual": 0.05, "checkpoint_interval": 10.0e-6,
-                  "objective_stress": True, "time_step_method": "bound", "mass_scaling_dt": None,
-                  "fragment_rule": "any_spring_intact", "strain_rate_measure": "spring",
-                  "strain_rate_memory": "current", "damping": "local"}
+EXTRA_NUMERICS = {
+    "wall_stiffness_factor": 1.0,
+    "rate_scaled_fracture_energy": False,
+    "blowup_energy_factor": 10.0,
+    "max_energy_residual": 0.05,
+    "checkpoint_interval": 10.0e-6,
+    "objective_stress": True,
+    "time_step_method": "bound",
+    "mass_scaling_dt": None,
+    "fragment_rule": "any_spring_intact",
+    "strain_rate_measure": "spring",
+    "strain_rate_memory": "current",
+    "damping": "local",
+}
 
 
 def write(tmp_path, text, name="c.yaml"):
@@ -78,8 +99,7 @@ def test_empty_file_is_all_defaults(tmp_path):
 
 
 def test_file_merge_and_yaml_floats(tmp_path):
-    path = write(tmp_path, "material:\n  youngs_modulus: 30.0e9\nscene:\n  velocities: [25, 50]\n"
-                           "  duration: 1e-5\n")
+    path = write(tmp_path, "material:\n  youngs_modulus: 30.0e9\nscene:\n  velocities: [25, 50]\n  duration: 1e-5\n")
     cfg = load_config(path)
     assert cfg["material"]["youngs_modulus"] == 30.0e9  # not the string '30.0e9'
     assert cfg["material"]["density"] == 3200.0
@@ -89,9 +109,15 @@ def test_file_merge_and_yaml_floats(tmp_path):
 
 
 def test_overrides_parse_values():
-    cfg = load_config(overrides=["numerics.fracture=false", "mesh.target_tets=2000",
-                                 "scene.velocities=[100]", "material.density=2500",
-                                 "workflow.label=test"])
+    cfg = load_config(
+        overrides=[
+            "numerics.fracture=false",
+            "mesh.target_tets=2000",
+            "scene.velocities=[100]",
+            "material.density=2500",
+            "workflow.label=test",
+        ]
+    )
     assert cfg["numerics"]["fracture"] is False
     assert cfg["mesh"]["target_tets"] == 2000
     assert cfg["scene"]["velocities"] == [100.0]
@@ -115,30 +141,37 @@ def test_config_json_canonical():
     assert text.index('"material"') < text.index('"mesh"') < text.index('"numerics"')
 
 
-@pytest.mark.parametrize("override, match", [
-    ("numerics.time_step_fator=0.5",
-     r"unknown key 'numerics\.time_step_fator' \(did you mean 'numerics\.time_step_factor'\?\)"),
-    ("material.density=-1", r"material\.density = -1: must be > 0"),
-    ("material.poisson_ratio=0.5", r"material\.poisson_ratio = 0\.5: must be < 0\.5"),
-    ("numerics.time_step_factor=1.5",
-     r"numerics\.time_step_factor = 1\.5: must be <= 1 \(the explicit scheme's stability limit"),
-    ("numerics.time_step_factor=0", r"numerics\.time_step_factor = 0: must be > 0"),
-    ("scene.output_interval=1.0e-3", r"scene\.output_interval = 0\.001: must be <= scene\.duration"),
-    ("scene.velocities=[]", r"scene\.velocities = \[\]: must be a non-empty list"),
-    ("scene.velocities=[25, -50]", r"scene\.velocities\[1\] = -50: must be > 0"),
-    ("material.youngs_modulus=high", r"material\.youngs_modulus = 'high': must be a number"),
-    ("material.density=true", r"material\.density = true: must be a number"),
-    ("numerics.fracture=1", r"numerics\.fracture = 1: must be a boolean"),
-    ("mesh.target_tets=3", r"mesh\.target_tets = 3: must be >= 4"),
-    ("mesh.seed=-1", r"mesh\.seed = -1: must be >= 0"),
-    ("material.friction_angle=90", r"material\.friction_angle = 90: must be < 90"),
-    ("numerics.local_damping=1", r"numerics\.local_damping = 1: must be < 1"),
-    ("numerics.blowup_energy_factor=1", r"numerics\.blowup_energy_factor = 1: must be > 1"),
-    ("material.density=.inf", r"material\.density = inf: must be finite"),
-    ("materials.density=1", r"unknown key 'materials' \(did you mean 'material'\?\)"),
-    ("density=1", r"malformed override 'density=1'"),
-    ("material.density", r"malformed override 'material\.density'"),
-])
+@pytest.mark.parametrize(
+    "override, match",
+    [
+        (
+            "numerics.time_step_fator=0.5",
+            r"unknown key 'numerics\.time_step_fator' \(did you mean 'numerics\.time_step_factor'\?\)",
+        ),
+        ("material.density=-1", r"material\.density = -1: must be > 0"),
+        ("material.poisson_ratio=0.5", r"material\.poisson_ratio = 0\.5: must be < 0\.5"),
+        (
+            "numerics.time_step_factor=1.5",
+            r"numerics\.time_step_factor = 1\.5: must be <= 1 \(the explicit scheme's stability limit",
+        ),
+        ("numerics.time_step_factor=0", r"numerics\.time_step_factor = 0: must be > 0"),
+        ("scene.output_interval=1.0e-3", r"scene\.output_interval = 0\.001: must be <= scene\.duration"),
+        ("scene.velocities=[]", r"scene\.velocities = \[\]: must be a non-empty list"),
+        ("scene.velocities=[25, -50]", r"scene\.velocities\[1\] = -50: must be > 0"),
+        ("material.youngs_modulus=high", r"material\.youngs_modulus = 'high': must be a number"),
+        ("material.density=true", r"material\.density = true: must be a number"),
+        ("numerics.fracture=1", r"numerics\.fracture = 1: must be a boolean"),
+        ("mesh.target_tets=3", r"mesh\.target_tets = 3: must be >= 4"),
+        ("mesh.seed=-1", r"mesh\.seed = -1: must be >= 0"),
+        ("material.friction_angle=90", r"material\.friction_angle = 90: must be < 90"),
+        ("numerics.local_damping=1", r"numerics\.local_damping = 1: must be < 1"),
+        ("numerics.blowup_energy_factor=1", r"numerics\.blowup_energy_factor = 1: must be > 1"),
+        ("material.density=.inf", r"material\.density = inf: must be finite"),
+        ("materials.density=1", r"unknown key 'materials' \(did you mean 'material'\?\)"),
+        ("density=1", r"malformed override 'density=1'"),
+        ("material.density", r"malformed override 'material\.density'"),
+    ],
+)
 def test_bad_overrides_name_the_key(override, match):
     with pytest.raises(ConfigError, match=match):
         load_config(overrides=[override])

@@ -31,10 +31,10 @@ def _all_keys():
 
 def test_committed_readme_is_the_generated_one():
     """The drift test: regenerate with `python -m cdem.configdoc > config/README.md`."""
-    expected = configdoc.generate(
-        workflow_schema_path=ROOT / "workflow" / "schemas" / "workflow.schema.yaml")
+    expected = configdoc.generate(workflow_schema_path=ROOT / "workflow" / "schemas" / "workflow.schema.yaml")
     assert README.read_text(encoding="utf-8") == expected, (
-        "config/README.md is out of date; run: " + configdoc.REGENERATE)
+        "config/README.md is out of date; run: " + configdoc.REGENERATE
+    )
 
 
 def test_every_schema_key_has_a_row():
@@ -56,19 +56,41 @@ def test_every_cdem_quantity_states_its_unit():
     assert not bad
 
 
-@pytest.mark.parametrize("prop, unit, rng, typ", [
-    ({"type": "number", "exclusiveMinimum": 0, "description": "Size [m]."},
-     "m", "> 0", "number"),
-    ({"type": "number", "minimum": 0, "exclusiveMaximum": 0.5, "description": "nu [1]; x."},
-     "1", "[0, 0.5)", "number"),
-    ({"type": ["number", "null"], "exclusiveMinimum": 0, "maximum": 1, "description": "f"},
-     "—", "(0, 1]", "number or null"),
-    ({"type": "string", "enum": ["spring", "face"], "description": "Rate measure."},
-     "—", "—", 'string: one of `"spring"`, `"face"`'),
-    ({"type": "array", "minItems": 1, "items": {"type": "number", "exclusiveMinimum": 0},
-      "description": "Velocities [m/s]."},
-     "m/s", "≥ 1 item; each > 0", "array of number"),
-])
+@pytest.mark.parametrize(
+    "prop, unit, rng, typ",
+    [
+        ({"type": "number", "exclusiveMinimum": 0, "description": "Size [m]."}, "m", "> 0", "number"),
+        (
+            {"type": "number", "minimum": 0, "exclusiveMaximum": 0.5, "description": "nu [1]; x."},
+            "1",
+            "[0, 0.5)",
+            "number",
+        ),
+        (
+            {"type": ["number", "null"], "exclusiveMinimum": 0, "maximum": 1, "description": "f"},
+            "—",
+            "(0, 1]",
+            "number or null",
+        ),
+        (
+            {"type": "string", "enum": ["spring", "face"], "description": "Rate measure."},
+            "—",
+            "—",
+            'string: one of `"spring"`, `"face"`',
+        ),
+        (
+            {
+                "type": "array",
+                "minItems": 1,
+                "items": {"type": "number", "exclusiveMinimum": 0},
+                "description": "Velocities [m/s].",
+            },
+            "m/s",
+            "≥ 1 item; each > 0",
+            "array of number",
+        ),
+    ],
+)
 def test_cells(prop, unit, rng, typ):
     assert configdoc.unit_of(prop) == unit
     assert configdoc.range_of(prop) == rng

@@ -1,11 +1,12 @@
 """Whole-model dynamics against analytic references (MODEL.md §2, §4, §6)."""
+
 import math
 
 import numpy as np
 import pytest
 
-from cdem.sim import kernels
 from cdem.mesh import box_mesh, sphere_mesh
+from cdem.sim import kernels
 from cdem.sim.solver import Parameters, Simulation, SimulationDiverged, impact_simulation
 from cdem.sim.topology import build_blocks
 
@@ -177,7 +178,9 @@ def test_critical_time_step_bounds_the_true_one(coarse_sphere):
     for _ in range(300):
         u /= np.linalg.norm(u)
         f = np.zeros_like(u)
-        kernels.block_forces(blocks.x0 + eps * u, blocks.grad, blocks.volume, p.lame_lambda, p.shear_modulus, f, sim.w_block, False)
+        kernels.block_forces(
+            blocks.x0 + eps * u, blocks.grad, blocks.volume, p.lame_lambda, p.shear_modulus, f, sim.w_block, False
+        )
         sim.fn[:] = 0.0
         sim.fs[:] = 0.0
         sim.update_springs(eps * u, 1.0)  # du = eps u
@@ -216,7 +219,9 @@ def test_slow_drift_is_detected(coarse_sphere):
     assert np.abs(hist["energy_residual"]).max() > 0.05 * lenient.initial_kinetic_energy  # ... but drifts
     sim = Simulation(blocks, Parameters(), dt=dt)
     sim.v[2] = -25.0
-    with pytest.raises(SimulationDiverged, match=r"energy residual .*numerics\.max_energy_residual = 0\.05.*1\.4 x the critical"):
+    with pytest.raises(
+        SimulationDiverged, match=r"energy residual .*numerics\.max_energy_residual = 0\.05.*1\.4 x the critical"
+    ):
         sim.run(5e-6, 0.5e-6)
 
 

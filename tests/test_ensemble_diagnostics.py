@@ -1,5 +1,6 @@
 """Issue 4: the interpenetration diagnostic, the ensemble statistics, the band and
 model-study figures (synthetic data), and dry runs of the ensemble/model_study targets."""
+
 import re
 import shutil
 import subprocess
@@ -9,10 +10,10 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from cdem.io import provenance_attrs, write_netcdf_atomic
 from cdem.post.diagnostics import interpenetrations
 from cdem.studies.ensemble import EnsembleInputError, build_ensemble, load_ensemble_config, member_statistics
 from cdem.studies.model_study import load_model_study_config
-from cdem.io import provenance_attrs, write_netcdf_atomic
 
 REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = shutil.which("snakemake")
@@ -51,8 +52,7 @@ def test_node_pushed_into_non_neighbour_tet_depth():
     assert total > 0
     # the depth is to the nearest face: near the slanted face x + y + z = 1
     b[0] = [0.3, 0.3, 0.3]
-    out = interpenetrations(split_positions(UNIT_TET, b), [[0, 1, 2, 3], [4, 5, 6, 7]],
-                            np.empty((0, 2), int))
+    out = interpenetrations(split_positions(UNIT_TET, b), [[0, 1, 2, 3], [4, 5, 6, 7]], np.empty((0, 2), int))
     assert out["max_depth"] == pytest.approx(0.1 / np.sqrt(3), rel=1e-12)
 
 
@@ -86,8 +86,7 @@ def test_relative_kinetic_energy():
     x = split_positions(UNIT_TET, b)
     v = np.zeros_like(x)
     v[1] = [0.0, 0.0, -2.0]  # node 1 = corner 0 of tet 1 (the penetrating one)
-    out = interpenetrations(x, [[0, 1, 2, 3], [4, 5, 6, 7]], np.empty((0, 2), int), v,
-                            np.full(8, 0.5))
+    out = interpenetrations(x, [[0, 1, 2, 3], [4, 5, 6, 7]], np.empty((0, 2), int), v, np.full(8, 0.5))
     assert out["relative_kinetic_energy"] == pytest.approx(0.5 * 0.5 * 4.0)
 
 
@@ -98,17 +97,31 @@ VELOCITIES = np.array([25.0, 100.0, 150.0])
 
 
 def member_summary(path, d50, df):
-    names = ("d50", "fracture_degree", "damage_degree", "mean_tensile_damage",
-             "mean_shear_damage", "friction_energy_fraction")
-    data = {n: ("impact_velocity", np.asarray(d50 if n == "d50" else df, float) * (1 if n in ("d50", "fracture_degree") else 1.1))
-            for n in names}
+    names = (
+        "d50",
+        "fracture_degree",
+        "damage_degree",
+        "mean_tensile_damage",
+        "mean_shear_damage",
+        "friction_energy_fraction",
+    )
+    data = {
+        n: (
+            "impact_velocity",
+            np.asarray(d50 if n == "d50" else df, float) * (1 if n in ("d50", "fracture_degree") else 1.1),
+        )
+        for n in names
+    }
     data["paper_d50"] = ("impact_velocity", [np.nan, 3.19e-3, 0.84e-3])
     data["paper_fracture_degree"] = ("impact_velocity", [1e-4, np.nan, 0.4804])
     data["paper_damage_degree"] = ("impact_velocity", [0.0318, np.nan, 0.6119])
     data["paper_mean_tensile_damage"] = ("impact_velocity", [0.02, np.nan, 0.59])
     data["paper_mean_shear_damage"] = ("impact_velocity", [0.01, np.nan, 0.55])
-    ds = xr.Dataset(data, coords={"impact_velocity": VELOCITIES},
-                    attrs=provenance_attrs({"scene": {"velocities": list(VELOCITIES)}}, kind="summary"))
+    ds = xr.Dataset(
+        data,
+        coords={"impact_velocity": VELOCITIES},
+        attrs=provenance_attrs({"scene": {"velocities": list(VELOCITIES)}}, kind="summary"),
+    )
     write_netcdf_atomic(ds, path)
     return path
 
@@ -173,12 +186,17 @@ def test_model_study_figure_written(tmp_path):
 
     variants = ["baseline", "rate_off"]
     rng = np.random.default_rng(0)
-    data = {q: (("variant", "seed"), rng.random((2, 3))) for q in ("d50", "fracture_degree", "damage_degree",
-                                                                     "friction_energy_fraction")}
+    data = {
+        q: (("variant", "seed"), rng.random((2, 3)))
+        for q in ("d50", "fracture_degree", "damage_degree", "friction_energy_fraction")
+    }
     data["d50_ensemble_mean"] = ((), 0.5)
     data["d50_ensemble_std"] = ((), 0.1)
-    ms = xr.Dataset(data, coords={"variant": np.array(variants, dtype=object), "seed": [1, 2, 3]},
-                    attrs={"impact_velocity": 150.0, "ensemble_members": 5})
+    ms = xr.Dataset(
+        data,
+        coords={"variant": np.array(variants, dtype=object), "seed": [1, 2, 3]},
+        attrs={"impact_velocity": 150.0, "ensemble_members": 5},
+    )
     ms.to_netcdf(tmp_path / "ms.nc")
     written = make_model_study_figures(tmp_path / "ms.nc", tmp_path / "fig")
     assert any(str(p).endswith("model_study.png") for p in written)
@@ -212,8 +230,13 @@ def test_config_errors(tmp_path):
 # Workflow dry runs
 # ---------------------------------------------------------------------------
 def _dry(target, tmp_path):
-    proc = subprocess.run([SNAKEMAKE, "-n", target, "--config", f"workflow={{results: {tmp_path / 'r'}}}"],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [SNAKEMAKE, "-n", target, "--config", f"workflow={{results: {tmp_path / 'r'}}}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     counts = {}
     out = proc.stdout + proc.stderr

@@ -1,5 +1,6 @@
 """Export of a run to VTU + PVD (cdem.export): read back with meshio and checked
 against the run and fragments files."""
+
 import xml.etree.ElementTree as ET
 
 import meshio
@@ -9,12 +10,12 @@ import xarray as xr
 
 from cdem.api import fragments_file, run_impact
 from cdem.config import load_config
-from cdem.post.export import BLOCK_CELL_FIELDS, INTERFACE_CELL_FIELDS, block_damage, export_run, face_corner, run_states
-from cdem.post.fragments import label_fragments
 from cdem.io import CdemInputError, write_netcdf_atomic
 from cdem.mesh import sphere_mesh
+from cdem.post.export import BLOCK_CELL_FIELDS, INTERFACE_CELL_FIELDS, block_damage, export_run, face_corner, run_states
+from cdem.post.fragments import label_fragments
 
-SNAPSHOTS = [0.0, 2.0e-6, 5.0e-6]   # s, all before the end (8 us)
+SNAPSHOTS = [0.0, 2.0e-6, 5.0e-6]  # s, all before the end (8 us)
 
 
 @pytest.fixture(scope="module")
@@ -23,8 +24,15 @@ def files(tmp_path_factory):
     fragments file, and the same run without its snapshots."""
     d = tmp_path_factory.mktemp("export")
     points, tets, _ = sphere_mesh(0.010, element_size=3.0e-3)
-    cfg = load_config(None, ["scene.duration=8e-6", "scene.output_interval=1e-6",
-                             f"scene.snapshot_times={SNAPSHOTS}", "numerics.checkpoint_interval=null"])
+    cfg = load_config(
+        None,
+        [
+            "scene.duration=8e-6",
+            "scene.output_interval=1e-6",
+            f"scene.snapshot_times={SNAPSHOTS}",
+            "numerics.checkpoint_interval=null",
+        ],
+    )
     ds = run_impact(cfg, points, tets, 150.0)
     write_netcdf_atomic(ds, d / "run.nc")
     fragments_file(d / "run.nc", d / "fragments.nc")
@@ -107,9 +115,9 @@ def test_interface_triangles_match_the_mesh_faces(files, tmp_path):
     first = meshio.read(tmp_path / "v150_interfaces_0000.vtu")
     x = first.points
     np.testing.assert_allclose(x, run.snapshot_node_position.values[0])
-    tri = x[first.cells[0].data]                                  # (n_faces, 3, 3)
+    tri = x[first.cells[0].data]  # (n_faces, 3, 3)
     a, b = run.face_tets.values.T
-    corners_b = x.reshape(4, n, 3)[:, b].transpose(1, 0, 2)       # (n_faces, 4, 3)
+    corners_b = x.reshape(4, n, 3)[:, b].transpose(1, 0, 2)  # (n_faces, 4, 3)
     dist = np.linalg.norm(tri[:, :, None, :] - corners_b[:, None, :, :], axis=3).min(axis=2)
     assert dist.max() < 1e-12, "each A-side vertex coincides with a node of B"
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -135,19 +143,19 @@ def test_snapshot_series_and_pvd(files, tmp_path):
     for i in range(len(SNAPSHOTS)):
         blocks = meshio.read(tmp_path / f"v150_blocks_{i:04d}.vtu")
         np.testing.assert_allclose(blocks.points, run.snapshot_node_position.values[i])
-        expected = label_fragments(n, run.face_tets.values, run.snapshot_spring_broken.values[i],
-                                   run.tet_volume.values)
+        expected = label_fragments(n, run.face_tets.values, run.snapshot_spring_broken.values[i], run.tet_volume.values)
         np.testing.assert_array_equal(blocks.cell_data["fragment_id"][0], expected)
         faces = meshio.read(tmp_path / f"v150_interfaces_{i:04d}.vtu")
-        np.testing.assert_allclose(faces.cell_data["broken_fraction"][0],
-                                   run.snapshot_spring_broken.values[i].reshape(-1, 3).mean(axis=1))
+        np.testing.assert_allclose(
+            faces.cell_data["broken_fraction"][0], run.snapshot_spring_broken.values[i].reshape(-1, 3).mean(axis=1)
+        )
     first = meshio.read(tmp_path / "v150_blocks_0000.vtu")
     assert np.all(first.cell_data["fragment_id"][0] == 0), "one piece at t = 0"
     assert np.all(first.cell_data["damage"][0] == 0)
 
 
 def test_no_snapshots_gives_two_files_and_no_pvd(files, tmp_path):
-    written = export_run(files / "plain.nc", tmp_path)        # a directory: names from the run file
+    written = export_run(files / "plain.nc", tmp_path)  # a directory: names from the run file
     assert sorted(p.name for p in written) == ["plain_blocks.vtu", "plain_interfaces.vtu"]
     assert not list(tmp_path.glob("*.pvd"))
 

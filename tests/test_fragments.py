@@ -1,4 +1,5 @@
 """Hand-made cases with known answers for cdem.post.fragments (MODEL.md section 5)."""
+
 import json
 import math
 
@@ -6,15 +7,24 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from cdem.post.fragments import (FRAGMENT_RULES, d50, fragment_properties, fragments_dataset,
-                                 fragments_from_run, grading_curve, interior_damage,
-                                 label_fragments, mean_damage)
+from cdem.post.fragments import (
+    FRAGMENT_RULES,
+    d50,
+    fragment_properties,
+    fragments_dataset,
+    fragments_from_run,
+    grading_curve,
+    interior_damage,
+    label_fragments,
+    mean_damage,
+)
 
 RHO = 3200.0
 MM = 1e-3
 
 
 # ---------------------------------------------------------------- hand-built meshes
+
 
 def box_row(n_boxes, h):
     """A row of boxes (dims h = (hx, hy, hz)) along x, each split into 5 tets.
@@ -36,7 +46,7 @@ def box_row(n_boxes, h):
         central = [c for c in corners if (c[0] + c[1] + c[2]) % 2 == 0]
         others = [c for c in corners if (c[0] + c[1] + c[2]) % 2 == 1]
         tets.append([index[c] for c in central])
-        for o in others:   # corner tet: the corner and its 3 edge neighbours
+        for o in others:  # corner tet: the corner and its 3 edge neighbours
             nb = [c for c in central if sum(abs(np.subtract(c, o))) == 1]
             tets.append([index[o]] + [index[c] for c in nb])
         box += [b] * 5
@@ -69,6 +79,7 @@ def split_nodes(points, tets):
 
 # ---------------------------------------------------------------- labels
 
+
 def test_two_tets_one_face():
     face_tets = np.array([[0, 1]])
     assert np.array_equal(label_fragments(2, face_tets, np.array([1, 0, 0], np.int8)), [0, 0])
@@ -80,12 +91,15 @@ def test_fragment_rules():
     face_tets = np.array([[0, 1]])
     rule = "two_of_three_broken"
     assert set(FRAGMENT_RULES) == {"any_spring_intact", "two_of_three_broken"}
-    for broken, default, two in (([0, 0, 0], [0, 0], [0, 0]), ([0, 1, 0], [0, 0], [0, 0]),
-                                 ([1, 0, 1], [0, 0], [0, 1]), ([1, 1, 1], [0, 1], [0, 1])):
+    for broken, default, two in (
+        ([0, 0, 0], [0, 0], [0, 0]),
+        ([0, 1, 0], [0, 0], [0, 0]),
+        ([1, 0, 1], [0, 0], [0, 1]),
+        ([1, 1, 1], [0, 1], [0, 1]),
+    ):
         broken = np.array(broken, np.int8)
         assert np.array_equal(label_fragments(2, face_tets, broken), default)
-        assert np.array_equal(label_fragments(2, face_tets, broken, rule="any_spring_intact"),
-                              default)
+        assert np.array_equal(label_fragments(2, face_tets, broken, rule="any_spring_intact"), default)
         assert np.array_equal(label_fragments(2, face_tets, broken, rule=rule), two)
     with pytest.raises(ValueError, match="unknown fragment rule"):
         label_fragments(2, face_tets, np.zeros(3), rule="all_broken")
@@ -102,22 +116,20 @@ def test_box_row_cut_volumes_diameters_masses():
     assert on_cut.sum() == 2
     broken = np.repeat(on_cut, 3).astype(np.int8)
     labels = label_fragments(len(tets), face_tets, broken, vol)
-    assert np.array_equal(labels, np.where(box < 2, 0, 1))   # 2 boxes first (larger)
+    assert np.array_equal(labels, np.where(box < 2, 0, 1))  # 2 boxes first (larger)
 
     pos = split_nodes(points, tets)
     A = np.array([[0.0, -3.0, 1.0], [3.0, 0.0, -2.0], [-1.0, 2.0, 0.0]]) * 1e3
     b = np.array([0.0, 0.0, -100.0])
-    vel = pos @ A.T + b                               # linear field: v(centroid) is exact
+    vel = pos @ A.T + b  # linear field: v(centroid) is exact
     n_s = 3 * len(face_tets)
-    props = fragment_properties(labels, vol, RHO, pos, vel, face_tets, np.ones(n_s),
-                                np.zeros(n_s), np.zeros(n_s))
+    props = fragment_properties(labels, vol, RHO, pos, vel, face_tets, np.ones(n_s), np.zeros(n_s), np.zeros(n_s))
     box_v = h[0] * h[1] * h[2]
     V = np.array([2 * box_v, box_v])
     assert np.array_equal(props["n_tets"], [10, 5])
     np.testing.assert_allclose(props["volume"], V, rtol=1e-12)
     np.testing.assert_allclose(props["mass"], RHO * V, rtol=1e-12)
-    np.testing.assert_allclose(props["equivalent_diameter"], (6 * V / math.pi) ** (1 / 3),
-                               rtol=1e-12)
+    np.testing.assert_allclose(props["equivalent_diameter"], (6 * V / math.pi) ** (1 / 3), rtol=1e-12)
     # the 5-tet split weights the corners symmetrically, so the node covariance is
     # diagonal with distinct entries: principal axes = x, y, z. Extents
     # (2 hx, hy, hz) = (3, 2, 4) mm -> 3 mm; (hx, hy, hz) = (1.5, 2, 4) mm -> 2 mm
@@ -137,9 +149,17 @@ def test_single_tet_sieve_size_same_way():
     _, axes = np.linalg.eigh(d.T @ d / 4)
     proj = d @ axes
     expected = np.sort(proj.max(axis=0) - proj.min(axis=0))[1]
-    props = fragment_properties(np.array([0]), np.array([1e-9]), RHO, p, np.zeros((4, 3)),
-                                np.zeros((0, 2), np.int64), np.zeros(0), np.zeros(0),
-                                np.zeros(0))
+    props = fragment_properties(
+        np.array([0]),
+        np.array([1e-9]),
+        RHO,
+        p,
+        np.zeros((4, 3)),
+        np.zeros((0, 2), np.int64),
+        np.zeros(0),
+        np.zeros(0),
+        np.zeros(0),
+    )
     np.testing.assert_allclose(props["sieve_size"], [expected], rtol=1e-9)
     assert math.isnan(props["tensile_damage"][0])
 
@@ -163,14 +183,14 @@ def test_labels_deterministic():
 
 # ---------------------------------------------------------------- grading and D50
 
+
 def test_grading_curve_equal_masses():
     sizes, passing, position = grading_curve(np.array([8, 2, 1, 4]) * MM, np.ones(4))
     np.testing.assert_array_equal(sizes, np.array([1, 2, 4, 8]) * MM)
     np.testing.assert_array_equal(passing, [0.25, 0.5, 0.75, 1.0])
-    np.testing.assert_array_equal(position, [0.125, 0.375, 0.625, 0.875])   # mid-step
+    np.testing.assert_array_equal(position, [0.125, 0.375, 0.625, 0.875])  # mid-step
     # equal masses: the sample median, here the geometric mean of the two middle sizes
-    assert d50(np.array([8, 2, 1, 4]) * MM, np.ones(4)) == pytest.approx(math.sqrt(8) * MM,
-                                                                          rel=1e-12)
+    assert d50(np.array([8, 2, 1, 4]) * MM, np.ones(4)) == pytest.approx(math.sqrt(8) * MM, rel=1e-12)
 
 
 def test_grading_curve_merges_equal_sizes():
@@ -183,8 +203,7 @@ def test_grading_curve_merges_equal_sizes():
 def test_d50_log_interpolation_between_plotting_positions():
     # masses 1,2,3,4 -> passing 0.1, 0.3, 0.6, 1.0, plotting positions 0.05, 0.2,
     # 0.45, 0.8; 0.5 lies 1/7 of the way from size 4 to size 8: 4 * 2**(1/7)
-    assert d50([1.0, 2.0, 4.0, 8.0], [1.0, 2.0, 3.0, 4.0]) == pytest.approx(4 * 2 ** (1 / 7),
-                                                                             rel=1e-12)
+    assert d50([1.0, 2.0, 4.0, 8.0], [1.0, 2.0, 3.0, 4.0]) == pytest.approx(4 * 2 ** (1 / 7), rel=1e-12)
     # 0.5 exactly on a plotting position: that size
     assert d50([1.0, 2.0, 4.0], [1.0, 2.0, 1.0]) == 2.0
 
@@ -201,8 +220,7 @@ def test_d50_dominant_body_plus_chips():
         # the body's step runs from 1 - w to 1, its plotting position 1 - w/2 > 0.5:
         # D50 lies between the largest chip and the body, at the stated distance
         biggest = np.argmax(chips)
-        expected = 9.98 * MM * (chips[biggest] / (9.98 * MM)) ** (
-            (1 - w) / (w + chip_mass[biggest]))
+        expected = 9.98 * MM * (chips[biggest] / (9.98 * MM)) ** ((1 - w) / (w + chip_mass[biggest]))
         assert got == pytest.approx(expected, rel=1e-12)
         assert 0.96 * 9.98 * MM < got <= 9.98 * MM
         assert abs(got / (9.98 * MM) - 1) < (1 - w) / w * math.log(9.98 * MM / chips.max())
@@ -245,7 +263,7 @@ def test_d50_log_normal_sample():
 def test_d50_single_fragment_and_degenerate():
     assert d50([0.01], [4.0]) == 0.01
     # two fragments of unequal mass: p = 0.375, 0.875, 1/4 of the log step
-    assert d50([1.0, 5.0], [3.0, 1.0]) == pytest.approx(5 ** 0.25, rel=1e-12)
+    assert d50([1.0, 5.0], [3.0, 1.0]) == pytest.approx(5**0.25, rel=1e-12)
     # clamped outside the plotting positions (zero-mass neighbours)
     assert d50([1.0, 5.0], [1.0, 0.0]) == 1.0
     assert d50([1.0, 5.0], [0.0, 1.0]) == 5.0
@@ -254,6 +272,7 @@ def test_d50_single_fragment_and_degenerate():
 
 
 # ---------------------------------------------------------------- damage factors
+
 
 def damage_case():
     """Two damaged fragments and a single tet (all numbers chosen by hand).
@@ -266,8 +285,8 @@ def damage_case():
     face_tets = np.array([[0, 1], [1, 2], [0, 2], [3, 4], [2, 3], [4, 5]])
     broken = np.array([0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1, 1], np.int8)
     area = np.array([1, 1, 1, 2, 2, 2, 1, 1, 1, 1, 2, 1, 5, 5, 5, 5, 5, 5], float)
-    f_dt = np.array([.1, .1, .1, .4, .4, .4, 1, 1, 1, 1, .5, 0, 1, 1, 1, 1, 1, 1])
-    f_dc = np.array([0, 0, 0, .2, .2, .2, 1, 1, 1, .5, .25, 0, 1, 1, 1, 1, 1, 1])
+    f_dt = np.array([0.1, 0.1, 0.1, 0.4, 0.4, 0.4, 1, 1, 1, 1, 0.5, 0, 1, 1, 1, 1, 1, 1])
+    f_dc = np.array([0, 0, 0, 0.2, 0.2, 0.2, 1, 1, 1, 0.5, 0.25, 0, 1, 1, 1, 1, 1, 1])
     vol = np.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.25]) * 1e-9
     return face_tets, broken, area, f_dt, f_dc, vol
 
@@ -275,10 +294,9 @@ def damage_case():
 def test_fragment_damage_by_hand():
     face_tets, broken, area, f_dt, f_dc, vol = damage_case()
     labels = label_fragments(6, face_tets, broken, vol)
-    assert np.array_equal(labels, [0, 0, 0, 1, 1, 2])   # X V=3, Y V=1, tet 5 V=0.25
+    assert np.array_equal(labels, [0, 0, 0, 1, 1, 2])  # X V=3, Y V=1, tet 5 V=0.25
     pos = np.random.default_rng(0).normal(size=(24, 3)) * MM
-    props = fragment_properties(labels, vol, RHO, pos, np.zeros((24, 3)), face_tets,
-                                area, f_dt, f_dc)
+    props = fragment_properties(labels, vol, RHO, pos, np.zeros((24, 3)), face_tets, area, f_dt, f_dc)
     # X: faces f0, f1, f2: sum A = 3 + 6 + 3 = 12, sum A F_dt = 0.3 + 2.4 + 3 = 5.7,
     #    sum A F_dc = 0 + 1.2 + 3 = 4.2; Y: face f3: sum A = 4, 2 / 4 and 1 / 4
     np.testing.assert_allclose(props["tensile_damage"][:2], [0.475, 0.5], rtol=1e-12)
@@ -289,7 +307,7 @@ def test_fragment_damage_by_hand():
     assert f_at == pytest.approx((0.475 + 0.5) / 2, rel=1e-12)
     assert f_ac == pytest.approx((0.35 + 0.25) / 2, rel=1e-12)
     f_at, f_ac = mean_damage(props["tensile_damage"], props["shear_damage"], props["mass"])
-    assert f_at == pytest.approx((3 * 0.475 + 0.5) / 4, rel=1e-12)   # tet 5 left out
+    assert f_at == pytest.approx((3 * 0.475 + 0.5) / 4, rel=1e-12)  # tet 5 left out
     assert f_ac == pytest.approx((3 * 0.35 + 0.25) / 4, rel=1e-12)
     ds = fragments_dataset(labels, props, rule="any_spring_intact")
     assert int(ds["fragments_without_interior_interface"]) == 1
@@ -306,9 +324,17 @@ def test_interior_damage_single_tets_only():
     labels = label_fragments(3, face_tets, np.ones(6), np.ones(3))
     f, a = interior_damage(labels, face_tets, np.ones(6), np.ones(6))
     assert np.isnan(f).all() and np.array_equal(a, [0, 0, 0])
-    props = fragment_properties(labels, np.ones(3) * 1e-9, RHO, np.zeros((12, 3)),
-                                np.zeros((12, 3)), face_tets, np.ones(6), np.ones(6),
-                                np.ones(6))
+    props = fragment_properties(
+        labels,
+        np.ones(3) * 1e-9,
+        RHO,
+        np.zeros((12, 3)),
+        np.zeros((12, 3)),
+        face_tets,
+        np.ones(6),
+        np.ones(6),
+        np.ones(6),
+    )
     ds = fragments_dataset(labels, props)
     assert int(ds["fragments_without_interior_interface"]) == 3
     assert int(ds["fragments_with_interior_interface"]) == 0
@@ -324,6 +350,7 @@ def test_mean_damage_all_nan():
 
 
 # ---------------------------------------------------------------- run dataset
+
 
 def synthetic_run(numerics=None):
     h = (1.5 * MM, 2.0 * MM, 4.0 * MM)
@@ -377,14 +404,13 @@ def test_fragments_from_run(tmp_path):
     # faces (damage 1) are on the boundary and do not count
     np.testing.assert_allclose(ds["fragment_tensile_damage"].values, [0.25, 0.25], rtol=1e-12)
     np.testing.assert_allclose(ds["fragment_shear_damage"].values, [0.125, 0.125], rtol=1e-12)
-    np.testing.assert_allclose(ds["fragment_interior_spring_area"].values,
-                               [30 * 1e-7, 12 * 1e-7], rtol=1e-12)
+    np.testing.assert_allclose(ds["fragment_interior_spring_area"].values, [30 * 1e-7, 12 * 1e-7], rtol=1e-12)
     assert float(ds["mean_tensile_damage"]) == pytest.approx(0.25, rel=1e-12)
     assert float(ds["mean_shear_damage"]) == pytest.approx(0.125, rel=1e-12)
     assert float(ds["mean_tensile_damage_mass_weighted"]) == pytest.approx(0.25, rel=1e-12)
     assert int(ds["fragments_without_interior_interface"]) == 0
     assert int(ds["fragments_with_interior_interface"]) == 2
-    assert ds.attrs["fragment_rule"] == "any_spring_intact"   # config without the key
+    assert ds.attrs["fragment_rule"] == "any_spring_intact"  # config without the key
     assert float(ds["impact_velocity"]) == 50.0
     assert ds.attrs["cdem_kind"] == "fragments"
     assert ds.attrs["git_commit"] == "abc" and ds.attrs["cdem_version"] == "0.1.0"
@@ -420,8 +446,9 @@ def test_intact_sphere_like_single_fragment():
     broken[:] = 0
     labels = label_fragments(3, face_tets[:3], broken[:9], vol[:3])
     assert np.array_equal(labels, [0, 0, 0])
-    props = fragment_properties(labels, vol[:3], RHO, np.zeros((12, 3)), np.zeros((12, 3)),
-                                face_tets[:3], area[:9], f_dt[:9] * 0, f_dc[:9] * 0)
+    props = fragment_properties(
+        labels, vol[:3], RHO, np.zeros((12, 3)), np.zeros((12, 3)), face_tets[:3], area[:9], f_dt[:9] * 0, f_dc[:9] * 0
+    )
     ds = fragments_dataset(labels, props)
     assert float(ds["d50"]) == pytest.approx((6 * 3e-9 / math.pi) ** (1 / 3), rel=1e-12)
     assert float(ds["mean_tensile_damage"]) == 0.0
@@ -431,12 +458,18 @@ def test_intact_sphere_like_single_fragment():
 def test_fragments_from_run_reads_the_rule():
     run, h, box = synthetic_run()
     # break 2 of the 3 springs of one face inside box 2 (the end box, beyond the cut)
-    face = next(f for f in range(run.sizes["face"])
-                if box[run["face_tets"].values[f, 0]] == 2 and box[run["face_tets"].values[f, 1]] == 2)
+    face = next(
+        f
+        for f in range(run.sizes["face"])
+        if box[run["face_tets"].values[f, 0]] == 2 and box[run["face_tets"].values[f, 1]] == 2
+    )
     broken = run["spring_broken"].values.copy()
-    broken[3 * face: 3 * face + 2] = 1
-    for numerics, n_frag in ((None, 2), ({"fragment_rule": "any_spring_intact"}, 2),
-                             ({"fragment_rule": "two_of_three_broken"}, 3)):
+    broken[3 * face : 3 * face + 2] = 1
+    for numerics, n_frag in (
+        (None, 2),
+        ({"fragment_rule": "any_spring_intact"}, 2),
+        ({"fragment_rule": "two_of_three_broken"}, 3),
+    ):
         r, _, _ = synthetic_run(numerics)
         r["spring_broken"].values[:] = broken
         ds = fragments_from_run(r)
@@ -458,8 +491,16 @@ def test_fragments_dataset_variables_have_units():
 
     run, _, _ = synthetic_run()
     ds = fragments_from_run(run)
-    for name in ("d50", "d50_sieve", "mean_tensile_damage", "mean_shear_damage",
-                 "mean_tensile_damage_mass_weighted", "mean_shear_damage_mass_weighted",
-                 "fragments_without_interior_interface", "fragments_with_interior_interface",
-                 "grading_plotting_position", "fragment_tensile_damage"):
+    for name in (
+        "d50",
+        "d50_sieve",
+        "mean_tensile_damage",
+        "mean_shear_damage",
+        "mean_tensile_damage_mass_weighted",
+        "mean_shear_damage_mass_weighted",
+        "fragments_without_interior_interface",
+        "fragments_with_interior_interface",
+        "grading_plotting_position",
+        "fragment_tensile_damage",
+    ):
         assert (ds[name].attrs["units"], ds[name].attrs["long_name"]) == QUANTITIES[name], name

@@ -4,6 +4,7 @@ References are independent of the code: the work put in by the driver, ∫F·du,
 against Gf·A (MODEL.md §3: linear softening dissipates exactly Gf per unit area), the
 damage factors against their definition, and the strain-rate law of eq. (5).
 """
+
 import math
 
 import numpy as np

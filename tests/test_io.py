@@ -1,4 +1,5 @@
 """Tests of cdem.io: atomic writes, provenance attributes, checked reads, code version."""
+
 import os
 
 import numpy as np
@@ -13,8 +14,10 @@ from cdem.io import CdemInputError, code_version, open_cdem_dataset, provenance_
 
 def small_dataset(kind="run", value=1.0):
     ds = xr.Dataset(
-        {"energy": ("time", np.full(5, value), {"units": "J", "long_name": "energy"}),
-         "count": ("time", np.arange(5, dtype=np.int64), {"units": "1", "long_name": "count"})},
+        {
+            "energy": ("time", np.full(5, value), {"units": "J", "long_name": "energy"}),
+            "count": ("time", np.arange(5, dtype=np.int64), {"units": "1", "long_name": "count"}),
+        },
         coords={"time": ("time", np.linspace(0, 1e-6, 5), {"units": "s", "long_name": "time"})},
     )
     ds.attrs.update(provenance_attrs(load_config(), kind=kind))

@@ -1,4 +1,5 @@
 """Tests of cdem.mesh: gmsh sphere, Kuhn box, UGRID netCDF round trip and checks."""
+
 import hashlib
 import math
 
@@ -7,8 +8,18 @@ import pytest
 
 from cdem.config import ConfigError, load_config
 from cdem.io import CdemInputError, write_netcdf_atomic
-from cdem.mesh import (box_mesh, boundary_nodes, mesh_dataset, mesh_from_config, read_mesh,
-                       sphere_mesh, tet_faces, tet_quality, tet_volumes, write_mesh)
+from cdem.mesh import (
+    boundary_nodes,
+    box_mesh,
+    mesh_dataset,
+    mesh_from_config,
+    read_mesh,
+    sphere_mesh,
+    tet_faces,
+    tet_quality,
+    tet_volumes,
+    write_mesh,
+)
 
 D = 0.010
 R = D / 2
@@ -31,8 +42,7 @@ def test_sphere_mesh_basic(coarse):
     assert points[:, 2].min() == 0.0 and points[:, 2].max() <= D * (1 + 1e-12)
     assert np.abs(points[:, :2]).max() <= R * (1 + 1e-12)
     assert np.linalg.norm(points - [0, 0, R], axis=1).max() <= R * (1 + 1e-9)  # nodes inside the sphere
-    for key in ("element_size", "n_tets", "n_nodes", "seed", "gmsh_version", "min_quality",
-                "mean_edge_length"):
+    for key in ("element_size", "n_tets", "n_nodes", "seed", "gmsh_version", "min_quality", "mean_edge_length"):
         assert key in info
     assert info["n_tets"] == len(tets) and info["n_nodes"] == len(points)
     assert 0 < info["min_quality"] <= 1 and info["element_size"] == 1.5e-3
@@ -71,13 +81,17 @@ def test_seed_rotates_and_perturbs(coarse):
     assert info1["seed"] == 7 and p1[:, 2].min() == 0.0
     # the surface moves rigidly (rotation about the centre, interior-only jitter) ...
     surface = np.flatnonzero(boundary_nodes(t1, len(p1)))
+
     def spread(p):
         return np.linalg.norm(p[surface] - p[surface[0]], axis=1)
+
     np.testing.assert_allclose(spread(p1), spread(p0), rtol=0, atol=1e-15)
     # ... while interior nodes move relative to it
     interior = np.setdiff1d(np.arange(len(p1)), surface)
+
     def to_interior(p):
         return np.linalg.norm(p[interior] - p[surface[0]], axis=1)
+
     moved = np.abs(to_interior(p1) - to_interior(p0))
     assert moved.max() > 1e-2 * 1.5e-3 and moved.max() <= 0.1 * 1.5e-3 * (1 + 1e-9)
 

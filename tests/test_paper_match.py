@@ -1,6 +1,7 @@
 """The paper-match study machinery (docs/paper_match.md): candidates, scoring and ranking
 on hand-made summaries (expected numbers worked out by hand below), admissibility, the
 stage table, the held-out checks, the A4 Galilean gate on a tiny mesh, dry runs."""
+
 import json
 import math
 import shutil
@@ -37,13 +38,18 @@ def summary(overrides=None, velocities=VELOCITIES, cfg=None, rule="any_spring_in
     if cfg is None:
         cfg = load_config(str(REPO / "config" / "config.yaml"), ())
         cfg.pop("workflow")
-    return xr.Dataset(data, coords={"impact_velocity": np.array(velocities)},
-                      attrs={"config": json.dumps(cfg), "fragment_rule": rule, "cdem_kind": "summary"})
+    return xr.Dataset(
+        data,
+        coords={"impact_velocity": np.array(velocities)},
+        attrs={"config": json.dumps(cfg), "fragment_rule": rule, "cdem_kind": "summary"},
+    )
 
 
 def passing_gates(levels=None):
-    return {lv.name: {"damping_level": lv.name, "pass": True if levels is None else lv.name in levels}
-            for lv in STUDY["factors"]["damping"]}
+    return {
+        lv.name: {"damping_level": lv.name, "pass": True if levels is None else lv.name in levels}
+        for lv in STUDY["factors"]["damping"]
+    }
 
 
 A3_ALL = {m: True for m in pm.RATE_MEASURES}
@@ -62,11 +68,22 @@ def test_candidate_factorial():
     today = [c for c in cands if c.is_today]
     assert [c.name for c in today] == ["spring-current-cl0.05-all3"]
     assert {lv.name for lv in STUDY["factors"]["damping"]} == {
-        "cd0", "cl0.01", "cl0.02", "cl0.05", "rel0.01", "rel0.02", "rel0.05"}
+        "cd0",
+        "cl0.01",
+        "cl0.02",
+        "cl0.05",
+        "rel0.01",
+        "rel0.02",
+        "rel0.05",
+    }
     c = next(c for c in cands if c.name == "principal-max-rel0.01-2of3")
     assert c.factors_changed() == 4
-    assert c.run_sets() == ["numerics.strain_rate_measure=principal", "numerics.strain_rate_memory=max",
-                            "numerics.damping=local_relative", "numerics.local_damping=0.01"]
+    assert c.run_sets() == [
+        "numerics.strain_rate_measure=principal",
+        "numerics.strain_rate_memory=max",
+        "numerics.damping=local_relative",
+        "numerics.local_damping=0.01",
+    ]
     # c_d = 0: one level whatever the form (Amendment 1.4), and a change from today's 0.05
     assert pm.damping_label("local_relative", 0.0) == pm.damping_label("local", 0.0) == "cd0"
     assert next(c for c in cands if c.name == "spring-current-cd0-all3").factors_changed() == 1
@@ -75,7 +92,11 @@ def test_candidate_factorial():
 def test_targets_are_the_preregistered_ones():
     t = {x.id: x for x in pm.TARGETS}
     assert (t["C1"].quantity, t["C1"].velocity, t["C1"].lower, t["C1"].scale) == (
-        "largest_fragment_mass_fraction", 25.0, 0.99, 0.01)
+        "largest_fragment_mass_fraction",
+        25.0,
+        0.99,
+        0.01,
+    )
     assert (t["C2"].upper, t["C2"].scale, t["C2"].paper) == (0.005, 0.005, 0.0001)
     assert (t["C3"].upper, t["C3"].scale, t["C3"].paper) == (0.10, 0.10, 0.02)
     assert (t["C4"].upper, t["C4"].scale, t["C4"].paper) == (0.10, 0.10, 0.01)
@@ -88,8 +109,14 @@ def test_targets_are_the_preregistered_ones():
 # Scoring
 # ---------------------------------------------------------------------------
 def test_score_all_passed_and_tie_break():
-    ds = summary({("fracture_degree", 25.0): 0.002, ("mean_tensile_damage", 25.0): 0.05,
-                  ("mean_shear_damage", 25.0): 0.03, ("d50", 100.0): 3.0e-3})
+    ds = summary(
+        {
+            ("fracture_degree", 25.0): 0.002,
+            ("mean_tensile_damage", 25.0): 0.05,
+            ("mean_shear_damage", 25.0): 0.03,
+            ("d50", 100.0): 3.0e-3,
+        }
+    )
     s = pm.score(ds)
     assert s["n_passed"] == 6 and all(s["passed"].values())
     assert s["distance"] == 0.0
@@ -99,10 +126,14 @@ def test_score_all_passed_and_tie_break():
 
 
 def test_score_violations_and_distance():
-    ds = summary({("largest_fragment_mass_fraction", 25.0): 0.97,  # 0.02 short: r = 2
-                  ("fracture_degree", 25.0): 0.010,  # 0.005 over: r = 1
-                  ("largest_fragment_mass_fraction", 50.0): 0.75,  # 0.15 short: r = 1.5
-                  ("d50", 100.0): 4.79e-3})  # 0.8 mm over: r = 1
+    ds = summary(
+        {
+            ("largest_fragment_mass_fraction", 25.0): 0.97,  # 0.02 short: r = 2
+            ("fracture_degree", 25.0): 0.010,  # 0.005 over: r = 1
+            ("largest_fragment_mass_fraction", 50.0): 0.75,  # 0.15 short: r = 1.5
+            ("d50", 100.0): 4.79e-3,
+        }
+    )  # 0.8 mm over: r = 1
     s = pm.score(ds)
     assert s["passed"] == {"C1": False, "C2": False, "C3": True, "C4": True, "C5": False, "C6": False}
     assert s["n_passed"] == 2
@@ -115,9 +146,17 @@ def test_score_violations_and_distance():
 
 
 def test_bounds_are_inclusive_and_missing_values_fail():
-    s = pm.score(summary({("largest_fragment_mass_fraction", 25.0): 0.99, ("fracture_degree", 25.0): 0.005,
-                          ("mean_tensile_damage", 25.0): 0.10, ("largest_fragment_mass_fraction", 50.0): 0.90,
-                          ("d50", 100.0): 2.39e-3}))
+    s = pm.score(
+        summary(
+            {
+                ("largest_fragment_mass_fraction", 25.0): 0.99,
+                ("fracture_degree", 25.0): 0.005,
+                ("mean_tensile_damage", 25.0): 0.10,
+                ("largest_fragment_mass_fraction", 50.0): 0.90,
+                ("d50", 100.0): 2.39e-3,
+            }
+        )
+    )
     assert s["n_passed"] == 6
     assert pm.score(summary({("d50", 100.0): 3.99e-3}))["n_passed"] == 6
     missing = pm.score(summary({("mean_shear_damage", 25.0): math.nan}))
@@ -166,8 +205,9 @@ def test_admissibility_gates():
     a1 = pm.admissibility(summary(cfg=candidate_cfg(c), residual=0.006), c, VELOCITIES, passing_gates(), A3_ALL)
     assert not a1["admissible"] and not a1["a1"] and a1["reasons"].startswith("A1")
     # A2: a velocity missing, or no summary at all
-    a2 = pm.admissibility(summary(cfg=candidate_cfg(c), velocities=VELOCITIES[:-1]), c, VELOCITIES,
-                          passing_gates(), A3_ALL)
+    a2 = pm.admissibility(
+        summary(cfg=candidate_cfg(c), velocities=VELOCITIES[:-1]), c, VELOCITIES, passing_gates(), A3_ALL
+    )
     assert not a2["a2"] and "150" in a2["reasons"]
     assert not pm.admissibility(None, c, VELOCITIES, passing_gates(), A3_ALL)["admissible"]
     # A4: its damping level failed the gate; A3: its measure failed the rotation test
@@ -180,8 +220,9 @@ def test_admissibility_gates():
     other["material"]["tensile_strength"] = 13.0e6
     a5 = pm.admissibility(summary(cfg=other), c, VELOCITIES, passing_gates(), A3_ALL, today_cfg())
     assert not a5["a5"] and "material.tensile_strength" in a5["reasons"]
-    wrong = pm.admissibility(summary(cfg=candidate_cfg(cand("face-max-rel0.05-all3"))), c, VELOCITIES,
-                             passing_gates(), A3_ALL, today_cfg())
+    wrong = pm.admissibility(
+        summary(cfg=candidate_cfg(cand("face-max-rel0.05-all3"))), c, VELOCITIES, passing_gates(), A3_ALL, today_cfg()
+    )
     assert not wrong["a5"] and "local_damping" in wrong["reasons"]
 
 
@@ -214,16 +255,27 @@ def test_table(tmp_path):
     summaries = {
         good.name: summary(cfg=candidate_cfg(good)),
         close.name: summary({("d50", 100.0): 4.19e-3}, cfg=candidate_cfg(close)),
-        cand("face-max-rel0.02-2of3").name: summary(cfg=candidate_cfg(good), rule="two_of_three_broken",
-                                                    residual=0.01),
+        cand("face-max-rel0.02-2of3").name: summary(cfg=candidate_cfg(good), rule="two_of_three_broken", residual=0.01),
         bad.name: summary(cfg=candidate_cfg(bad)),  # run although its gate failed: still excluded
         cand("centroid-max-rel0.01-all3").name: None,  # diverged
     }
     study = dict(STUDY, top_s1a=1)
     gates = passing_gates(["cd0", "rel0.01", "rel0.02", "rel0.05"])
-    t = pm.build_table(study, summaries, gates, A3_ALL, today_cfg(),
-                       statuses=[{"setting": "centroid-max-rel0.01", "velocity": 75.0, "diverged": True,
-                                  "message": "run diverged at t = 9 us"}])
+    t = pm.build_table(
+        study,
+        summaries,
+        gates,
+        A3_ALL,
+        today_cfg(),
+        statuses=[
+            {
+                "setting": "centroid-max-rel0.01",
+                "velocity": 75.0,
+                "diverged": True,
+                "message": "run diverged at t = 9 us",
+            }
+        ],
+    )
     assert t.sizes == {"candidate": 112, "target": 6}
     at = lambda var, name: t[var].sel(candidate=name).values.item()  # noqa: E731
     assert at("rank", good.name) == 1 and at("selected", good.name) == 1
@@ -265,13 +317,38 @@ def test_write_table_cli(tmp_path):
         p.write_text(json.dumps({"damping_level": lv.name, "pass": not lv.name.startswith("cl")}))
         gates.append(str(p))
     a3 = tmp_path / "a3.xml"
-    a3.write_text("<testsuite>" + "".join(f'<testcase name="test_measures_are_zero_in_rigid_rotation[{m}]"/>'
-                                          for m in pm.RATE_MEASURES) + "</testsuite>")
+    a3.write_text(
+        "<testsuite>"
+        + "".join(f'<testcase name="test_measures_are_zero_in_rigid_rotation[{m}]"/>' for m in pm.RATE_MEASURES)
+        + "</testsuite>"
+    )
     out = tmp_path / "s1a.nc"
-    rc = main(["study", "paper-match", "--study", str(REPO / "config" / "paper_match.yaml"),
-               "--today", str(REPO / "config" / "config.yaml"), "--gates", *gates, "--a3", str(a3),
-               "--candidates", good.name, "face-max-rel0.05-all3", "--summaries", str(s), str(empty),
-               "-o", str(out), "--csv", str(tmp_path / "s1a.csv"), "--markdown", str(tmp_path / "s1a.md")])
+    rc = main(
+        [
+            "study",
+            "paper-match",
+            "--study",
+            str(REPO / "config" / "paper_match.yaml"),
+            "--today",
+            str(REPO / "config" / "config.yaml"),
+            "--gates",
+            *gates,
+            "--a3",
+            str(a3),
+            "--candidates",
+            good.name,
+            "face-max-rel0.05-all3",
+            "--summaries",
+            str(s),
+            str(empty),
+            "-o",
+            str(out),
+            "--csv",
+            str(tmp_path / "s1a.csv"),
+            "--markdown",
+            str(tmp_path / "s1a.md"),
+        ]
+    )
     assert rc == 0
     t = xr.load_dataset(out)
     assert int(t["rank"].sel(candidate=good.name)) == 1
@@ -286,11 +363,14 @@ def test_write_table_cli(tmp_path):
 # ---------------------------------------------------------------------------
 def test_held_out():
     ds = summary({("fracture_degree", 125.0): 0.36, ("mean_tensile_damage", 50.0): 0.15})
-    for name, vals in {"kinetic_energy": [0.9, 0.1, 0.05, 0.04, 0.03, 0.03],
-                       "element_strain_energy": [0.01] * 6, "spring_strain_energy": [0.005] * 6,
-                       "spring_fracture_energy": [0.01, 0.15, 0.16, 0.17, 0.18, 0.19],
-                       "friction_energy": [0.0, 0.45, 0.5, 0.52, 0.53, 0.53],
-                       "damping_energy": [0.07, 0.12, 0.15, 0.2, 0.22, 0.23]}.items():
+    for name, vals in {
+        "kinetic_energy": [0.9, 0.1, 0.05, 0.04, 0.03, 0.03],
+        "element_strain_energy": [0.01] * 6,
+        "spring_strain_energy": [0.005] * 6,
+        "spring_fracture_energy": [0.01, 0.15, 0.16, 0.17, 0.18, 0.19],
+        "friction_energy": [0.0, 0.45, 0.5, 0.52, 0.53, 0.53],
+        "damping_energy": [0.07, 0.12, 0.15, 0.2, 0.22, 0.23],
+    }.items():
         ds[f"{name}_fraction"] = ("impact_velocity", np.array(vals))
     h = pm.held_out(ds)
     assert all(h[f"H{i}"]["pass"] for i in range(1, 7))  # the defaults are the paper's numbers
@@ -351,9 +431,29 @@ def test_gate_cli(tmp_path):
     mesh = tmp_path / "mesh.nc"
     assert main(["mesh", "--set", "mesh.element_size=3e-3", "-o", str(mesh)]) == 0
     out = tmp_path / "gate.json"
-    assert main(["study", "paper-match-gate", "--config", str(REPO / "config" / "config.yaml"), "--mesh", str(mesh),
-                 "--damping", "local", "--local-damping", "0", "--contact-time", "5e-6", "--end-time", "8e-6",
-                 "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "study",
+                "paper-match-gate",
+                "--config",
+                str(REPO / "config" / "config.yaml"),
+                "--mesh",
+                str(mesh),
+                "--damping",
+                "local",
+                "--local-damping",
+                "0",
+                "--contact-time",
+                "5e-6",
+                "--end-time",
+                "8e-6",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     g = json.loads(out.read_text())
     assert g["pass"] and g["damping_level"] == "cd0" and g["mesh"] == str(mesh)
     assert json.loads(g["config"])["numerics"]["fracture"] is False
@@ -364,9 +464,13 @@ def test_gate_cli(tmp_path):
 # ---------------------------------------------------------------------------
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 def test_dry_run_gates(tmp_path):
-    proc = subprocess.run(["snakemake", "-n", "--cores", "2", "paper_match_gates", "--config",
-                           f"workflow={{results: {tmp_path}}}"], cwd=REPO, capture_output=True, text=True,
-                          timeout=300)
+    proc = subprocess.run(
+        ["snakemake", "-n", "--cores", "2", "paper_match_gates", "--config", f"workflow={{results: {tmp_path}}}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr + proc.stdout
     out = proc.stdout + proc.stderr
     assert "paper_match_gate" in out and "paper_match_a3" in out

@@ -7,6 +7,7 @@ velocity w of block B along the face normal.  Each measure's rate is then known 
 closed form (face and principal: ε̇; centroid: ε̇ + w (n·ê)/d; spring: w/L), and the
 peak tensile strength frozen when softening starts must be σt0 (1 + rate)^e2.
 """
+
 import math
 
 import numpy as np
@@ -26,8 +27,9 @@ def frozen_peak(measure, memory="current"):
     """Drive the pair until its face starts to soften in tension; the frozen σt_peak / σt0
     and the expected rate of ``measure`` for this field."""
     blocks = build_blocks(POINTS, TETS)
-    params = Parameters(local_damping=0.0, rate_exponent_shear=0.0, strain_rate_measure=measure,
-                        strain_rate_memory=memory)
+    params = Parameters(
+        local_damping=0.0, rate_exponent_shear=0.0, strain_rate_measure=measure, strain_rate_memory=memory
+    )
     sim = Simulation(blocks, params, wall=False)
     centre = blocks.x0.mean(axis=1, keepdims=True)
     v = STRAIN_RATE * (blocks.x0 - centre)
@@ -65,8 +67,9 @@ def test_each_measure_reaches_the_rate_enhanced_strength(measure, memory):
 
 def test_running_max_keeps_the_largest_rate_while_undamaged():
     blocks = build_blocks(POINTS, TETS)
-    sim = Simulation(blocks, Parameters(local_damping=0.0, strain_rate_measure="face", strain_rate_memory="max"),
-                     wall=False)
+    sim = Simulation(
+        blocks, Parameters(local_damping=0.0, strain_rate_measure="face", strain_rate_memory="max"), wall=False
+    )
     centre = blocks.x0.mean(axis=1, keepdims=True)
     fast, slow = 3.0e4 * (blocks.x0 - centre), 1.0e3 * (blocks.x0 - centre)
     sim.update_springs(fast, 1e-12)
@@ -125,6 +128,7 @@ def test_relative_local_damping_is_galilean_invariant():
     """The same vibration at rest and drifting at 50 m/s: the block-relative form damps
     both alike (up to the sign flips that round-off causes where a relative velocity
     passes zero); the classical form brakes the drifting body by metres per second."""
+
     def drift_loss(rest, moving):
         return 50.0 - (moving.v[2].mean() - rest.v[2].mean())
 
@@ -141,8 +145,9 @@ def test_measures_are_zero_in_rigid_rotation(measure):
     """Objectivity (docs/paper_match.md, gate A3): two blocks spinning rigidly at 1e4 rad/s
     for 10 µs see no strain rate, so the rate law raises no strength."""
     blocks = build_blocks(POINTS, TETS)
-    sim = Simulation(blocks, Parameters(local_damping=0.0, strain_rate_measure=measure, strain_rate_memory="max"),
-                     wall=False)
+    sim = Simulation(
+        blocks, Parameters(local_damping=0.0, strain_rate_measure=measure, strain_rate_memory="max"), wall=False
+    )
     omega = np.array([3.0e3, -4.0e3, 8.66e3])  # |ω| = 1e4 rad/s
     axis = omega / np.linalg.norm(omega)
     dt, steps = 1e-8, 1000

@@ -1,4 +1,5 @@
 """Headless renderings of Figs. 4 and 5 (cdem.render3d) and their geometry."""
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -6,7 +7,6 @@ from matplotlib.image import imread
 
 from cdem.api import fragments_file, run_impact
 from cdem.config import load_config
-from cdem.post.export import face_corner, fragment_surface_slots, interface_triangles, outer_face_slots
 from cdem.io import CdemInputError, write_netcdf_atomic
 from cdem.mesh import box_mesh, sphere_mesh
 from cdem.plot.render3d import (
@@ -20,6 +20,7 @@ from cdem.plot.render3d import (
     render_panels,
     render_run_figures,
 )
+from cdem.post.export import face_corner, fragment_surface_slots, interface_triangles, outer_face_slots
 
 
 @pytest.fixture(scope="module")
@@ -28,8 +29,15 @@ def files(tmp_path_factory):
     with a t = 0 snapshot, and their fragments files."""
     d = tmp_path_factory.mktemp("render")
     points, tets, _ = sphere_mesh(0.010, element_size=3.0e-3)
-    cfg = load_config(None, ["scene.duration=8e-6", "scene.output_interval=1e-6",
-                             "scene.snapshot_times=[0.0]", "numerics.checkpoint_interval=null"])
+    cfg = load_config(
+        None,
+        [
+            "scene.duration=8e-6",
+            "scene.output_interval=1e-6",
+            "scene.snapshot_times=[0.0]",
+            "numerics.checkpoint_interval=null",
+        ],
+    )
     for v in (50, 150):
         write_netcdf_atomic(run_impact(cfg, points, tets, float(v)), d / f"v{v}.nc")
         fragments_file(d / f"v{v}.nc", d / f"f{v}.nc")
@@ -54,7 +62,7 @@ def test_render_run_figures_writes_two_pngs(files, tmp_path):
 
 def test_render_panels(files, tmp_path):
     runs = [files / "v50.nc", files / "v150.nc"]
-    frags = [files / "f50.nc", None]          # None: fragments labelled from the run itself
+    frags = [files / "f50.nc", None]  # None: fragments labelled from the run itself
     paths = render_panels(runs, frags, ["50", "150"], tmp_path)
     assert [p.name for p in paths] == ["fig04_fragments.png", "fig05_damage.png"]
     for p in paths:
@@ -72,7 +80,7 @@ def test_fig04_draws_the_facing_fragment_surfaces(files):
     n = run.sizes["tet"]
     ax = fig04_fragments(run, frag)
     (polys,) = ax.collections
-    ax.figure.canvas.draw()                   # 3D collections are projected at draw time
+    ax.figure.canvas.draw()  # 3D collections are projected at draw time
     k_a, k_b = face_corner(run.tet_node_connectivity.values, run.face_tets.values)
     tet, _, fragment = fragment_surface_slots(n, run.face_tets.values, k_a, k_b, frag.tet_fragment.values)
     # back faces culled: about half of the closed fragment surfaces face the viewer
@@ -88,8 +96,11 @@ def test_fragment_surface_of_an_intact_sphere_is_its_outer_surface(files):
     run = xr.load_dataset(files / "v150.nc")
     n = run.sizes["tet"]
     tets = run.tet_node_connectivity.values
-    _, counts = np.unique(np.sort(tets[:, [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]].reshape(-1, 3), axis=1),
-                             axis=0, return_counts=True)
+    _, counts = np.unique(
+        np.sort(tets[:, [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]].reshape(-1, 3), axis=1),
+        axis=0,
+        return_counts=True,
+    )
     n_outer = int(np.sum(counts == 1))
     k_a, k_b = face_corner(tets, run.face_tets.values)
     assert outer_face_slots(n, run.face_tets.values, k_a, k_b)[0].size == n_outer
@@ -120,7 +131,7 @@ def test_plane_section_of_a_box_has_the_box_cross_section():
     """A 2 x 1 x 3 box cut at y = 0.37: polygons cover 2 x 3 exactly, face segments lie in the plane."""
     points, tets = box_mesh(3, 2, 4, 2.0, 1.0, 3.0)
     n = len(tets)
-    x = points[tets.T.reshape(-1)]                               # split nodes k n + e
+    x = points[tets.T.reshape(-1)]  # split nodes k n + e
     tet, a, b, t, count = plane_section(x, n, 0.37)
     assert set(np.unique(count)) <= {3, 4}
     p = cut_points(x, n, tet, a, b, t)
@@ -138,6 +149,7 @@ def test_plane_section_of_a_box_has_the_box_cross_section():
     np.testing.assert_allclose(np.abs(area2.sum(axis=1)).sum(), 6.0)
     # interior faces crossed by the plane: segments in the plane
     from cdem.sim.topology import build_blocks
+
     blocks = build_blocks(points, tets)
     tri = interface_triangles(n, blocks.face_tets, face_corner(tets, blocks.face_tets)[0])
     faces, seg = face_section(x, x, tri, 0.37)

@@ -4,14 +4,15 @@ The reference is independent of :mod:`cdem.stable_step`: K assembled column by c
 by central finite differences of the model's own (objective) force kernels, and the
 dense eigenvalues of M^-1/2 K M^-1/2 by ``numpy.linalg.eigvalsh``.
 """
+
 import math
 
 import numpy as np
 import pytest
 
-from cdem.sim import kernels
 from cdem.config import ConfigError, load_config
 from cdem.mesh import box_mesh, sphere_mesh, tet_altitudes
+from cdem.sim import kernels
 from cdem.sim.solver import Parameters, Simulation, SimulationDiverged
 from cdem.sim.stable_step import max_frequency, round_down
 from cdem.sim.topology import build_blocks
@@ -83,7 +84,7 @@ def free_vibration(blocks, dt, n_steps=4000):
     sim.v[:] = np.random.default_rng(1).standard_normal(sim.v.shape)
     hist = sim.run(n_steps * dt, 100 * dt)
     r = np.abs(hist["energy_residual"]) / sim.initial_kinetic_energy
-    return r[: r.size // 2].max(), r[r.size // 2:].max()
+    return r[: r.size // 2].max(), r[r.size // 2 :].max()
 
 
 def test_power_step_is_the_stability_limit(tiny_sphere):
@@ -113,8 +114,9 @@ def test_default_method_is_the_bound_bit_for_bit(tiny_sphere):
 
 
 def test_config_keys():
-    cfg = load_config(overrides=["numerics.time_step_method=power", "mesh.optimize=netgen",
-                                 "numerics.mass_scaling_dt=5e-9"])
+    cfg = load_config(
+        overrides=["numerics.time_step_method=power", "mesh.optimize=netgen", "numerics.mass_scaling_dt=5e-9"]
+    )
     p = Parameters.from_config(cfg)
     assert (p.time_step_method, p.mass_scaling_dt) == ("power", 5e-9)
     for bad in ("numerics.time_step_method=exact", "mesh.optimize=best", "numerics.mass_scaling_dt=0"):

@@ -1,5 +1,6 @@
 """The studies (src/cdem/studies/): metric, error and Pareto helpers on hand-made
 numbers, the stability classification on a tiny mesh, and dry runs of the targets."""
+
 import math
 import shutil
 import subprocess
@@ -9,9 +10,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from cdem.studies import common, convergence, stability
 from cdem.config import load_config
 from cdem.mesh import sphere_mesh
+from cdem.studies import common, convergence, stability
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -91,10 +92,18 @@ def test_stability_classification_on_a_tiny_mesh():
 def test_convergence_table_on_synthetic_runs():
     """The table on hand-made run/fragment Datasets: errors against the finest, Hertz, cheapest."""
     cfg = load_config(None, ())
-    study = {"study": {**convergence.CONVERGENCE_DEFAULTS, "resolutions": [100, 1000], "elastic_resolutions": [100],
-                       "mid_resolution": 100, "spring_stiffness_factors": [10.0], "time_step_factors": [0.5],
-                       "under_resolved": {"fracture_energy_factor": 0.01, "resolutions": [100]}},
-             "base": cfg}
+    study = {
+        "study": {
+            **convergence.CONVERGENCE_DEFAULTS,
+            "resolutions": [100, 1000],
+            "elastic_resolutions": [100],
+            "mid_resolution": 100,
+            "spring_stiffness_factors": [10.0],
+            "time_step_factors": [0.5],
+            "under_resolved": {"fracture_energy_factor": 0.01, "resolutions": [100]},
+        },
+        "base": cfg,
+    }
     study["cases"] = convergence.convergence_cases(study["study"])
     study["reference"] = convergence.reference_case(study["study"])
     hz = common.hertz({**cfg["material"], "diameter": 0.01}, 25.0)
@@ -102,18 +111,38 @@ def test_convergence_table_on_synthetic_runs():
 
     def run(wall, df, dd, tc=hz["contact_time"]):
         f = np.where(t < tc, np.sin(np.pi * np.clip(t / tc, 0, 1)) ** 1.5 * hz["peak_force"], 0.0)
-        scal = dict(initial_kinetic_energy=1.0, wall_time=wall, n_tets=100, n_steps=10, time_step=1e-9,
-                    critical_time_step=2e-9, cohesive_zone_length=1e-3, cohesive_zone_length_static=4e-3,
-                    element_length=5e-4, cohesive_zone_resolution=2.0)
-        return xr.Dataset({**{k: ((), v) for k, v in scal.items()},
-                           "fracture_degree": ("time", np.full(t.size, df)), "damage_degree": ("time", np.full(t.size, dd)),
-                           "energy_residual": ("time", np.full(t.size, 1e-3)), "wall_force": ("time", f),
-                           "kinetic_energy": ("time", np.ones(t.size))}, coords={"time": t})
+        scal = dict(
+            initial_kinetic_energy=1.0,
+            wall_time=wall,
+            n_tets=100,
+            n_steps=10,
+            time_step=1e-9,
+            critical_time_step=2e-9,
+            cohesive_zone_length=1e-3,
+            cohesive_zone_length_static=4e-3,
+            element_length=5e-4,
+            cohesive_zone_resolution=2.0,
+        )
+        return xr.Dataset(
+            {
+                **{k: ((), v) for k, v in scal.items()},
+                "fracture_degree": ("time", np.full(t.size, df)),
+                "damage_degree": ("time", np.full(t.size, dd)),
+                "energy_residual": ("time", np.full(t.size, 1e-3)),
+                "wall_force": ("time", f),
+                "kinetic_energy": ("time", np.ones(t.size)),
+            },
+            coords={"time": t},
+        )
 
     names = list(study["cases"])
     coarse, fine, elastic, under = names
-    runs = {coarse: run(1.0, 0.45, 0.58), fine: run(20.0, 0.50, 0.60), elastic: run(1.0, 0, 0, tc=1.1 * hz["contact_time"]),
-            under: run(0.5, 0.50, 0.60)}
+    runs = {
+        coarse: run(1.0, 0.45, 0.58),
+        fine: run(20.0, 0.50, 0.60),
+        elastic: run(1.0, 0, 0, tc=1.1 * hz["contact_time"]),
+        under: run(0.5, 0.50, 0.60),
+    }
     frags = {coarse: xr.Dataset({"d50": 3.3e-3}), fine: xr.Dataset({"d50": 3.0e-3}), under: xr.Dataset({"d50": 3.0e-3})}
     ds = convergence.convergence_table(study, runs, frags)
     e = ds
@@ -132,7 +161,12 @@ def test_convergence_table_on_synthetic_runs():
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 @pytest.mark.parametrize("target", ["convergence", "stability"])
 def test_dry_run_of_the_study_targets(target, tmp_path):
-    proc = subprocess.run(["snakemake", "-n", target, "--cores", "2", "--config", f"workflow={{results: {tmp_path}}}"],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        ["snakemake", "-n", target, "--cores", "2", "--config", f"workflow={{results: {tmp_path}}}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert f"{target}_table" in proc.stdout

@@ -1,4 +1,5 @@
 """Summary dataset and figures, on small synthetic run and fragments datasets."""
+
 import json
 import math
 
@@ -36,9 +37,13 @@ def make_run(path, velocity, cfg=None, n_t=21, n_tets=8):
     t = np.linspace(0.0, 10e-6, n_t)
     s = 1.0 - np.exp(-t / 3e-6)  # share of E0 that has left the kinetic energy
     shares = {  # final fractions of the non-kinetic energies (sum 0.6)
-        "element_strain_energy": 0.01, "spring_strain_energy": 0.02,
-        "spring_fracture_energy": 0.1, "friction_energy": 0.3, "damping_energy": 0.15,
-        "wall_strain_energy": 0.005, "wall_friction_energy": 0.015,
+        "element_strain_energy": 0.01,
+        "spring_strain_energy": 0.02,
+        "spring_fracture_energy": 0.1,
+        "friction_energy": 0.3,
+        "damping_energy": 0.15,
+        "wall_strain_energy": 0.005,
+        "wall_friction_energy": 0.015,
     }
     energies = {name: e0 * share * s / s[-1] * 0.6 / 0.6 for name, share in shares.items()}
     energies["kinetic_energy"] = e0 * (1.0 - 0.6 * s / s[-1])
@@ -51,8 +56,7 @@ def make_run(path, velocity, cfg=None, n_t=21, n_tets=8):
         energy_residual=_var(("time",), residual, "J", "energy residual"),
         fracture_degree=_var(("time",), 0.003 * velocity * ramp, "1", "fracture degree"),
         damage_degree=_var(("time",), 0.004 * velocity * ramp, "1", "damage degree"),
-        wall_force=_var(("time",), 100.0 * velocity * np.exp(-((t - 2e-6) / 1e-6) ** 2), "N",
-                        "wall force"),
+        wall_force=_var(("time",), 100.0 * velocity * np.exp(-(((t - 2e-6) / 1e-6) ** 2)), "N", "wall force"),
         initial_kinetic_energy=_var((), e0, "J", "initial kinetic energy"),
         impact_velocity=_var((), float(velocity), "m s-1", "impact velocity"),
         time_step=_var((), 1e-9, "s", "time step"),
@@ -100,10 +104,12 @@ def make_fragments(path, velocity, cfg=None, new=True, rule="any_spring_intact")
     }
     if new:
         v.update(
-            grading_plotting_position=_var(("grading_point",), passing - mass / mass.sum() / 2,
-                                           "1", "plotting position"),
-            fragments_without_interior_interface=_var((), np.int64(int(velocity) // 25), "1",
-                                                      "without interior interface"),
+            grading_plotting_position=_var(
+                ("grading_point",), passing - mass / mass.sum() / 2, "1", "plotting position"
+            ),
+            fragments_without_interior_interface=_var(
+                (), np.int64(int(velocity) // 25), "1", "without interior interface"
+            ),
             fragments_with_interior_interface=_var((), np.int64(4), "1", "with interior interface"),
             mean_tensile_damage_mass_weighted=_var((), 0.0025 * velocity, "1", "F_AT mass-weighted"),
             mean_shear_damage_mass_weighted=_var((), 0.0015 * velocity, "1", "F_AC mass-weighted"),
@@ -144,8 +150,9 @@ def test_summary_values(study):
     np.testing.assert_allclose(ds["kinetic_energy_fraction"].values, 0.4)
     np.testing.assert_allclose(ds["kinetic_energy_block_fraction"].values, 0.98 * 0.4)
     # residual: e0 * 1e-3 * sin(i), i = 0..20 -> max |sin| over those samples
-    np.testing.assert_allclose(ds["max_abs_energy_residual_fraction"].values,
-                               1e-3 * np.abs(np.sin(np.arange(21))).max(), rtol=1e-6)
+    np.testing.assert_allclose(
+        ds["max_abs_energy_residual_fraction"].values, 1e-3 * np.abs(np.sin(np.arange(21))).max(), rtol=1e-6
+    )
     np.testing.assert_allclose(ds["wall_time"].values, 1.5)
     np.testing.assert_array_equal(ds["n_tets"].values, 8)
     np.testing.assert_array_equal(ds["n_steps"].values, 10000)
@@ -166,20 +173,17 @@ def test_summary_values(study):
 def test_summary_of_fragments_without_the_new_scalars(tmp_path):
     """Fragments files written before the interior-interface factors: NaN, not an error."""
     runs = [make_run(tmp_path / "a.nc", 50), make_run(tmp_path / "b.nc", 100)]
-    frags = [make_fragments(tmp_path / "fa.nc", 50, new=False),
-             make_fragments(tmp_path / "fb.nc", 100)]
+    frags = [make_fragments(tmp_path / "fa.nc", 50, new=False), make_fragments(tmp_path / "fb.nc", 100)]
     ds = build_summary(runs, frags)
     assert math.isnan(ds["mean_tensile_damage_mass_weighted"].sel(impact_velocity=50.0).item())
-    assert ds["mean_tensile_damage_mass_weighted"].sel(impact_velocity=100.0).item() == \
-        pytest.approx(0.25)
+    assert ds["mean_tensile_damage_mass_weighted"].sel(impact_velocity=100.0).item() == pytest.approx(0.25)
     assert math.isnan(ds["fragments_without_interior_interface"].sel(impact_velocity=50.0).item())
 
 
 def test_summary_fragment_rule(tmp_path):
     cfg = _cfg(50, fragment_rule="two_of_three_broken")
     runs = [make_run(tmp_path / "a.nc", 50, cfg=cfg)]
-    ds = build_summary(runs, [make_fragments(tmp_path / "fa.nc", 50, cfg=cfg,
-                                             rule="two_of_three_broken")])
+    ds = build_summary(runs, [make_fragments(tmp_path / "fa.nc", 50, cfg=cfg, rule="two_of_three_broken")])
     assert ds.attrs["fragment_rule"] == "two_of_three_broken"
     assert json.loads(ds.attrs["config"])["numerics"]["fragment_rule"] == "two_of_three_broken"
     # the rule is post-processing: fragments made with another rule than the run's config
@@ -187,9 +191,12 @@ def test_summary_fragment_rule(tmp_path):
     other = make_fragments(tmp_path / "fo.nc", 50, cfg=cfg, rule="any_spring_intact")
     assert build_summary(runs, [other]).attrs["fragment_rule"] == "any_spring_intact"
     runs.append(make_run(tmp_path / "b.nc", 150, cfg=_cfg(150, fragment_rule="two_of_three_broken")))
-    mixed = [make_fragments(tmp_path / "fa.nc", 50, cfg=cfg, rule="two_of_three_broken"),
-             make_fragments(tmp_path / "fb.nc", 150, cfg=_cfg(150, fragment_rule="two_of_three_broken"),
-                            rule="any_spring_intact")]
+    mixed = [
+        make_fragments(tmp_path / "fa.nc", 50, cfg=cfg, rule="two_of_three_broken"),
+        make_fragments(
+            tmp_path / "fb.nc", 150, cfg=_cfg(150, fragment_rule="two_of_three_broken"), rule="any_spring_intact"
+        ),
+    ]
     with pytest.raises(SummaryInputError, match=r"fb\.nc.*fragment_rule"):
         build_summary(runs, mixed)
 
@@ -230,8 +237,7 @@ def test_summary_units_and_attributes(study, tmp_path):
 
 
 def test_summary_rejects_different_configs(tmp_path):
-    runs = [make_run(tmp_path / "a.nc", 50),
-            make_run(tmp_path / "b.nc", 100, cfg=_cfg(100, local_damping=0.02))]
+    runs = [make_run(tmp_path / "a.nc", 50), make_run(tmp_path / "b.nc", 100, cfg=_cfg(100, local_damping=0.02))]
     frags = [make_fragments(tmp_path / "fa.nc", 50), make_fragments(tmp_path / "fb.nc", 100)]
     with pytest.raises(SummaryInputError, match=r"b\.nc.*numerics\.local_damping"):
         build_summary(runs, frags)
@@ -292,8 +298,7 @@ def test_fig_grading_staircase(study, tmp_path):
     summary = build_summary(runs, frags)
     # 150 m/s as written before the plotting positions: Fig. 6 derives them (mid-step)
     old = make_fragments(tmp_path / "old.nc", 150, new=False)
-    datasets = [open_cdem_dataset(p, "fragments") for p in frags[1:]] + [
-        open_cdem_dataset(old, "fragments")]
+    datasets = [open_cdem_dataset(p, "fragments") for p in frags[1:]] + [open_cdem_dataset(old, "fragments")]
     fig = fig_grading(summary, datasets)
     ax = fig.axes[0]
     assert ax.get_xscale() == "log" and "Mass passing" in ax.get_ylabel()
@@ -306,8 +311,11 @@ def test_fig_grading_staircase(study, tmp_path):
     for ln in steps:
         np.testing.assert_allclose(ln.get_xdata(), np.r_[d[0], d])
         np.testing.assert_allclose(ln.get_ydata(), np.r_[0.0, passing])
-    markers = [ln for ln in ax.get_lines() if ln.get_marker() == "." and ln.get_linestyle() == "None"
-               and len(ln.get_xdata()) == 4]
+    markers = [
+        ln
+        for ln in ax.get_lines()
+        if ln.get_marker() == "." and ln.get_linestyle() == "None" and len(ln.get_xdata()) == 4
+    ]
     assert len(markers) == 3
     for ln in markers:
         np.testing.assert_allclose(ln.get_ydata(), mid)

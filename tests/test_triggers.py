@@ -13,6 +13,7 @@ Run time ~1.5 min on 2 cores (the full tiny run ~50 s, then ~3 s per dry run); t
 cache of the checkout's kernels is copied along (numba revalidates it against the sources'
 size and mtime, which the copy keeps), else the warm-up compiles the kernels (~30 s more).
 """
+
 import os
 import re
 import shutil
@@ -33,15 +34,27 @@ pytestmark = [
 # The physics is not under test here (test_workflow.py's end-to-end test checks it): a
 # generous energy-residual limit keeps a drifting run of a work-in-progress solver from
 # failing the trigger test.
-CONFIG_ARGS = ("--configfile", "config/test.yaml", "--config", "workflow={results: results}",
-               "numerics={max_energy_residual: 10.0}")
+CONFIG_ARGS = (
+    "--configfile",
+    "config/test.yaml",
+    "--config",
+    "workflow={results: results}",
+    "numerics={max_energy_residual: 10.0}",
+)
 VELOCITIES = 2
 
 # Jobs of the default target when everything reruns (the config-file rules never do:
 # their only param is their content, which no code edit changes).
 FIGURES = {"figures": 1, "figures_3d": VELOCITIES, "figures_3d_panels": 1}
-EVERYTHING = {"mesh": 1, "warm_numba": 1, "simulate": VELOCITIES, "fragments": VELOCITIES,
-              "summary": 1, **FIGURES, "all": 1}
+EVERYTHING = {
+    "mesh": 1,
+    "warm_numba": 1,
+    "simulate": VELOCITIES,
+    "fragments": VELOCITIES,
+    "summary": 1,
+    **FIGURES,
+    "all": 1,
+}
 AFTER_SIM = {k: v for k, v in EVERYTHING.items() if k != "mesh"}
 AFTER_POST = {"fragments": VELOCITIES, "summary": 1, **FIGURES, "all": 1}
 AFTER_PLOT = {**FIGURES, "all": 1}
@@ -65,13 +78,25 @@ def job_counts(output):
 def _copy_repository(dest):
     """Copy the checkout's tracked (and untracked, not ignored) files to ``dest``."""
     try:
-        listed = subprocess.run(
-            ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
-            cwd=REPO, capture_output=True, check=True, timeout=30,
-        ).stdout.decode().split("\0")
+        listed = (
+            subprocess.run(
+                ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+                cwd=REPO,
+                capture_output=True,
+                check=True,
+                timeout=30,
+            )
+            .stdout.decode()
+            .split("\0")
+        )
     except (OSError, subprocess.SubprocessError):  # no git, or not a checkout
-        shutil.copytree(REPO, dest, ignore=shutil.ignore_patterns(
-            ".git", ".snakemake", "results", "__pycache__", "*.egg-info", ".pytest_cache"))
+        shutil.copytree(
+            REPO,
+            dest,
+            ignore=shutil.ignore_patterns(
+                ".git", ".snakemake", "results", "__pycache__", "*.egg-info", ".pytest_cache"
+            ),
+        )
         return
     for name in filter(None, listed):
         src = REPO / name
@@ -90,8 +115,14 @@ class Workflow:
         self.root, self.env = root, env
 
     def snakemake(self, *args, timeout=120):
-        proc = subprocess.run([SNAKEMAKE, *args, *CONFIG_ARGS], cwd=self.root, env=self.env,
-                              capture_output=True, text=True, timeout=timeout)
+        proc = subprocess.run(
+            [SNAKEMAKE, *args, *CONFIG_ARGS],
+            cwd=self.root,
+            env=self.env,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+        )
         out = proc.stdout + proc.stderr
         if proc.returncode != 0:
             pytest.fail(f"snakemake {' '.join(args)} failed ({proc.returncode}):\n{out[-6000:]}")
@@ -126,16 +157,23 @@ def workflow(tmp_path_factory):
     (probe / "sitecustomize.py").write_text(
         "import atexit, sys\n"
         "atexit.register(lambda: sys.stderr.write(\n"
-        "    f\"CDEM_FILE={getattr(sys.modules.get('cdem'), '__file__', None)}\\n\"))\n")
+        "    f\"CDEM_FILE={getattr(sys.modules.get('cdem'), '__file__', None)}\\n\"))\n"
+    )
     probe_env = {**env, "PYTHONPATH": os.pathsep.join([str(probe), env["PYTHONPATH"]])}
-    proc = subprocess.run(["cdem", "--help"], cwd=root, env=probe_env, capture_output=True,
-                          text=True, timeout=60)
+    proc = subprocess.run(["cdem", "--help"], cwd=root, env=probe_env, capture_output=True, text=True, timeout=60)
     found = re.search(r"^CDEM_FILE=(.*)$", proc.stderr, re.M)
     assert found, proc.stderr[-3000:]
     assert Path(found.group(1)).resolve() == (src / "cdem" / "__init__.py").resolve(), found.group(1)
     # ... and so does snakemake's interpreter (the Snakefile's `import cdem`).
-    proc = subprocess.run([sys.executable, "-c", "import cdem; print(cdem.__file__)"], cwd=root,
-                          env=env, capture_output=True, text=True, timeout=60, check=True)
+    proc = subprocess.run(
+        [sys.executable, "-c", "import cdem; print(cdem.__file__)"],
+        cwd=root,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
     assert Path(proc.stdout.strip()).resolve() == (src / "cdem" / "__init__.py").resolve()
 
     wf = Workflow(root, env)
@@ -174,7 +212,8 @@ def test_edit_reruns_exactly_its_dependents(workflow, relpath, expected):
     assert counts == expected, (
         f"an edit of {relpath} schedules {counts}, expected {expected} "
         f"(none at all: a missing code param, or the copy's sources not the ones imported)"
-        f"\n{out[-4000:]}")
+        f"\n{out[-4000:]}"
+    )
     # Reverted: the same content hashes to the same code param as the finished run.
     counts, out = workflow.dry_run()
     assert counts == {}, f"after reverting {relpath}: {counts}\n{out[-4000:]}"
@@ -185,7 +224,6 @@ def test_simulate_has_its_own_code_trigger(workflow):
     # ("input files updated by another job"); without the warm-up rule the runs must
     # still rerun, for their own code param.
     runs = [f"results/runs/v{v}.nc" for v in (50, 150)]
-    counts, out = _edit_and_dry_run(workflow, "src/cdem/sim/kernels.py",
-                                    *runs, "--allowed-rules", "simulate")
+    counts, out = _edit_and_dry_run(workflow, "src/cdem/sim/kernels.py", *runs, "--allowed-rules", "simulate")
     assert counts == {"simulate": VELOCITIES}, f"{counts}\n{out[-4000:]}"
     assert re.search(r"params have changed since last execution:\s*\n\s*simulate\b", out), out[-4000:]

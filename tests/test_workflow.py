@@ -1,4 +1,5 @@
 """The Snakemake workflow: dry run, lint, config validation, rerun triggers, end to end."""
+
 import json
 import re
 import shutil
@@ -11,17 +12,24 @@ REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = shutil.which("snakemake")
 pytestmark = pytest.mark.skipif(SNAKEMAKE is None, reason="snakemake is not installed")
 
-FIGURES = ("fig06_grading", "fig07_d50", "fig08_fracture_degree", "fig09_damage_degree",
-           "fig10_degrees_vs_velocity", "fig11_damage_factors", "fig12_energy")
+FIGURES = (
+    "fig06_grading",
+    "fig07_d50",
+    "fig08_fracture_degree",
+    "fig09_damage_degree",
+    "fig10_degrees_vs_velocity",
+    "fig11_damage_factors",
+    "fig12_energy",
+)
 
 
 def snakemake(*args, timeout=120, check=True):
     """Run the snakemake CLI in the repository root; return the completed process."""
-    proc = subprocess.run([SNAKEMAKE, *args], cwd=REPO, capture_output=True, text=True,
-                          timeout=timeout)
+    proc = subprocess.run([SNAKEMAKE, *args], cwd=REPO, capture_output=True, text=True, timeout=timeout)
     if check and proc.returncode != 0:
-        pytest.fail(f"snakemake {' '.join(args)} failed ({proc.returncode}):\n"
-                    f"{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
+        pytest.fail(
+            f"snakemake {' '.join(args)} failed ({proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
+        )
     return proc
 
 
@@ -55,8 +63,7 @@ def test_dry_run_default_config(tmp_path):
 
 
 def test_dry_run_paper_config(tmp_path):
-    proc = snakemake("-n", "--configfile", "config/paper.yaml",
-                     "--config", results_config(tmp_path / "results"))
+    proc = snakemake("-n", "--configfile", "config/paper.yaml", "--config", results_config(tmp_path / "results"))
     assert job_counts(proc.stdout + proc.stderr)["simulate"] == 6
 
 
@@ -93,8 +100,7 @@ def test_bad_config_file_names_the_key(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("mesh:\n  element_size: -0.001\n")
     results = tmp_path / "results"
-    proc = snakemake("--cores", "1", "--configfile", str(bad), "--config",
-                     results_config(results), check=False)
+    proc = snakemake("--cores", "1", "--configfile", str(bad), "--config", results_config(results), check=False)
     out = proc.stdout + proc.stderr
     assert proc.returncode != 0
     assert "mesh.element_size" in out, out
@@ -104,19 +110,23 @@ def test_bad_config_file_names_the_key(tmp_path):
 def test_numbers_from_the_command_line_and_yaml12_floats(tmp_path):
     # --config nests values as strings and YAML 1.1 reads 60.0e9 as a string;
     # the workflow reads both as numbers, like cdem does.
-    snakemake("-n", "--config", "material={youngs_modulus: 60.0e9, density: 2700}",
-              "numerics={time_step_factor: 0.7, fracture: false}",
-              results_config(tmp_path / "results"))
+    snakemake(
+        "-n",
+        "--config",
+        "material={youngs_modulus: 60.0e9, density: 2700}",
+        "numerics={time_step_factor: 0.7, fracture: false}",
+        results_config(tmp_path / "results"),
+    )
 
 
 def test_velocity_labels(tmp_path):
-    proc = snakemake("-n", "--config", "scene={velocities: [62.5, 100.0, 25]}",
-                     results_config(tmp_path / "results"))
+    proc = snakemake("-n", "--config", "scene={velocities: [62.5, 100.0, 25]}", results_config(tmp_path / "results"))
     out = proc.stdout + proc.stderr
     assert "runs/v62.5.nc" in out and "runs/v100.nc" in out and "runs/v25.nc" in out
     assert "v100.0" not in out
-    proc = snakemake("-n", "--config", "scene={velocities: [100, 100.0]}",
-                     results_config(tmp_path / "results"), check=False)
+    proc = snakemake(
+        "-n", "--config", "scene={velocities: [100, 100.0]}", results_config(tmp_path / "results"), check=False
+    )
     assert proc.returncode != 0
     assert "scene.velocities" in proc.stdout + proc.stderr
 
@@ -125,25 +135,58 @@ def test_velocity_labels(tmp_path):
 # End to end on config/test.yaml (tiny mesh, 2 velocities, 3 us).
 # ---------------------------------------------------------------------------
 RUN_VARIABLES = {
-    "kinetic_energy": "J", "kinetic_energy_block": "J", "element_strain_energy": "J",
-    "spring_strain_energy": "J", "spring_fracture_energy": "J", "friction_energy": "J",
-    "damping_energy": "J", "wall_strain_energy": "J", "wall_friction_energy": "J",
-    "energy_residual": "J", "fracture_degree": "1", "damage_degree": "1", "wall_force": "N",
-    "initial_kinetic_energy": "J", "impact_velocity": "m s-1", "time_step": "s", "wall_time": "s",
+    "kinetic_energy": "J",
+    "kinetic_energy_block": "J",
+    "element_strain_energy": "J",
+    "spring_strain_energy": "J",
+    "spring_fracture_energy": "J",
+    "friction_energy": "J",
+    "damping_energy": "J",
+    "wall_strain_energy": "J",
+    "wall_friction_energy": "J",
+    "energy_residual": "J",
+    "fracture_degree": "1",
+    "damage_degree": "1",
+    "wall_force": "N",
+    "initial_kinetic_energy": "J",
+    "impact_velocity": "m s-1",
+    "time_step": "s",
+    "wall_time": "s",
 }
 FRAGMENT_VARIABLES = {
-    "fragment_mass": "kg", "fragment_equivalent_diameter": "m", "fragment_sieve_size": "m",
-    "grading_size": "m", "grading_passing": "1", "d50": "m", "d50_sieve": "m",
-    "fragment_count": "1", "largest_fragment_mass_fraction": "1",
-    "mean_tensile_damage": "1", "mean_shear_damage": "1", "impact_velocity": "m s-1",
+    "fragment_mass": "kg",
+    "fragment_equivalent_diameter": "m",
+    "fragment_sieve_size": "m",
+    "grading_size": "m",
+    "grading_passing": "1",
+    "d50": "m",
+    "d50_sieve": "m",
+    "fragment_count": "1",
+    "largest_fragment_mass_fraction": "1",
+    "mean_tensile_damage": "1",
+    "mean_shear_damage": "1",
+    "impact_velocity": "m s-1",
 }
 SUMMARY_VARIABLES = {
-    "d50": "m", "d50_sieve": "m", "fracture_degree": "1", "damage_degree": "1",
-    "mean_tensile_damage": "1", "mean_shear_damage": "1", "fragment_count": "1",
-    "largest_fragment_mass_fraction": "1", "max_abs_energy_residual_fraction": "1",
-    "wall_time": "s", "n_tets": "1", "n_steps": "1", "time_step": "s", "paper_d50": "m",
-    **{f"{name}_fraction": "1" for name in RUN_VARIABLES if name.endswith("_energy")
-       and name not in ("initial_kinetic_energy",)},
+    "d50": "m",
+    "d50_sieve": "m",
+    "fracture_degree": "1",
+    "damage_degree": "1",
+    "mean_tensile_damage": "1",
+    "mean_shear_damage": "1",
+    "fragment_count": "1",
+    "largest_fragment_mass_fraction": "1",
+    "max_abs_energy_residual_fraction": "1",
+    "wall_time": "s",
+    "n_tets": "1",
+    "n_steps": "1",
+    "time_step": "s",
+    "paper_d50": "m",
+    **{
+        f"{name}_fraction": "1"
+        for name in RUN_VARIABLES
+        if name.endswith("_energy") and name not in ("initial_kinetic_energy",)
+    },
     "kinetic_energy_block_fraction": "1",
 }
 

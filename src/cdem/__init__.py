@@ -1,5 +1,7 @@
 """cdem-impact: Continuum-Discontinuum Element Method for impact crushing of brittle particles."""
-from importlib.metadata import PackageNotFoundError, version as _version
+
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 
 try:
     __version__ = _version("cdem-impact")

@@ -8,6 +8,7 @@ each stage lives in its own subpackage (see ``docs/architecture.md``):
 * fragments and statistics: :mod:`cdem.post` (:func:`fragments_file`);
 * figures: :mod:`cdem.plot`.
 """
+
 from __future__ import annotations
 
 import json

@@ -3,6 +3,7 @@
 The stage commands are MODEL.md §8's; ``cdem study ...`` holds the studies' table and
 figure steps that the workflow rules call (one entry point for everything).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -83,12 +84,14 @@ def cmd_fragments(args):
 
     _check_output(args.output)
     ds = fragments_file(args.run, args.output, rule=args.rule)
-    print(f"wrote {args.output}: {int(ds.fragment_count)} fragments, D50 = {1e3 * float(ds.d50):.3f} mm", file=sys.stderr)
+    print(
+        f"wrote {args.output}: {int(ds.fragment_count)} fragments, D50 = {1e3 * float(ds.d50):.3f} mm", file=sys.stderr
+    )
 
 
 def cmd_summary(args):
-    from .post.summary import build_summary, write_summary_table
     from .io import write_netcdf_atomic
+    from .post.summary import build_summary, write_summary_table
 
     _check_output(args.output)
     ds = build_summary(args.runs, args.fragments)
@@ -132,8 +135,11 @@ def cmd_figures3d(args):
     if args.panels:
         written = render_panels(args.runs, fragments, labels, args.outdir)
     else:
-        written = [p for run, frag, label in zip(args.runs, fragments, labels)
-                   for p in render_run_figures(run, frag, args.outdir, label)]
+        written = [
+            p
+            for run, frag, label in zip(args.runs, fragments, labels)
+            for p in render_run_figures(run, frag, args.outdir, label)
+        ]
     for path in written:
         print(f"wrote {path}", file=sys.stderr)
 
@@ -187,11 +193,31 @@ def cmd_study_convergence(args):
     write_netcdf_atomic(ds, args.table)
     table_to_csv(ds, args.csv)
     convergence_figures(ds, args.figures)
-    print(ds[["n_tets", "wall_time", "d50", "fracture_degree", "damage_degree", "d50_error", "fracture_degree_error",
-              "damage_degree_error", "energy_residual_error", "contact_time_error", "peak_force_error",
-              "cohesive_zone_resolution"]].to_dataframe().to_string(), file=sys.stderr)
-    print(f"cheapest within tolerance {ds.attrs['tolerance']}: {ds.attrs['cheapest_within_tolerance'] or 'none'}",
-          file=sys.stderr)
+    print(
+        ds[
+            [
+                "n_tets",
+                "wall_time",
+                "d50",
+                "fracture_degree",
+                "damage_degree",
+                "d50_error",
+                "fracture_degree_error",
+                "damage_degree_error",
+                "energy_residual_error",
+                "contact_time_error",
+                "peak_force_error",
+                "cohesive_zone_resolution",
+            ]
+        ]
+        .to_dataframe()
+        .to_string(),
+        file=sys.stderr,
+    )
+    print(
+        f"cheapest within tolerance {ds.attrs['tolerance']}: {ds.attrs['cheapest_within_tolerance'] or 'none'}",
+        file=sys.stderr,
+    )
 
 
 def cmd_study_stability_cell(args):
@@ -203,8 +229,16 @@ def cmd_study_stability_cell(args):
     _threads(args.threads)
     cfg = load_config(args.config, ())
     points, tets, _ = read_mesh(args.mesh)
-    ds = stability_cell(cfg, points, tets, args.spring_stiffness_factor, args.velocity, args.time_step_factors,
-                        args.duration, args.output_interval)
+    ds = stability_cell(
+        cfg,
+        points,
+        tets,
+        args.spring_stiffness_factor,
+        args.velocity,
+        args.time_step_factors,
+        args.duration,
+        args.output_interval,
+    )
     ds.attrs["duration"] = args.duration
     write_netcdf_atomic(ds, args.output)
 
@@ -279,12 +313,29 @@ def cmd_study_paper_match_gate(args):
 
     _check_output(args.output)
     _threads(args.threads)
-    g = gate_from_files(args.config, args.set or (), args.mesh, args.damping, args.local_damping, args.output,
-                        velocity=args.velocity, contact_time=args.contact_time, end_time=args.end_time,
-                        boost=args.boost, velocity_tolerance=args.velocity_tolerance,
-                        damping_energy_tolerance=args.damping_energy_tolerance)
-    print(json.dumps({k: g[k] for k in ("damping_level", "com_velocity_difference_norm",
-                                         "damping_energy_difference_fraction", "pass")}), file=sys.stderr)
+    g = gate_from_files(
+        args.config,
+        args.set or (),
+        args.mesh,
+        args.damping,
+        args.local_damping,
+        args.output,
+        velocity=args.velocity,
+        contact_time=args.contact_time,
+        end_time=args.end_time,
+        boost=args.boost,
+        velocity_tolerance=args.velocity_tolerance,
+        damping_energy_tolerance=args.damping_energy_tolerance,
+    )
+    print(
+        json.dumps(
+            {
+                k: g[k]
+                for k in ("damping_level", "com_velocity_difference_norm", "damping_energy_difference_fraction", "pass")
+            }
+        ),
+        file=sys.stderr,
+    )
 
 
 def cmd_study_paper_match_status(args):
@@ -301,8 +352,18 @@ def cmd_study_paper_match(args):
     from .studies.paper_match import table_markdown, write_table
 
     _check_output(args.output)
-    table = write_table(args.study, args.candidates or [], args.summaries or [], args.gates, args.output,
-                        args.csv, args.markdown, args.a3, args.today, args.status or [])
+    table = write_table(
+        args.study,
+        args.candidates or [],
+        args.summaries or [],
+        args.gates,
+        args.output,
+        args.csv,
+        args.markdown,
+        args.a3,
+        args.today,
+        args.status or [],
+    )
     print(table_markdown(table), file=sys.stderr)
 
 
@@ -418,8 +479,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("fragments", help="fragment table, grading curve and D50 of a run")
     p.add_argument("run")
-    p.add_argument("--rule", choices=["any_spring_intact", "two_of_three_broken"],
-                   help="fragment rule (default: the run's numerics.fragment_rule)")
+    p.add_argument(
+        "--rule",
+        choices=["any_spring_intact", "two_of_three_broken"],
+        help="fragment rule (default: the run's numerics.fragment_rule)",
+    )
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=cmd_fragments)
 
@@ -452,7 +516,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fragments", nargs="+", help="fragments files, one per run")
     p.add_argument("--labels", nargs="+", help="velocity labels of the file names (default: from the run file names)")
     p.add_argument("--outdir", required=True)
-    p.add_argument("--panels", action="store_true", help="all runs side by side (fig04_fragments.png, fig05_damage.png) instead of one figure pair per run")
+    p.add_argument(
+        "--panels",
+        action="store_true",
+        help="all runs side by side (fig04_fragments.png, fig05_damage.png) instead of one figure pair per run",
+    )
     p.set_defaults(func=cmd_figures3d)
 
     p = sub.add_parser("contacts", help="interpenetration of never-neighbour blocks at the end of a run (JSON)")

@@ -7,6 +7,7 @@ the JSON Schema :data:`SCHEMA_PATH` types and range-checks every key and is the
 single source of the ranges.  :func:`validate` turns schema violations into
 :class:`ConfigError` messages that name the key by its dotted path.
 """
+
 from __future__ import annotations
 
 import copy
@@ -20,6 +21,7 @@ import jsonschema
 import yaml
 
 SCHEMA_PATH = Path(__file__).parent / "config.schema.json"
+
 
 def _schema_defaults(schema: dict) -> dict:
     """{section: {key: default}} of the cdem sections of the JSON schema."""

@@ -151,10 +151,7 @@ def default_of(prop: dict) -> str:
 
 # ----------------------------------------------------------------------------- tables
 
-_HEADER = (
-    "| key | type | unit | default | allowed | description |\n"
-    "| --- | --- | --- | --- | --- | --- |\n"
-)
+_HEADER = "| key | type | unit | default | allowed | description |\n| --- | --- | --- | --- | --- | --- |\n"
 
 
 def _rows(prefix: str, props: dict) -> list[str]:
@@ -165,8 +162,14 @@ def _rows(prefix: str, props: dict) -> list[str]:
         if "object" in _types(prop) and "properties" in prop:
             rows.extend(_rows(name, prop["properties"]))
             continue
-        cells = [f"`{name}`", type_of(prop), _text(unit_of(prop)), _text(default_of(prop)),
-                 range_of(prop), _text(prop.get("description"))]
+        cells = [
+            f"`{name}`",
+            type_of(prop),
+            _text(unit_of(prop)),
+            _text(default_of(prop)),
+            range_of(prop),
+            _text(prop.get("description")),
+        ]
         rows.append("| " + " | ".join(cells) + " |\n")
     return rows
 
@@ -196,14 +199,15 @@ def render_config_readme(schema: dict, workflow_schema: dict | None = None) -> s
         + f"; regenerate it with `{REGENERATE}` (run from the repository root). "
         "`tests/test_configdoc.py` fails when it is out of date.\n\n",
         _text(schema.get("description")) + "\n\n",
-        ("Columns: *unit* is the bracketed unit of the key's description (`1` = "
-         "dimensionless, — = none: flags, names and counts); *allowed* uses interval "
-         "notation, `(` `)` open and `[` `]` closed; *default* is the value used when the "
-         "key is absent, written as JSON. A key is set in a YAML file under its section, "
-         "or on the command line with `cdem run --set section.key=value`.\n\n"),
+        (
+            "Columns: *unit* is the bracketed unit of the key's description (`1` = "
+            "dimensionless, — = none: flags, names and counts); *allowed* uses interval "
+            "notation, `(` `)` open and `[` `]` closed; *default* is the value used when the "
+            "key is absent, written as JSON. A key is set in a YAML file under its section, "
+            "or on the command line with `cdem run --set section.key=value`.\n\n"
+        ),
     ]
-    order = [s for s in SECTIONS if s in props] + [
-        s for s in props if s not in SECTIONS and s != "workflow"]
+    order = [s for s in SECTIONS if s in props] + [s for s in props if s not in SECTIONS and s != "workflow"]
     for name in order:
         out.append(_section(name, props[name]))
     if "workflow" in props or workflow_schema:
@@ -214,8 +218,7 @@ def render_config_readme(schema: dict, workflow_schema: dict | None = None) -> s
             wf = workflow_schema.get("properties", {}).get("workflow", {})
             out.append(
                 "Its keys are checked by the workflow's own schema, "
-                "`workflow/schemas/workflow.schema.yaml`: "
-                + _text(workflow_schema.get("description")) + "\n"
+                "`workflow/schemas/workflow.schema.yaml`: " + _text(workflow_schema.get("description")) + "\n"
             )
             if wf.get("additionalProperties") is False:
                 out.append("Unknown keys are rejected.\n")
@@ -224,8 +227,7 @@ def render_config_readme(schema: dict, workflow_schema: dict | None = None) -> s
     return "".join(out).rstrip("\n") + "\n"
 
 
-def generate(schema_path: str | Path | None = None,
-             workflow_schema_path: str | Path | None = None) -> str:
+def generate(schema_path: str | Path | None = None, workflow_schema_path: str | Path | None = None) -> str:
     """The page as committed: the package's schema plus the checkout's workflow schema."""
     if schema_path is None:
         schema = load_schema()
@@ -237,12 +239,14 @@ def generate(schema_path: str | Path | None = None,
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m cdem.configdoc",
-        description="Print config/README.md, the table of every config key, "
-                    "generated from the JSON schemas.")
+        description="Print config/README.md, the table of every config key, generated from the JSON schemas.",
+    )
     p.add_argument("--schema", help="simulator schema (default: the package's)")
-    p.add_argument("--workflow-schema",
-                   help="workflow schema (default: workflow/schemas/workflow.schema.yaml "
-                        "of the source checkout; left out when absent)")
+    p.add_argument(
+        "--workflow-schema",
+        help="workflow schema (default: workflow/schemas/workflow.schema.yaml "
+        "of the source checkout; left out when absent)",
+    )
     p.add_argument("-o", "--output", help="write here instead of standard output")
     args = p.parse_args(argv)
     text = generate(args.schema, args.workflow_schema)

@@ -1,4 +1,5 @@
 """Readable summaries of the datasets cdem writes (``cdem inspect FILE``)."""
+
 from __future__ import annotations
 
 import json
@@ -8,13 +9,14 @@ import xarray as xr
 
 
 def _provenance(ds: xr.Dataset) -> list[str]:
-    lines = [f"  cdem version : {ds.attrs.get('cdem_version', '?')}", f"  git commit   : {ds.attrs.get('git_commit', '?')}"]
+    lines = [
+        f"  cdem version : {ds.attrs.get('cdem_version', '?')}",
+        f"  git commit   : {ds.attrs.get('git_commit', '?')}",
+    ]
     if "config" in ds.attrs and ds.attrs.get("cdem_kind") != "mesh":  # a mesh depends on the mesh section only
         cfg = json.loads(ds.attrs["config"])
         n = cfg.get("numerics", {})
-        lines.append(
-            "  numerics     : " + ", ".join(f"{k}={v}" for k, v in sorted(n.items()))
-        )
+        lines.append("  numerics     : " + ", ".join(f"{k}={v}" for k, v in sorted(n.items())))
     return lines
 
 
@@ -28,8 +30,16 @@ def _run(ds: xr.Dataset) -> list[str]:
         f"{100 * float(ds.damage_degree[-1]):.2f} %, peak wall force {1e-3 * float(ds.wall_force.max()):.2f} kN",
         f"  energies at the end, fraction of E0 = {e0:.4g} J:",
     ]
-    for name in ("kinetic_energy", "element_strain_energy", "spring_strain_energy", "spring_fracture_energy",
-                 "friction_energy", "damping_energy", "wall_strain_energy", "wall_friction_energy"):
+    for name in (
+        "kinetic_energy",
+        "element_strain_energy",
+        "spring_strain_energy",
+        "spring_fracture_energy",
+        "friction_energy",
+        "damping_energy",
+        "wall_strain_energy",
+        "wall_friction_energy",
+    ):
         lines.append(f"    {name:24s} {float(ds[name][-1]) / e0:8.4f}")
     lines.append(f"  max |energy residual| {100 * float(np.abs(ds.energy_residual).max()) / e0:.3f} % of E0")
     return lines
@@ -80,18 +90,22 @@ def mesh_step_report(points, tets, cfg: dict | None = None, power: bool = True) 
 def _mesh(ds: xr.Dataset) -> list[str]:
     a = ds.attrs
     fmt = lambda key, scale=1.0: f"{scale * float(a[key]):.3g}" if key in a else "?"  # noqa: E731
-    lines = [f"  {ds.sizes['tet']} tets, {ds.sizes['node']} nodes, element size {fmt('element_size', 1e3)} mm, "
-             f"mean edge {fmt('mean_edge_length', 1e3)} mm, min quality {fmt('min_quality')}, seed {a.get('seed', '?')}"
-             + (f", gmsh optimiser {a['optimize']}" if "optimize" in a else "")]
-    from .config import DEFAULTS, _deep_merge
-
+    lines = [
+        f"  {ds.sizes['tet']} tets, {ds.sizes['node']} nodes, element size {fmt('element_size', 1e3)} mm, "
+        f"mean edge {fmt('mean_edge_length', 1e3)} mm, min quality {fmt('min_quality')}, seed {a.get('seed', '?')}"
+        + (f", gmsh optimiser {a['optimize']}" if "optimize" in a else "")
+    ]
     import copy
+
+    from .config import DEFAULTS, _deep_merge
 
     cfg = copy.deepcopy(DEFAULTS)
     if "config" in a:  # the mesh's own config (its numerics set the springs and so the step)
         _deep_merge(cfg, json.loads(a["config"]))
     points = np.column_stack([ds[f"node_{c}"].values for c in "xyz"]).astype(np.float64)
-    tets = ds["tet_node_connectivity"].values.astype(np.int64) - int(ds["tet_node_connectivity"].attrs.get("start_index", 0))
+    tets = ds["tet_node_connectivity"].values.astype(np.int64) - int(
+        ds["tet_node_connectivity"].attrs.get("start_index", 0)
+    )
     r = mesh_step_report(points, tets, cfg)
     q, h = r["quality"], r["altitude"]
     lines += [

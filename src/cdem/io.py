@@ -4,6 +4,7 @@ Every file cdem writes carries a ``cdem_kind`` attribute ("mesh", "run",
 "fragments", "summary", ...) so that readers can refuse foreign or wrong files
 with a clear message instead of a KeyError deep inside the code.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -158,8 +159,11 @@ def code_files(*parts) -> list[Path]:
     for part in parts:
         folder, module = root / part, root / f"{part}.py"
         if folder.is_dir():
-            files.update(p for p in folder.rglob("*") if p.suffix in (".py", ".json") and p.is_file()
-                         and "__pycache__" not in p.parts)
+            files.update(
+                p
+                for p in folder.rglob("*")
+                if p.suffix in (".py", ".json") and p.is_file() and "__pycache__" not in p.parts
+            )
         elif module.is_file():
             files.add(module)
         else:

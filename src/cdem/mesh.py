@@ -8,6 +8,7 @@ Size versus count for the 10 mm sphere (gmsh 4.15, settings of :func:`_gmsh_sphe
 h = 1.0 mm gives about 2,600 tets, 0.6 mm about 11,400, and the paper's 79,901
 tets need h = 0.31 mm; gmsh's mean edge comes out at about 1.3 h.
 """
+
 from __future__ import annotations
 
 import math
@@ -71,12 +72,16 @@ def tet_quality(points, tets):
     a = p[:, 0]
     u, v, w = p[:, 1] - a, p[:, 2] - a, p[:, 3] - a
     vol6 = np.einsum("ij,ij->i", u, np.cross(v, w))
-    area2 = sum(np.linalg.norm(np.cross(p[:, j] - p[:, i], p[:, k] - p[:, i]), axis=1)
-                for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)))  # 2 x face areas
+    area2 = sum(
+        np.linalg.norm(np.cross(p[:, j] - p[:, i], p[:, k] - p[:, i]), axis=1)
+        for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
+    )  # 2 x face areas
     r_in = np.abs(vol6) / area2  # 3 V / A_total
-    centre = (np.einsum("ij,ij->i", u, u)[:, None] * np.cross(v, w)
-              + np.einsum("ij,ij->i", v, v)[:, None] * np.cross(w, u)
-              + np.einsum("ij,ij->i", w, w)[:, None] * np.cross(u, v))
+    centre = (
+        np.einsum("ij,ij->i", u, u)[:, None] * np.cross(v, w)
+        + np.einsum("ij,ij->i", v, v)[:, None] * np.cross(w, u)
+        + np.einsum("ij,ij->i", w, w)[:, None] * np.cross(u, v)
+    )
     with np.errstate(divide="ignore", invalid="ignore"):
         r_circ = np.linalg.norm(centre, axis=1) / np.abs(vol6) / 2.0
         q = 3.0 * r_in / r_circ
@@ -86,8 +91,13 @@ def tet_quality(points, tets):
 def tet_altitudes(points, tets):
     """Smallest altitude 3 V / A_max of each tet (m): the length that sets its own stable step."""
     p = np.asarray(points, dtype=np.float64)[np.asarray(tets)]
-    area = np.stack([np.linalg.norm(np.cross(p[:, j] - p[:, i], p[:, k] - p[:, i]), axis=1)
-                     for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))], axis=1)  # 2 x face areas
+    area = np.stack(
+        [
+            np.linalg.norm(np.cross(p[:, j] - p[:, i], p[:, k] - p[:, i]), axis=1)
+            for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
+        ],
+        axis=1,
+    )  # 2 x face areas
     return 6.0 * np.abs(tet_volumes(points, tets)) / area.max(axis=1)
 
 
@@ -272,8 +282,9 @@ def spatial_order(points, tets, bits=10):
     return np.argsort(key, kind="stable")
 
 
-def sphere_mesh(diameter, element_size=None, target_tets=None, seed=0, optimize="default",
-                algorithm="delaunay", gmsh_seed=0):
+def sphere_mesh(
+    diameter, element_size=None, target_tets=None, seed=0, optimize="default", algorithm="delaunay", gmsh_seed=0
+):
     """Linear tet mesh of a sphere of ``diameter`` (m) resting on z = 0.
 
     The sphere is centred at (0, 0, R) and the mesh is shifted so that its
@@ -308,8 +319,10 @@ def sphere_mesh(diameter, element_size=None, target_tets=None, seed=0, optimize=
         raise ValueError(f"mesh.gmsh_seed = {gmsh_seed!r}: must be an integer in 0..{_MAX_GMSH_SEED}")
     gmsh_seed = int(gmsh_seed)
     if algorithm == "hxt" and optimize == "netgen":  # measured: bit for bit the plain HXT mesh
-        raise ValueError("mesh.algorithm = 'hxt' with mesh.optimize = 'netgen': gmsh 4.15 applies no Netgen "
-                         "optimisation to HXT meshes (the mesh is HXT's own); use algorithm 'delaunay'")
+        raise ValueError(
+            "mesh.algorithm = 'hxt' with mesh.optimize = 'netgen': gmsh 4.15 applies no Netgen "
+            "optimisation to HXT meshes (the mesh is HXT's own); use algorithm 'delaunay'"
+        )
     radius = 0.5 * float(diameter)
     if not radius > 0:
         raise ValueError(f"diameter must be > 0, got {diameter}")
@@ -407,21 +420,49 @@ def mesh_dataset(points, tets, info=None, cfg=None):
     }
     node_var = {}
     for axis, name in enumerate(("x", "y", "z")):
-        node_var[f"node_{name}"] = ("node", points[:, axis], {
-            "units": "m", "long_name": f"{name} coordinate of mesh nodes", "axis": name.upper(),
-            "mesh": "mesh", "location": "node"})
-    ds = xr.Dataset({
-        "mesh": ((), np.int32(0), mesh_attrs),
-        **node_var,
-        "tet_node_connectivity": (("tet", "corner"), tets, {
-            "cf_role": "volume_node_connectivity", "start_index": 0, "units": "1",
-            "long_name": "node indices of each tetrahedron (positively oriented)"}),
-        "tet_shape_type": ("tet", np.zeros(len(tets), dtype=np.int8), {
-            "cf_role": "volume_shape_type", "flag_values": np.int8(0), "flag_meanings": "tetrahedron",
-            "units": "1", "long_name": "shape of each volume"}),
-        "tet_volume": ("tet", tet_volumes(points, tets), {
-            "units": "m3", "long_name": "volume of each tetrahedron", "mesh": "mesh", "location": "volume"}),
-    })
+        node_var[f"node_{name}"] = (
+            "node",
+            points[:, axis],
+            {
+                "units": "m",
+                "long_name": f"{name} coordinate of mesh nodes",
+                "axis": name.upper(),
+                "mesh": "mesh",
+                "location": "node",
+            },
+        )
+    ds = xr.Dataset(
+        {
+            "mesh": ((), np.int32(0), mesh_attrs),
+            **node_var,
+            "tet_node_connectivity": (
+                ("tet", "corner"),
+                tets,
+                {
+                    "cf_role": "volume_node_connectivity",
+                    "start_index": 0,
+                    "units": "1",
+                    "long_name": "node indices of each tetrahedron (positively oriented)",
+                },
+            ),
+            "tet_shape_type": (
+                "tet",
+                np.zeros(len(tets), dtype=np.int8),
+                {
+                    "cf_role": "volume_shape_type",
+                    "flag_values": np.int8(0),
+                    "flag_meanings": "tetrahedron",
+                    "units": "1",
+                    "long_name": "shape of each volume",
+                },
+            ),
+            "tet_volume": (
+                "tet",
+                tet_volumes(points, tets),
+                {"units": "m3", "long_name": "volume of each tetrahedron", "mesh": "mesh", "location": "volume"},
+            ),
+        }
+    )
     attrs = provenance_attrs(cfg, kind="mesh")
     attrs["Conventions"] += ", UGRID-1.0"
     attrs.update(netcdf_attrs({k: v for k, v in (info or {}).items() if k not in attrs}))
@@ -443,8 +484,7 @@ def read_mesh(path):
     degenerate), giving their count and the first bad tet.
     """
     ds = open_cdem_dataset(path, "mesh")
-    missing = [name for name in ("node_x", "node_y", "node_z", "tet_node_connectivity")
-               if name not in ds.variables]
+    missing = [name for name in ("node_x", "node_y", "node_z", "tet_node_connectivity") if name not in ds.variables]
     if missing:
         raise CdemInputError(f"{path}: mesh variable(s) missing: {', '.join(missing)}")
     points = np.column_stack([ds[f"node_{a}"].values for a in "xyz"]).astype(np.float64)
@@ -458,19 +498,29 @@ def read_mesh(path):
     out = (tets < 0) | (tets >= len(points))
     if out.any():
         bad = np.flatnonzero(out.any(axis=1))
-        raise CdemInputError(f"{path}: {len(bad)} tets have node indices outside 0..{len(points) - 1} "
-                             f"(first: tet {bad[0]} = {tets[bad[0]].tolist()})")
+        raise CdemInputError(
+            f"{path}: {len(bad)} tets have node indices outside 0..{len(points) - 1} "
+            f"(first: tet {bad[0]} = {tets[bad[0]].tolist()})"
+        )
     vol = tet_volumes(points, tets)
     bad = np.flatnonzero(vol <= 1e-12 * np.abs(vol).mean())
     if len(bad):
-        raise CdemInputError(f"{path}: {len(bad)} tets have non-positive volume (inverted or degenerate; "
-                             f"first: tet {bad[0]}, volume {vol[bad[0]]:.3e} m3)")
+        raise CdemInputError(
+            f"{path}: {len(bad)} tets have non-positive volume (inverted or degenerate; "
+            f"first: tet {bad[0]}, volume {vol[bad[0]]:.3e} m3)"
+        )
     return points, tets, ds
 
 
 def mesh_from_config(cfg):
     """Sphere mesh for a resolved config: ``scene.diameter`` and the ``mesh`` section."""
     m = cfg["mesh"]
-    return sphere_mesh(cfg["scene"]["diameter"], element_size=m["element_size"],
-                       target_tets=m["target_tets"], seed=m["seed"], optimize=m.get("optimize", "default"),
-                       algorithm=m.get("algorithm", "delaunay"), gmsh_seed=m.get("gmsh_seed", 0))
+    return sphere_mesh(
+        cfg["scene"]["diameter"],
+        element_size=m["element_size"],
+        target_tets=m["target_tets"],
+        seed=m["seed"],
+        optimize=m.get("optimize", "default"),
+        algorithm=m.get("algorithm", "delaunay"),
+        gmsh_seed=m.get("gmsh_seed", 0),
+    )

@@ -5,6 +5,7 @@ take their names, CF ``units`` and ``long_name`` from here, so that a quantity i
 called the same everywhere (MODEL.md §4–5 vocabulary; equation numbers are the
 paper's).
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -22,8 +23,12 @@ ENERGY_TERMS = (
     Energy("kinetic_energy", "W_EV", "kinetic energy of the nodes (W_EV)", "kinetic (nodal)"),
     Energy("element_strain_energy", "W_EE", "elastic strain energy of the blocks (W_EE, eq. 6)", "element strain"),
     Energy("spring_strain_energy", "W_PE", "elastic energy of the interface springs (W_PE, eqs. 8-9)", "spring strain"),
-    Energy("spring_fracture_energy", "W_PC",
-           "cumulative softening work of intact springs, tensile and shear (W_PC, eqs. 10-11)", "spring fracture"),
+    Energy(
+        "spring_fracture_energy",
+        "W_PC",
+        "cumulative softening work of intact springs, tensile and shear (W_PC, eqs. 10-11)",
+        "spring fracture",
+    ),
     Energy("friction_energy", "W_R", "cumulative Coulomb slip work on broken springs (W_R, eqs. 12-14)", "friction"),
     Energy("damping_energy", "W_D", "cumulative work of local damping (W_D, eq. 15)", "damping"),
     Energy("wall_strain_energy", "", "elastic energy of the rigid-plane penalty contact", "wall strain"),
@@ -53,24 +58,30 @@ QUANTITIES = {
     "mean_tensile_damage": ("1", "mean tensile damage factor F_AT over fragments (eqs. 18, 20)"),
     "mean_shear_damage": ("1", "mean shear damage factor F_AC over fragments (eqs. 19, 21)"),
     "fragment_count": ("1", "number of fragments"),
-    "mean_tensile_damage_mass_weighted": (
-        "1", "mass-weighted mean tensile damage factor over fragments (eqs. 18, 20)"),
-    "mean_shear_damage_mass_weighted": (
-        "1", "mass-weighted mean shear damage factor over fragments (eqs. 19, 21)"),
+    "mean_tensile_damage_mass_weighted": ("1", "mass-weighted mean tensile damage factor over fragments (eqs. 18, 20)"),
+    "mean_shear_damage_mass_weighted": ("1", "mass-weighted mean shear damage factor over fragments (eqs. 19, 21)"),
     "fragments_without_interior_interface": (
-        "1", "number of fragments without an interior interface (single blocks; no F_Ai)"),
+        "1",
+        "number of fragments without an interior interface (single blocks; no F_Ai)",
+    ),
     "fragments_with_interior_interface": (
-        "1", "number of fragments with an interior interface (those averaged in F_AT, F_AC)"),
+        "1",
+        "number of fragments with an interior interface (those averaged in F_AT, F_AC)",
+    ),
     "fragment_tensile_damage": (
-        "1", "fragment tensile damage factor F_AT_i over its interior interfaces (eqs. 18, 20)"),
-    "fragment_shear_damage": (
-        "1", "fragment shear damage factor F_AC_i over its interior interfaces (eqs. 19, 21)"),
-    "fragment_interior_spring_area": (
-        "m2", "total area A_c of the springs on the faces inside the fragment"),
+        "1",
+        "fragment tensile damage factor F_AT_i over its interior interfaces (eqs. 18, 20)",
+    ),
+    "fragment_shear_damage": ("1", "fragment shear damage factor F_AC_i over its interior interfaces (eqs. 19, 21)"),
+    "fragment_interior_spring_area": ("m2", "total area A_c of the springs on the faces inside the fragment"),
     "grading_plotting_position": (
-        "1", "plotting position of grading_size: mass fraction passing at the middle of its step"),
+        "1",
+        "plotting position of grading_size: mass fraction passing at the middle of its step",
+    ),
     "grading_sieve_plotting_position": (
-        "1", "plotting position of grading_sieve_size: mass fraction passing at the middle of its step"),
+        "1",
+        "plotting position of grading_sieve_size: mass fraction passing at the middle of its step",
+    ),
     "largest_fragment_mass_fraction": ("1", "mass of the largest fragment over the total mass"),
     "energy_residual": ("J", "energy residual: initial kinetic energy minus the sum of all energies"),
     "wall_force": ("N", "normal force on the rigid plane"),

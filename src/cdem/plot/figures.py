@@ -13,6 +13,7 @@ markers labelled "Liu et al. 2022" beside ours; sizes in mm, times in µs.
 matplotlib is imported inside the functions (Agg canvas, no pyplot state), so
 importing this module is cheap (the workflow imports it for FIGURE_NAMES).
 """
+
 from __future__ import annotations
 
 import math
@@ -119,8 +120,7 @@ def _paper_handle(marker, label):
 def _series_handle(marker, linestyle, label):
     from matplotlib.lines import Line2D
 
-    return Line2D([], [], marker=marker, linestyle=linestyle, color="0.3", markerfacecolor="0.5",
-                  label=label)
+    return Line2D([], [], marker=marker, linestyle=linestyle, color="0.3", markerfacecolor="0.5", label=label)
 
 
 def _by_velocity(datasets):
@@ -171,18 +171,28 @@ def fig_grading(summary, fragments):
             ax.step(x, y, where="post", color=color, linewidth=1.3, label=_vlabel(v))
             ax.plot(size, position, color=color, marker=".", markersize=2.5, linestyle="none")
         if "d50" in ds and np.isfinite(float(ds["d50"].values)) and float(ds["d50"].values) > 0:
-            ax.plot([float(ds["d50"].values) * 1e3], [50.0], marker="o", markersize=6,
-                    markerfacecolor="white", markeredgecolor=color, markeredgewidth=1.5,
-                    linestyle="none", zorder=4)
+            ax.plot(
+                [float(ds["d50"].values) * 1e3],
+                [50.0],
+                marker="o",
+                markersize=6,
+                markerfacecolor="white",
+                markeredgecolor=color,
+                markeredgewidth=1.5,
+                linestyle="none",
+                zorder=4,
+            )
     ax.axhline(50.0, color="0.6", linestyle=":", linewidth=1)
     ax.text(0.01, 50.0, " D50", transform=ax.get_yaxis_transform(), va="bottom", color="0.4")
     handles, labels = ax.get_legend_handles_labels()
     from matplotlib.lines import Line2D
 
-    handles.append(Line2D([], [], color="0.3", marker=".", markersize=4, linestyle="none",
-                          label="plotting positions (mid-step)"))
-    handles.append(Line2D([], [], marker="o", markerfacecolor="white", markeredgecolor="0.3",
-                          linestyle="none", label="D50 (ours)"))
+    handles.append(
+        Line2D([], [], color="0.3", marker=".", markersize=4, linestyle="none", label="plotting positions (mid-step)")
+    )
+    handles.append(
+        Line2D([], [], marker="o", markerfacecolor="white", markeredgecolor="0.3", linestyle="none", label="D50 (ours)")
+    )
     if "paper_d50" in summary:
         for v, d in zip(summary["impact_velocity"].values, summary["paper_d50"].values):
             if np.isfinite(d):
@@ -207,8 +217,7 @@ def _vs_velocity(ax, summary, series, scale, paper=True):
         x, y = _finite(velocities, summary[name].values * scale)
         ax.plot(x, y, color="0.5", linestyle=linestyle, zorder=2)
         keep = np.isfinite(np.asarray(summary[name].values, float))
-        ax.scatter(x, y, c=[c for c, ok in zip(colors, keep) if ok], marker=marker, s=50,
-                   edgecolors="0.2", zorder=3)
+        ax.scatter(x, y, c=[c for c, ok in zip(colors, keep) if ok], marker=marker, s=50, edgecolors="0.2", zorder=3)
         handles.append(_series_handle(marker, linestyle, label))
         pname = f"paper_{name}"
         if paper and pname in summary:
@@ -229,8 +238,7 @@ def fig_d50(summary):
     fig, ax = _new_figure()
     handles = _vs_velocity(ax, summary, [("d50", "D50 (equivalent diameter)", "o", "-")], 1e3)
     if "d50_sieve" in summary:
-        handles += _vs_velocity(ax, summary, [("d50_sieve", "D50 (sieve size)", "s", "--")], 1e3,
-                                paper=False)
+        handles += _vs_velocity(ax, summary, [("d50_sieve", "D50 (sieve size)", "s", "--")], 1e3, paper=False)
     ax.set_ylim(bottom=0)
     ax.set_ylabel("D50 (mm)")
     ax.set_title("Fig. 7  Median fragment size D50")
@@ -252,8 +260,16 @@ def _stages(ax, t_end_us):
         b = t_end_us if b is None else min(b, t_end_us)
         if k % 2 == 0:
             ax.axvspan(a, b, color="0.93", zorder=0)
-        ax.text((a + b) / 2, 0.985, label, transform=ax.get_xaxis_transform(), ha="center",
-                va="top", fontsize="x-small", color="0.4")
+        ax.text(
+            (a + b) / 2,
+            0.985,
+            label,
+            transform=ax.get_xaxis_transform(),
+            ha="center",
+            va="top",
+            fontsize="x-small",
+            color="0.4",
+        )
         drawn = True
     return Patch(facecolor="0.93", edgecolor="none", label=_STAGES_LABEL) if drawn else None
 
@@ -276,8 +292,7 @@ def fig_degree_history(summary, runs, name, title, ylabel):
         pv = np.asarray(summary[pname].values, float) * 100
         for v, p in zip(summary["impact_velocity"].values, pv):
             if np.isfinite(p):
-                ax.plot([min(t_end, PAPER_DURATION_US)], [p], color=velocity_color(v),
-                        clip_on=False, **_paper("*"))
+                ax.plot([min(t_end, PAPER_DURATION_US)], [p], color=velocity_color(v), clip_on=False, **_paper("*"))
         if np.isfinite(pv).any():
             handles.append(_paper_handle("*", f"{PAPER_LABEL}, at {PAPER_DURATION_US:g} µs"))
     stages = _stages(ax, t_end)
@@ -296,10 +311,15 @@ def fig_degree_history(summary, runs, name, title, ylabel):
 def fig_degrees_vs_velocity(summary):
     """Fig. 10: final fracture and damage degree (%) vs impact velocity."""
     fig, ax = _new_figure()
-    handles = _vs_velocity(ax, summary, [
-        ("fracture_degree", "fracture degree $D_f$", "o", "-"),
-        ("damage_degree", "damage degree $D_d$", "^", "--"),
-    ], 100.0)
+    handles = _vs_velocity(
+        ax,
+        summary,
+        [
+            ("fracture_degree", "fracture degree $D_f$", "o", "-"),
+            ("damage_degree", "damage degree $D_d$", "^", "--"),
+        ],
+        100.0,
+    )
     ax.set_ylim(bottom=0)
     ax.set_ylabel("Final degree (%)")
     ax.set_title("Fig. 10  Fracture and damage degree")
@@ -314,14 +334,23 @@ def fig_damage_factors(summary):
     cdem.post.fragments); their mass-weighted means beside them where the summary has them.
     """
     fig, ax = _new_figure()
-    handles = _vs_velocity(ax, summary, [
-        ("mean_tensile_damage", "tensile $F_{AT}$", "o", "-"),
-        ("mean_shear_damage", "shear $F_{AC}$", "s", "--"),
-    ], 1.0)
-    weighted = [(name, label, marker, ":") for name, label, marker in (
-        ("mean_tensile_damage_mass_weighted", "tensile, mass-weighted", "v"),
-        ("mean_shear_damage_mass_weighted", "shear, mass-weighted", "D"))
-        if name in summary and np.isfinite(np.asarray(summary[name].values, float)).any()]
+    handles = _vs_velocity(
+        ax,
+        summary,
+        [
+            ("mean_tensile_damage", "tensile $F_{AT}$", "o", "-"),
+            ("mean_shear_damage", "shear $F_{AC}$", "s", "--"),
+        ],
+        1.0,
+    )
+    weighted = [
+        (name, label, marker, ":")
+        for name, label, marker in (
+            ("mean_tensile_damage_mass_weighted", "tensile, mass-weighted", "v"),
+            ("mean_shear_damage_mass_weighted", "shear, mass-weighted", "D"),
+        )
+        if name in summary and np.isfinite(np.asarray(summary[name].values, float)).any()
+    ]
     if weighted:
         handles += _vs_velocity(ax, summary, weighted, 1.0, paper=False)
     ax.set_ylim(bottom=0)
@@ -337,8 +366,9 @@ def fig_energy(runs):
     n = max(len(runs), 1)
     ncols = min(3, n)
     nrows = math.ceil(n / ncols)
-    fig, axes = _new_figure(width=4.0 * ncols, height=3.1 * nrows + 1.0, nrows=nrows,
-                            ncols=ncols, sharex=True, sharey=True, squeeze=False)
+    fig, axes = _new_figure(
+        width=4.0 * ncols, height=3.1 * nrows + 1.0, nrows=nrows, ncols=ncols, sharex=True, sharey=True, squeeze=False
+    )
     flat = axes.ravel()
     for ax, ds in zip(flat, runs):
         v = float(ds["impact_velocity"].values)
@@ -348,14 +378,15 @@ def fig_energy(runs):
             if name in ds:
                 ax.plot(t, ds[name].values / e0, color=color, linestyle=style, label=label)
         if "energy_residual" in ds:
-            ax.plot(t, ds["energy_residual"].values / e0, color="black", linestyle="--",
-                    linewidth=1.0, label="residual")
+            ax.plot(
+                t, ds["energy_residual"].values / e0, color="black", linestyle="--", linewidth=1.0, label="residual"
+            )
         ax.set_title(_vlabel(v), color=velocity_color(v), fontweight="bold")
         for side in ax.spines.values():
             side.set_edgecolor(velocity_color(v))
         ax.axhline(0.0, color="0.7", linewidth=0.6)
         ax.grid(True, alpha=0.3)
-    for ax in flat[len(runs):]:
+    for ax in flat[len(runs) :]:
         ax.set_visible(False)
     for ax in axes[-1]:
         ax.set_xlabel("Time (µs)")
@@ -386,11 +417,11 @@ def make_figures(summary_path, run_paths, fragment_paths, outdir):
         "fig06_grading": lambda: fig_grading(summary, fragments),
         "fig07_d50": lambda: fig_d50(summary),
         "fig08_fracture_degree": lambda: fig_degree_history(
-            summary, runs, "fracture_degree", "Fig. 8  Fracture degree $D_f$",
-            "Fracture degree $D_f$ (%)"),
+            summary, runs, "fracture_degree", "Fig. 8  Fracture degree $D_f$", "Fracture degree $D_f$ (%)"
+        ),
         "fig09_damage_degree": lambda: fig_degree_history(
-            summary, runs, "damage_degree", "Fig. 9  Damage degree $D_d$",
-            "Damage degree $D_d$ (%)"),
+            summary, runs, "damage_degree", "Fig. 9  Damage degree $D_d$", "Damage degree $D_d$ (%)"
+        ),
         "fig10_degrees_vs_velocity": lambda: fig_degrees_vs_velocity(summary),
         "fig11_damage_factors": lambda: fig_damage_factors(summary),
         "fig12_energy": lambda: fig_energy(runs),
@@ -405,5 +436,3 @@ def make_figures(summary_path, run_paths, fragment_paths, outdir):
 # ---------------------------------------------------------------------------
 # Ensemble bands (Figs. 7, 10, 11 over a mesh ensemble) and the model study
 # ---------------------------------------------------------------------------
-
-

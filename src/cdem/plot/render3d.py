@@ -30,6 +30,7 @@ Matplotlib is used through the Agg canvas and ``Figure`` objects, without pyplot
 state (headless, thread-safe).  PNGs are written at :data:`DPI` via a temporary
 file and ``os.replace``.
 """
+
 from __future__ import annotations
 
 import logging
@@ -39,9 +40,16 @@ from pathlib import Path
 
 import numpy as np
 
-from cdem.post.export import block_damage, face_means, fragment_surface_slots, interface_triangles, joint_damage, run_arrays
-from cdem.post.fragments import label_fragments
 from cdem.io import open_cdem_dataset
+from cdem.post.export import (
+    block_damage,
+    face_means,
+    fragment_surface_slots,
+    interface_triangles,
+    joint_damage,
+    run_arrays,
+)
+from cdem.post.fragments import label_fragments
 from cdem.sim.topology import FACE_CORNERS
 
 log = logging.getLogger(__name__)
@@ -51,18 +59,19 @@ DPI = 150
 N_DISTINCT = 9
 #: Greys shared by all the smaller fragments (cycled by fragment id).
 GREYS = ((0.55, 0.55, 0.55), (0.65, 0.65, 0.65), (0.75, 0.75, 0.75), (0.83, 0.83, 0.83))
-VIEW = dict(elev=22.0, azim=-58.0)   # degrees, matplotlib's camera angles
+VIEW = dict(elev=22.0, azim=-58.0)  # degrees, matplotlib's camera angles
 DAMAGE_CMAP = "coolwarm"
 DAMAGE_LABEL = "joint damage F_d (1)"
 FIG04_NAME = "fig04_fragments"
 FIG05_NAME = "fig05_damage"
-MM = 1e3   # m -> mm
+MM = 1e3  # m -> mm
 
 # the 6 edges of a tet as corner pairs
 TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 
 
 # ------------------------------------------------------------------ geometry (pure numpy)
+
 
 def reference_positions(run_ds):
     """Original positions (4 n_tets, 3) of the split nodes of a run, or None if unknown.
@@ -86,6 +95,7 @@ def reference_positions(run_ds):
     source = mesh_file(run_ds)
     if source is not None and "tet_node_connectivity" in run_ds.variables:
         from cdem.mesh import read_mesh
+
         try:
             points, tets, _ = read_mesh(source)
         except (OSError, ValueError, KeyError, RuntimeError) as exc:  # foreign or unreadable: fall back
@@ -158,13 +168,13 @@ def plane_section(x_ref, n_tets, y0):
     last point).
     """
     n = int(n_tets)
-    y = np.asarray(x_ref)[:, 1].reshape(4, n).T - y0          # (n, 4)
-    y = np.where(y == 0.0, 1e-30, y)                          # a corner on the plane: above
+    y = np.asarray(x_ref)[:, 1].reshape(4, n).T - y0  # (n, 4)
+    y = np.where(y == 0.0, 1e-30, y)  # a corner on the plane: above
     above = y > 0
     cut = np.flatnonzero(above.any(axis=1) & ~above.all(axis=1))
-    ya, yb = y[cut][:, TET_EDGES[:, 0]], y[cut][:, TET_EDGES[:, 1]]   # (m, 6)
+    ya, yb = y[cut][:, TET_EDGES[:, 0]], y[cut][:, TET_EDGES[:, 1]]  # (m, 6)
     crossing = (ya > 0) != (yb > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):   # non-crossing edges are not used
+    with np.errstate(divide="ignore", invalid="ignore"):  # non-crossing edges are not used
         t_all = ya / (ya - yb)
     # keep the (3 or 4) crossing edges, first in edge order
     order = np.argsort(~crossing, axis=1, kind="stable")[:, :4]
@@ -176,7 +186,7 @@ def plane_section(x_ref, n_tets, y0):
     p = cut_points(x_ref, n, cut, a, b, t)
     centre = p[:, :, [0, 2]].mean(axis=1, keepdims=True)
     angle = np.arctan2(p[:, :, 2] - centre[:, :, 1], p[:, :, 0] - centre[:, :, 0])
-    angle[np.arange(4)[None, :] >= count[:, None]] = np.inf     # repeats go last
+    angle[np.arange(4)[None, :] >= count[:, None]] = np.inf  # repeats go last
     ring = np.argsort(angle, axis=1)
     # then repeat the last point of the ring in the unused slots (a degenerate edge)
     ring = np.take_along_axis(ring, np.minimum(np.arange(4)[None, :], count[:, None] - 1), axis=1)
@@ -198,15 +208,15 @@ def face_section(x_ref, x, tri, y0):
     The crossing is found in the original configuration ``x_ref`` and the segment drawn
     in ``x``.  Returns ``(faces, segments)``, the crossed faces (m,) and the segments.
     """
-    y = np.asarray(x_ref)[tri, 1] - y0                         # (n_faces, 3)
+    y = np.asarray(x_ref)[tri, 1] - y0  # (n_faces, 3)
     y = np.where(y == 0.0, 1e-30, y)
     above = y > 0
     faces = np.flatnonzero(above.any(axis=1) & ~above.all(axis=1))
     edges = np.array([[0, 1], [1, 2], [2, 0]])
     ya, yb = y[faces][:, edges[:, 0]], y[faces][:, edges[:, 1]]
-    crossing = (ya > 0) != (yb > 0)                            # exactly 2 of 3
+    crossing = (ya > 0) != (yb > 0)  # exactly 2 of 3
     idx = np.argsort(~crossing, axis=1, kind="stable")[:, :2]
-    with np.errstate(divide="ignore", invalid="ignore"):   # non-crossing edges are not used
+    with np.errstate(divide="ignore", invalid="ignore"):  # non-crossing edges are not used
         t = np.take_along_axis(ya / (ya - yb), idx, axis=1)
     na = tri[faces][np.arange(faces.size)[:, None], edges[idx, 0]]
     nb = tri[faces][np.arange(faces.size)[:, None], edges[idx, 1]]
@@ -215,6 +225,7 @@ def face_section(x_ref, x, tri, y0):
 
 
 # ------------------------------------------------------------------ figures
+
 
 def _new_axes(projection=None, figsize=(6.0, 5.0)):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -298,8 +309,14 @@ def fig04_fragments(run_ds, frag_ds, ax=None, *, title=None, n_distinct=N_DISTIN
         handles = [Patch(color=palette[i], label=f"#{i}: {size[i]:.2f} mm") for i in range(k)]
         if n_frag > k:
             handles.append(Patch(color=GREYS[1], label=f"{n_frag - k} smaller: shared greys"))
-        ax.legend(handles=handles, loc="upper left", fontsize="x-small", title="fragment: size (6V/π)^⅓",
-                  title_fontsize="x-small", framealpha=0.8)
+        ax.legend(
+            handles=handles,
+            loc="upper left",
+            fontsize="x-small",
+            title="fragment: size (6V/π)^⅓",
+            title_fontsize="x-small",
+            framealpha=0.8,
+        )
     return ax
 
 
@@ -323,8 +340,10 @@ def fig05_damage(run_ds, ax=None, *, title=None, colorbar=True, reference=None):
     x_ref = reference if reference is not None else reference_positions(run_ds)
     where = "original"
     if x_ref is None:
-        log.warning("run has no original positions (no t = 0 snapshot, no readable source_mesh): "
-                    "the section plane is placed in the final configuration")
+        log.warning(
+            "run has no original positions (no t = 0 snapshot, no readable source_mesh): "
+            "the section plane is placed in the final configuration"
+        )
         x_ref, where = x, "final"
     centroids = x_ref.reshape(4, n, 3).mean(axis=0)
     volume = np.asarray(a["tet_volume"], dtype=float)
@@ -335,21 +354,19 @@ def fig05_damage(run_ds, ax=None, *, title=None, colorbar=True, reference=None):
     tet, ca, cb, t, _ = plane_section(x_ref, n, y0)
     poly = cut_points(x, n, tet, ca, cb, t)[:, :, [0, 2]] * MM
     norm = Normalize(0.0, 1.0)
-    blocks = PolyCollection(poly, array=damage[tet], cmap=DAMAGE_CMAP, norm=norm,
-                            edgecolors="face", linewidths=0.2)
+    blocks = PolyCollection(poly, array=damage[tet], cmap=DAMAGE_CMAP, norm=norm, edgecolors="face", linewidths=0.2)
     ax.add_collection(blocks)
     tri = interface_triangles(n, a["face_tets"], a["k_a"])
     faces, seg = face_section(x_ref, x, tri, y0)
     face_fd = face_means(f_d)[faces]
-    lines = LineCollection(seg[:, :, [0, 2]] * MM, array=face_fd, cmap=DAMAGE_CMAP, norm=norm,
-                           linewidths=0.9)
+    lines = LineCollection(seg[:, :, [0, 2]] * MM, array=face_fd, cmap=DAMAGE_CMAP, norm=norm, linewidths=0.9)
     ax.add_collection(lines)
     if poly.size:
         lo, hi = poly.reshape(-1, 2).min(axis=0), poly.reshape(-1, 2).max(axis=0)
         pad = 0.03 * float((hi - lo).max())
         ax.set_xlim(lo[0] - pad, hi[0] + pad)
         ax.set_ylim(min(lo[1] - pad, -pad), hi[1] + pad)
-    ax.axhline(0.0, color="black", linewidth=1.2)   # the rigid plane z = 0
+    ax.axhline(0.0, color="black", linewidth=1.2)  # the rigid plane z = 0
     ax.set_aspect("equal")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("z (mm)")
@@ -362,6 +379,7 @@ def fig05_damage(run_ds, ax=None, *, title=None, colorbar=True, reference=None):
 
 
 # ------------------------------------------------------------------ files
+
 
 def save_png_atomic(fig, path):
     """Save a Figure as PNG (:data:`DPI`) to ``path`` via a temporary file."""
@@ -430,5 +448,4 @@ def render_panels(run_paths, fragments_paths, labels, out_dir) -> list[Path]:
     fig5.suptitle("Joint damage on the vertical mid-section")
     fig5.colorbar(axes5[0].collections[0], ax=axes5, label=DAMAGE_LABEL, shrink=0.8)
     out_dir = Path(out_dir)
-    return [save_png_atomic(fig4, out_dir / f"{FIG04_NAME}.png"),
-            save_png_atomic(fig5, out_dir / f"{FIG05_NAME}.png")]
+    return [save_png_atomic(fig4, out_dir / f"{FIG04_NAME}.png"), save_png_atomic(fig5, out_dir / f"{FIG05_NAME}.png")]

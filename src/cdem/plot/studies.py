@@ -4,6 +4,7 @@ stability map, mesh ensemble (Figs. 7, 10, 11 with bands) and model study.
 Drawn from the study tables only; the paper's figures are in :mod:`cdem.plot.figures`,
 whose colours, markers and paper references these share.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,7 +18,11 @@ from cdem.studies.stability import RESIDUAL_FLAG
 
 from .figures import (
     _PAPER_MARKERS,
-    PAPER_LABEL, _finite, _new_figure, _paper, _save,
+    PAPER_LABEL,
+    _finite,
+    _new_figure,
+    _paper,
+    _save,
 )
 
 #: Figures the ensemble target redraws with mean +- spread bands (own directory).
@@ -44,16 +49,30 @@ def stability_figure(ds, paths):
                 stable = bool(sub["stable"].values[j, k])
                 res = float(sub["max_energy_residual"].values[j, k])
                 poor = stable and res > RESIDUAL_FLAG
-                ax.scatter(k, j, s=260, marker="o" if stable else "X",
-                           c=("tab:orange" if poor else "tab:green") if stable else "tab:red", edgecolors="k",
-                           linewidths=0.5, zorder=3)
+                ax.scatter(
+                    k,
+                    j,
+                    s=260,
+                    marker="o" if stable else "X",
+                    c=("tab:orange" if poor else "tab:green") if stable else "tab:red",
+                    edgecolors="k",
+                    linewidths=0.5,
+                    zorder=3,
+                )
                 if stable and res > 1e-3:
-                    ax.annotate(f"{100 * res:.2g} %", (k, j), xytext=(0, -17), textcoords="offset points",
-                                ha="center", fontsize=7)
+                    ax.annotate(
+                        f"{100 * res:.2g} %",
+                        (k, j),
+                        xytext=(0, -17),
+                        textcoords="offset points",
+                        ha="center",
+                        fontsize=7,
+                    )
                 if not stable:
                     t = float(sub["diverged_at"].values[j, k]) * 1e6
-                    ax.annotate(f"{t:.2g} µs", (k, j), xytext=(0, -17), textcoords="offset points",
-                                ha="center", fontsize=7)
+                    ax.annotate(
+                        f"{t:.2g} µs", (k, j), xytext=(0, -17), textcoords="offset points", ha="center", fontsize=7
+                    )
         ax.axvline(np.searchsorted(f, 1.0, side="right") - 0.5, color="0.5", ls="--", lw=0.8)
         ax.set_xticks(range(len(f)), [f"{x:g}" for x in f])
         ax.set_yticks(range(len(alphas)), [f"{a:g}" for a in alphas])
@@ -61,21 +80,37 @@ def stability_figure(ds, paths):
         ax.set_ylim(-0.6, len(alphas) - 0.4)
         ax.set_xlabel("Δt / Δt_crit (solver's estimate)")
         dur = ds.attrs.get("duration")
-        ax.set_title(f"{v:g} m/s, {int(ds['n_tets'].max()):,} tets" + (f", {1e6 * float(dur):g} µs" if dur else ""), fontsize=10)
+        ax.set_title(
+            f"{v:g} m/s, {int(ds['n_tets'].max()):,} tets" + (f", {1e6 * float(dur):g} µs" if dur else ""), fontsize=10
+        )
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("spring stiffness factor α")
-    handles = [plt.Line2D([], [], marker="o", ls="", mfc="tab:green", mec="k", ms=10, label="stable"),
-               plt.Line2D([], [], marker="o", ls="", mfc="tab:orange", mec="k", ms=10,
-                          label=f"not detected, but |residual| > {100 * RESIDUAL_FLAG:g} % E0"),
-               plt.Line2D([], [], marker="X", ls="", mfc="tab:red", mec="k", ms=10, label="diverged (SimulationDiverged)")]
+    handles = [
+        plt.Line2D([], [], marker="o", ls="", mfc="tab:green", mec="k", ms=10, label="stable"),
+        plt.Line2D(
+            [],
+            [],
+            marker="o",
+            ls="",
+            mfc="tab:orange",
+            mec="k",
+            ms=10,
+            label=f"not detected, but |residual| > {100 * RESIDUAL_FLAG:g} % E0",
+        ),
+        plt.Line2D([], [], marker="X", ls="", mfc="tab:red", mec="k", ms=10, label="diverged (SimulationDiverged)"),
+    ]
     axes[0][-1].legend(handles=handles, loc="upper left", fontsize=8, bbox_to_anchor=(1.0, 1.0))
-    fig.suptitle("Stability map: runs stopped by the solver's blow-up detection (×, time of detection); "
-                 "labels on stable runs: largest |energy residual| / E0", fontsize=10)
+    fig.suptitle(
+        "Stability map: runs stopped by the solver's blow-up detection (×, time of detection); "
+        "labels on stable runs: largest |energy residual| / E0",
+        fontsize=10,
+    )
     fig.tight_layout()
     for p in paths:
         Path(p).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(p, dpi=150)
     plt.close(fig)
+
 
 def convergence_figures(ds, paths):
     """Error against wall time per metric (Pareto front drawn), and cohesive zone vs element size."""
@@ -90,11 +125,15 @@ def convergence_figures(ds, paths):
     tol = json.loads(ds.attrs["tolerance"])
     colors = {"resolution": "tab:blue", "stiffness": "tab:orange", "time_step": "tab:green", "elastic": "tab:purple"}
     markers = {"resolution": "o", "stiffness": "s", "time_step": "^", "elastic": "D"}
-    panels = [("d50", "D50: |ΔD50| / D50_finest", True), ("fracture_degree", "D_f: |ΔD_f| (fraction)", True),
-              ("damage_degree", "D_d: |ΔD_d| (fraction)", True),
-              ("broken_area", "broken interface area: relative error", True),
-              ("energy_residual", "max |residual| / E0", True),
-              ("contact_time", "Hertz contact time: relative error", True), ("peak_force", "Hertz peak force: relative error", True)]
+    panels = [
+        ("d50", "D50: |ΔD50| / D50_finest", True),
+        ("fracture_degree", "D_f: |ΔD_f| (fraction)", True),
+        ("damage_degree", "D_d: |ΔD_d| (fraction)", True),
+        ("broken_area", "broken interface area: relative error", True),
+        ("energy_residual", "max |residual| / E0", True),
+        ("contact_time", "Hertz contact time: relative error", True),
+        ("peak_force", "Hertz peak force: relative error", True),
+    ]
     fig, axes = plt.subplots(2, 4, figsize=(19, 8.5))
     axes.ravel()[-1].axis("off")
     for ax, (m, title, logy) in zip(axes.ravel(), panels):
@@ -112,13 +151,30 @@ def convergence_figures(ds, paths):
             floor = min(floor or math.inf, pos.min() / 3 if pos.size else 1e-6)
             y = np.where(y > 0, y, np.nan)
             order = idx[np.argsort(wall[idx])]
-            ax.plot(wall[order], np.where(e[order] > 0, e[order], np.nan), color=colors[g], marker=markers[g], ls=":",
-                    lw=0.8, ms=6, label=SERIES_LABELS[g])
+            ax.plot(
+                wall[order],
+                np.where(e[order] > 0, e[order], np.nan),
+                color=colors[g],
+                marker=markers[g],
+                ls=":",
+                lw=0.8,
+                ms=6,
+                label=SERIES_LABELS[g],
+            )
             for i in idx:
-                case = {"n_tets": int(ds["n_tets"].values[i]), "spring_stiffness_factor": float(ds["spring_stiffness_factor"].values[i]),
-                        "time_step_factor": float(ds["time_step_factor"].values[i])}
-                ax.annotate(point_label(case, g), (wall[i], e[i] if e[i] > 0 else np.nan), xytext=(4, 3),
-                            textcoords="offset points", fontsize=7, color=colors[g])
+                case = {
+                    "n_tets": int(ds["n_tets"].values[i]),
+                    "spring_stiffness_factor": float(ds["spring_stiffness_factor"].values[i]),
+                    "time_step_factor": float(ds["time_step_factor"].values[i]),
+                }
+                ax.annotate(
+                    point_label(case, g),
+                    (wall[i], e[i] if e[i] > 0 else np.nan),
+                    xytext=(4, 3),
+                    textcoords="offset points",
+                    fontsize=7,
+                    color=colors[g],
+                )
         front = np.nonzero(ds[f"pareto_{m}"].values.astype(bool))[0]
         if front.size:
             front = front[np.argsort(wall[front])]
@@ -138,8 +194,11 @@ def convergence_figures(ds, paths):
         ax.set_title(title, fontsize=10)
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7, loc="best")
-    fig.suptitle(f"Error against wall time ({ds.attrs['reference_case']} is the reference; "
-                 f"cheapest within tolerance: {ds.attrs['cheapest_within_tolerance'] or 'none'})", fontsize=11)
+    fig.suptitle(
+        f"Error against wall time ({ds.attrs['reference_case']} is the reference; "
+        f"cheapest within tolerance: {ds.attrs['cheapest_within_tolerance'] or 'none'})",
+        fontsize=11,
+    )
     fig.tight_layout()
     for p in [p for p in paths if "error_vs_wall_time" in str(p)]:
         Path(p).parent.mkdir(parents=True, exist_ok=True)
@@ -159,15 +218,33 @@ def convergence_figures(ds, paths):
         s = ds[f"in_{g}_series"].values.astype(bool) & fr
         a1.scatter(h[s], lz[s], marker=markers[g], color=colors[g], label=SERIES_LABELS[g], zorder=3)
         for i in np.nonzero(s)[0]:
-            a1.annotate(point_label({"n_tets": int(ds["n_tets"].values[i]), "spring_stiffness_factor": float(ds["spring_stiffness_factor"].values[i]),
-                                      "time_step_factor": float(ds["time_step_factor"].values[i])}, g),
-                        (h[i], lz[i]), xytext=(4, 3), textcoords="offset points", fontsize=7, color=colors[g])
+            a1.annotate(
+                point_label(
+                    {
+                        "n_tets": int(ds["n_tets"].values[i]),
+                        "spring_stiffness_factor": float(ds["spring_stiffness_factor"].values[i]),
+                        "time_step_factor": float(ds["time_step_factor"].values[i]),
+                    },
+                    g,
+                ),
+                (h[i], lz[i]),
+                xytext=(4, 3),
+                textcoords="offset points",
+                fontsize=7,
+                color=colors[g],
+            )
     hh = np.linspace(np.nanmin(h) * 0.8, np.nanmax(h) * 1.15, 10)
     a1.plot(hh, hh, "k--", lw=0.8, label="zone = element length")
     a1.axhline(static, color="0.5", ls=":", label=f"static zone E Gft/σt0² = {static:.1f} mm")
     if "in_under_resolved_series" in ds and ds["in_under_resolved_series"].values.any():
         g_ur = float(np.nanmin(ds["fracture_energy_factor"].values))
-        a1.axhline(static * g_ur, color="tab:red", ls=":", lw=0.8, label=f"static zone with Gf x {g_ur:g} = {static * g_ur:.2f} mm")
+        a1.axhline(
+            static * g_ur,
+            color="tab:red",
+            ls=":",
+            lw=0.8,
+            label=f"static zone with Gf x {g_ur:g} = {static * g_ur:.2f} mm",
+        )
     a1.set_yscale("log")
     a1.set_xlabel("element length L (mm, median spring length)")
     a1.set_ylabel("cohesive-zone length (mm, median, rate-enhanced)")
@@ -182,8 +259,13 @@ def convergence_figures(ds, paths):
         s = s[np.argsort(ds["n_tets"].values[s])]
         a2.plot(r[s], ds["d50"].values[s] * 1e3, marker=markers[g], color=colors[g], label=SERIES_LABELS[g])
         for i in s:
-            a2.annotate(f"{int(ds['n_tets'].values[i]):,}", (r[i], ds["d50"].values[i] * 1e3), xytext=(4, 3),
-                        textcoords="offset points", fontsize=7)
+            a2.annotate(
+                f"{int(ds['n_tets'].values[i]):,}",
+                (r[i], ds["d50"].values[i] * 1e3),
+                xytext=(4, 3),
+                textcoords="offset points",
+                fontsize=7,
+            )
     a2.set_xscale("log")
     a2.axvline(1.0, color="tab:red", ls="--", lw=0.9, label="zone = element (below: under-resolved)")
     a2.set_xlabel("cohesive-zone length / element length")
@@ -199,6 +281,7 @@ def convergence_figures(ds, paths):
 
 
 _SERIES_COLORS = ("tab:blue", "tab:red")
+
 
 def _bands(ax, ens, series, scale):
     """Mean line, mean +- spread*std band, min-max whiskers, members as faint points, paper markers."""
@@ -216,17 +299,41 @@ def _bands(ax, ens, series, scale):
         mean = np.asarray(ens[f"{name}_mean"].values, float) * scale
         std = np.asarray(ens[f"{name}_std"].values, float) * scale
         ok = np.isfinite(mean)
-        ax.fill_between(v[ok], (mean - k_spread * std)[ok], (mean + k_spread * std)[ok],
-                        color=color, alpha=0.22, linewidth=0, zorder=1)
-        ax.plot(v[ok], mean[ok], color=color, linestyle=linestyle, marker=marker, markersize=6,
-                markeredgecolor="0.2", zorder=3)
+        ax.fill_between(
+            v[ok],
+            (mean - k_spread * std)[ok],
+            (mean + k_spread * std)[ok],
+            color=color,
+            alpha=0.22,
+            linewidth=0,
+            zorder=1,
+        )
+        ax.plot(
+            v[ok],
+            mean[ok],
+            color=color,
+            linestyle=linestyle,
+            marker=marker,
+            markersize=6,
+            markeredgecolor="0.2",
+            zorder=3,
+        )
         if name in ens:
             members = np.asarray(ens[name].values, float) * scale  # (seed, velocity)
             for row in members:
                 x, y = _finite(v + offset, row)
                 ax.scatter(x, y, s=10, color=color, alpha=0.35, linewidths=0, zorder=2)
-        handles.append(Line2D([], [], color=color, linestyle=linestyle, marker=marker,
-                              markeredgecolor="0.2", label=f"{label}, mean of {n_members} meshes"))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color=color,
+                linestyle=linestyle,
+                marker=marker,
+                markeredgecolor="0.2",
+                label=f"{label}, mean of {n_members} meshes",
+            )
+        )
         handles.append(Patch(facecolor=color, alpha=0.22, label=f"mean $\\pm$ {k_spread:g} std"))
         pname = f"paper_{name}"
         if pname in ens:
@@ -235,13 +342,14 @@ def _bands(ax, ens, series, scale):
             keep = np.isfinite(pv)
             if keep.any():
                 ax.plot(v[keep], pv[keep], color=color, **_paper(pmarker))
-                handles.append(Line2D([], [], color=color, label=f"{PAPER_LABEL}, {label}",
-                                      **_paper(pmarker)))
-    handles.append(Line2D([], [], linestyle="none", marker="o", markersize=4, color="0.4",
-                          alpha=0.5, label="ensemble members"))
+                handles.append(Line2D([], [], color=color, label=f"{PAPER_LABEL}, {label}", **_paper(pmarker)))
+    handles.append(
+        Line2D([], [], linestyle="none", marker="o", markersize=4, color="0.4", alpha=0.5, label="ensemble members")
+    )
     ax.set_xlabel("Impact velocity (m/s)")
     ax.grid(True, alpha=0.3)
     return handles
+
 
 def fig_d50_bands(ens):
     """Fig. 7 over the ensemble: D50 (mm), mean +- spread and members."""
@@ -253,27 +361,30 @@ def fig_d50_bands(ens):
     ax.legend(handles=handles, fontsize="small", loc="best")
     return fig
 
+
 def fig_degrees_bands(ens):
     """Fig. 10 over the ensemble: final D_f and D_d (%)."""
     fig, ax = _new_figure()
-    handles = _bands(ax, ens, [("fracture_degree", "$D_f$", "o", "-"),
-                               ("damage_degree", "$D_d$", "^", "--")], 100.0)
+    handles = _bands(ax, ens, [("fracture_degree", "$D_f$", "o", "-"), ("damage_degree", "$D_d$", "^", "--")], 100.0)
     ax.set_ylim(bottom=0)
     ax.set_ylabel("Final degree (%)")
     ax.set_title("Fig. 10  Fracture and damage degree: mesh ensemble")
     ax.legend(handles=handles, fontsize="x-small", loc="lower right")
     return fig
 
+
 def fig_damage_factors_bands(ens):
     """Fig. 11 over the ensemble: F_AT and F_AC."""
     fig, ax = _new_figure()
-    handles = _bands(ax, ens, [("mean_tensile_damage", "$F_{AT}$", "o", "-"),
-                               ("mean_shear_damage", "$F_{AC}$", "s", "--")], 1.0)
+    handles = _bands(
+        ax, ens, [("mean_tensile_damage", "$F_{AT}$", "o", "-"), ("mean_shear_damage", "$F_{AC}$", "s", "--")], 1.0
+    )
     ax.set_ylim(bottom=0)
     ax.set_ylabel("Mean damage factor (1)")
     ax.set_title("Fig. 11  Mean damage factors: mesh ensemble")
     ax.legend(handles=handles, fontsize="x-small", loc="lower right")
     return fig
+
 
 def make_ensemble_figures(ensemble_path, outdir):
     """Figs. 7, 10, 11 with ensemble bands from an ensemble dataset (cdem.studies.ensemble)."""
@@ -292,6 +403,7 @@ def make_ensemble_figures(ensemble_path, outdir):
         written += _save(builders[name](ens), outdir, name)
     return written
 
+
 #: Panels of the model-study figure: (quantity, label, scale).
 _MODEL_PANELS = (
     ("d50", "D50 (mm)", 1e3),
@@ -304,13 +416,13 @@ _MODEL_PANELS = (
     ("wall_friction_energy_fraction", "wall friction / $E_0$ (%)", 100.0),
 )
 
+
 def fig_model_study(ms):
     """Each variant's value per mesh (points) and mean, against the baseline's ensemble band."""
     panels = [p for p in _MODEL_PANELS if p[0] in ms]
     ncols = 4
     nrows = math.ceil(len(panels) / ncols)
-    fig, axes = _new_figure(width=13.0, height=2.9 * nrows + 0.6, nrows=nrows, ncols=ncols,
-                            squeeze=False)
+    fig, axes = _new_figure(width=13.0, height=2.9 * nrows + 0.6, nrows=nrows, ncols=ncols, squeeze=False)
     variants = [str(v) for v in ms["variant"].values]
     x = np.arange(len(variants))
     for ax, (name, label, scale) in zip(axes.ravel(), panels):
@@ -323,18 +435,21 @@ def fig_model_study(ms):
         for i in range(len(variants)):
             y = vals[i]
             ax.scatter(np.full(y.shape, x[i]), y, s=14, color="0.35", alpha=0.7, zorder=3)
-            ax.plot([x[i] - 0.25, x[i] + 0.25], [np.nanmean(y)] * 2, color="tab:red", linewidth=2,
-                    zorder=4)
+            ax.plot([x[i] - 0.25, x[i] + 0.25], [np.nanmean(y)] * 2, color="tab:red", linewidth=2, zorder=4)
         ax.set_xticks(x, variants, rotation=35, ha="right", fontsize="small")
         ax.set_title(label, fontsize="medium")
         ax.grid(True, axis="y", alpha=0.3)
-    for ax in axes.ravel()[len(panels):]:
+    for ax in axes.ravel()[len(panels) :]:
         ax.set_visible(False)
     v = ms.attrs.get("impact_velocity", float("nan"))
     n = ms.attrs.get("ensemble_members", "?")
-    fig.suptitle(f"Model study at {float(v):g} m/s: points = meshes, red = mean over meshes, "
-                 f"blue band = ensemble mean $\\pm$ std of the baseline ({n} meshes)", fontsize="medium")
+    fig.suptitle(
+        f"Model study at {float(v):g} m/s: points = meshes, red = mean over meshes, "
+        f"blue band = ensemble mean $\\pm$ std of the baseline ({n} meshes)",
+        fontsize="medium",
+    )
     return fig
+
 
 def make_model_study_figures(model_study_path, outdir):
     """The model-study figure (PNG and PDF) from the dataset of cdem.studies.model_study.build_model_study."""

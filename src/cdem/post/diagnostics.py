@@ -11,6 +11,7 @@ face of the containing tet.
 
 Command line (the workflow's model study): ``cdem contacts RUN.nc -o contacts.json``.
 """
+
 from __future__ import annotations
 
 import json
@@ -27,8 +28,9 @@ def _split_node_ids(n_tets):
     return np.arange(4)[None, :] * n_tets + np.arange(n_tets)[:, None]
 
 
-def interpenetrations(node_position, tet_node_connectivity, face_tets, node_velocity=None,
-                      node_mass=None, chunk=200_000):
+def interpenetrations(
+    node_position, tet_node_connectivity, face_tets, node_velocity=None, node_mass=None, chunk=200_000
+):
     """Split nodes inside blocks that are neither their own block nor a face neighbour.
 
     Parameters
@@ -96,10 +98,19 @@ def interpenetrations(node_position, tet_node_connectivity, face_tets, node_velo
     else:
         neighbour_keys = np.empty(0, np.int64)
 
-    result = dict(count=0, count_never_adjacent=0, max_depth=0.0, mean_depth=0.0,
-                  max_depth_over_element=0.0, volume_fraction=0.0, count_over_1pct=0,
-                  count_over_10pct=0, volume_fraction_over_10pct=0.0, n_tets=int(n),
-                  element_length=element)
+    result = dict(
+        count=0,
+        count_never_adjacent=0,
+        max_depth=0.0,
+        mean_depth=0.0,
+        max_depth_over_element=0.0,
+        volume_fraction=0.0,
+        count_over_1pct=0,
+        count_over_10pct=0,
+        volume_fraction_over_10pct=0.0,
+        n_tets=int(n),
+        element_length=element,
+    )
     with_energy = node_velocity is not None and node_mass is not None
     if with_energy:
         vel = np.asarray(node_velocity, dtype=float)
@@ -115,7 +126,7 @@ def interpenetrations(node_position, tet_node_connectivity, face_tets, node_velo
     involved = np.zeros(n, dtype=bool)
     involved_deep = np.zeros(n, dtype=bool)
     for start in range(0, 4 * n, chunk):
-        pts = x[start:start + chunk]
+        pts = x[start : start + chunk]
         hits = tree.query_ball_point(pts, search)
         lens = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
         if not lens.sum():
@@ -152,13 +163,17 @@ def interpenetrations(node_position, tet_node_connectivity, face_tets, node_velo
     if pen.any():
         d = node_depth[pen]
         total = volume.sum()
-        result.update(count=int(pen.sum()), count_never_adjacent=int(node_never.sum()),
-                      max_depth=float(d.max()), mean_depth=float(d.mean()),
-                      max_depth_over_element=float(d.max() / element) if element > 0 else float("nan"),
-                      volume_fraction=float(volume[involved].sum() / total) if total > 0 else float("nan"),
-                      count_over_1pct=int((d > 0.01 * element).sum()),
-                      count_over_10pct=int((d > 0.10 * element).sum()),
-                      volume_fraction_over_10pct=float(volume[involved_deep].sum() / total) if total > 0 else float("nan"))
+        result.update(
+            count=int(pen.sum()),
+            count_never_adjacent=int(node_never.sum()),
+            max_depth=float(d.max()),
+            mean_depth=float(d.mean()),
+            max_depth_over_element=float(d.max() / element) if element > 0 else float("nan"),
+            volume_fraction=float(volume[involved].sum() / total) if total > 0 else float("nan"),
+            count_over_1pct=int((d > 0.01 * element).sum()),
+            count_over_10pct=int((d > 0.10 * element).sum()),
+            volume_fraction_over_10pct=float(volume[involved_deep].sum() / total) if total > 0 else float("nan"),
+        )
         if with_energy:
             nodes = np.flatnonzero(pen)
             v_tet = vel[ids[node_tet[nodes]]].mean(axis=1)
@@ -171,8 +186,13 @@ def run_interpenetrations(run_ds):
     """:func:`interpenetrations` of a run dataset's final state (plus its velocity)."""
     density = json.loads(run_ds.attrs.get("config", "{}")).get("material", {}).get("density", 3200.0)
     mass = np.tile(density * np.asarray(run_ds["tet_volume"].values, float) / 4.0, 4)  # node k*n + e
-    out = interpenetrations(run_ds["node_position"].values, run_ds["tet_node_connectivity"].values,
-                            run_ds["face_tets"].values, run_ds["node_velocity"].values, mass)
+    out = interpenetrations(
+        run_ds["node_position"].values,
+        run_ds["tet_node_connectivity"].values,
+        run_ds["face_tets"].values,
+        run_ds["node_velocity"].values,
+        mass,
+    )
     e0 = float(run_ds["initial_kinetic_energy"].values)
     out["relative_kinetic_energy_fraction"] = out["relative_kinetic_energy"] / e0 if e0 > 0 else float("nan")
     out["impact_velocity"] = float(run_ds["impact_velocity"].values)

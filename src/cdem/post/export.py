@@ -50,6 +50,7 @@ Every file is written to a hidden temporary file in the target directory and
 renamed into place (``os.replace``); the PVD collections are written last, so a
 PVD never lists a file that does not exist.
 """
+
 from __future__ import annotations
 
 import logging
@@ -59,27 +60,39 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from cdem.post.fragments import label_fragments
 from cdem.io import CdemInputError, open_cdem_dataset
+from cdem.post.fragments import label_fragments
 from cdem.sim.topology import FACE_CORNERS
 
 log = logging.getLogger(__name__)
 
 #: Variables of a run file that export and rendering need.
 EXPORT_VARIABLES = (
-    "node_position", "node_velocity", "tet_volume", "tet_node_connectivity", "face_tets",
-    "spring_area", "spring_tensile_damage", "spring_shear_damage", "spring_broken",
+    "node_position",
+    "node_velocity",
+    "tet_volume",
+    "tet_node_connectivity",
+    "face_tets",
+    "spring_area",
+    "spring_tensile_damage",
+    "spring_shear_damage",
+    "spring_broken",
 )
 #: Extra variables needed for the snapshot series (all or none of them).
 SNAPSHOT_VARIABLES = (
-    "snapshot_time", "snapshot_node_position", "snapshot_node_velocity", "snapshot_spring_broken",
-    "snapshot_spring_tensile_damage", "snapshot_spring_shear_damage",
+    "snapshot_time",
+    "snapshot_node_position",
+    "snapshot_node_velocity",
+    "snapshot_spring_broken",
+    "snapshot_spring_tensile_damage",
+    "snapshot_spring_shear_damage",
 )
 BLOCK_CELL_FIELDS = ("fragment_id", "fragment_size", "velocity", "damage")
 INTERFACE_CELL_FIELDS = ("F_dt", "F_dc", "F_d", "broken_fraction", "fragment_a", "fragment_b")
 
 
 # ------------------------------------------------------------------ topology (pure numpy)
+
 
 def face_corner(tets, face_tets):
     """Corner opposite each interior face in its blocks A and B.
@@ -92,11 +105,12 @@ def face_corner(tets, face_tets):
     tets = np.asarray(tets, dtype=np.int64)
     face_tets = np.asarray(face_tets, dtype=np.int64).reshape(-1, 2)
     ta, tb = tets[face_tets[:, 0]], tets[face_tets[:, 1]]
-    a_in_b = (ta[:, :, None] == tb[:, None, :]).any(axis=2)   # (n_faces, 4)
+    a_in_b = (ta[:, :, None] == tb[:, None, :]).any(axis=2)  # (n_faces, 4)
     b_in_a = (tb[:, :, None] == ta[:, None, :]).any(axis=2)
     if not (np.all(a_in_b.sum(axis=1) == 3) and np.all(b_in_a.sum(axis=1) == 3)):
-        raise ValueError("face_tets and tet_node_connectivity disagree: "
-                         "some pair of blocks does not share exactly 3 mesh nodes")
+        raise ValueError(
+            "face_tets and tet_node_connectivity disagree: some pair of blocks does not share exactly 3 mesh nodes"
+        )
     return np.argmin(a_in_b, axis=1), np.argmin(b_in_a, axis=1)
 
 
@@ -147,6 +161,7 @@ def fragment_surface_slots(n_tets, face_tets, k_a, k_b, labels):
 
 # ------------------------------------------------------------------ fields (pure numpy)
 
+
 def joint_damage(f_dt, f_dc):
     """Joint damage F_d = max(F_dt, F_dc) per spring (MODEL.md §3, eqs. 20-21)."""
     return np.maximum(np.asarray(f_dt, dtype=float), np.asarray(f_dc, dtype=float))
@@ -191,6 +206,7 @@ def fragment_sizes(labels, tet_volume):
 
 # ------------------------------------------------------------------ states of a run
 
+
 def run_arrays(run_ds, what="run dataset"):
     """The static arrays of a run as a dict of numpy arrays, plus ``k_a`` and ``k_b``.
 
@@ -222,26 +238,32 @@ def run_states(run_ds, what="run dataset"):
         raise CdemInputError(f"{what}: run dataset has snapshots but lacks: {', '.join(missing)}")
     if present:
         for i, t in enumerate(np.asarray(run_ds["snapshot_time"].values, dtype=float)):
-            states.append(dict(
-                time=float(t),
-                x=np.asarray(run_ds["snapshot_node_position"].values[i]),
-                v=np.asarray(run_ds["snapshot_node_velocity"].values[i]),
-                f_dt=np.asarray(run_ds["snapshot_spring_tensile_damage"].values[i]),
-                f_dc=np.asarray(run_ds["snapshot_spring_shear_damage"].values[i]),
-                broken=np.asarray(run_ds["snapshot_spring_broken"].values[i]),
-            ))
+            states.append(
+                dict(
+                    time=float(t),
+                    x=np.asarray(run_ds["snapshot_node_position"].values[i]),
+                    v=np.asarray(run_ds["snapshot_node_velocity"].values[i]),
+                    f_dt=np.asarray(run_ds["snapshot_spring_tensile_damage"].values[i]),
+                    f_dc=np.asarray(run_ds["snapshot_spring_shear_damage"].values[i]),
+                    broken=np.asarray(run_ds["snapshot_spring_broken"].values[i]),
+                )
+            )
     final_time = float(run_ds["time"].values[-1]) if "time" in run_ds.variables else float("nan")
     dt = float(run_ds["time_step"].values) if "time_step" in run_ds.variables else 0.0
     if states and abs(states[-1]["time"] - final_time) <= 0.5 * dt:
         log.info("%s: last snapshot at the final time %.6g s; final state not repeated", what, final_time)
         return states
-    states.append(dict(
-        time=final_time,
-        x=np.asarray(run_ds["node_position"].values), v=np.asarray(run_ds["node_velocity"].values),
-        f_dt=np.asarray(run_ds["spring_tensile_damage"].values),
-        f_dc=np.asarray(run_ds["spring_shear_damage"].values),
-        broken=np.asarray(run_ds["spring_broken"].values), final=True,
-    ))
+    states.append(
+        dict(
+            time=final_time,
+            x=np.asarray(run_ds["node_position"].values),
+            v=np.asarray(run_ds["node_velocity"].values),
+            f_dt=np.asarray(run_ds["spring_tensile_damage"].values),
+            f_dc=np.asarray(run_ds["spring_shear_damage"].values),
+            broken=np.asarray(run_ds["spring_broken"].values),
+            final=True,
+        )
+    )
     return states
 
 
@@ -265,7 +287,8 @@ def state_meshes(a, state, labels=None, sizes=None):
     v = np.asarray(state["v"], dtype=float)
 
     blocks = meshio.Mesh(
-        x, [("tetra", np.arange(4 * n, dtype=np.int64).reshape(4, n).T)],
+        x,
+        [("tetra", np.arange(4 * n, dtype=np.int64).reshape(4, n).T)],
         point_data={"velocity": v},
         cell_data={
             "fragment_id": [labels],
@@ -276,7 +299,8 @@ def state_meshes(a, state, labels=None, sizes=None):
     )
     face_tets = np.asarray(a["face_tets"], dtype=np.int64)
     interfaces = meshio.Mesh(
-        x, [("triangle", interface_triangles(n, face_tets, a["k_a"]))],
+        x,
+        [("triangle", interface_triangles(n, face_tets, a["k_a"]))],
         cell_data={
             "F_dt": [face_means(state["f_dt"])],
             "F_dc": [face_means(state["f_dc"])],
@@ -290,6 +314,7 @@ def state_meshes(a, state, labels=None, sizes=None):
 
 
 # ------------------------------------------------------------------ writing
+
 
 def _tmp_for(path):
     return path.with_name(f".{path.name}.tmp-{os.getpid()}")
@@ -313,9 +338,11 @@ def write_vtu_atomic(mesh, path):
 
 def pvd_text(entries):
     """PVD collection XML for ``entries`` = [(time in s, file name relative to the PVD)]."""
-    lines = ['<?xml version="1.0"?>',
-             '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
-             "  <Collection>"]
+    lines = [
+        '<?xml version="1.0"?>',
+        '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+        "  <Collection>",
+    ]
     for time, name in entries:
         lines.append(f'    <DataSet timestep="{float(time):.9g}" group="" part="0" file={quoteattr(str(name))}/>')
     lines += ["  </Collection>", "</VTKFile>", ""]
@@ -356,8 +383,9 @@ def final_fragments(fragments_path, n_tets):
     labels = np.asarray(frag["tet_fragment"].values, dtype=np.int64)
     diameter = np.asarray(frag["fragment_equivalent_diameter"].values, dtype=float)
     if labels.size != n_tets:
-        raise CdemInputError(f"{fragments_path}: {labels.size} tets, but the run has {n_tets}: "
-                             "not the fragments of this run")
+        raise CdemInputError(
+            f"{fragments_path}: {labels.size} tets, but the run has {n_tets}: not the fragments of this run"
+        )
     if labels.size and (labels.min() < 0 or labels.max() >= diameter.size):
         raise CdemInputError(f"{fragments_path}: tet_fragment out of range of the fragment table")
     return labels, diameter[labels]

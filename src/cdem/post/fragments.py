@@ -24,6 +24,7 @@ Post-processing of a finished run (Liu, Feng, Lin 2022, eqs. 16-21):
 Data conventions (the solver's): split node id = k * n_tets + e is corner k of tet e;
 spring s = 3 f + i is the i-th spring of interior face f, whose tets are face_tets[f].
 """
+
 import json
 
 import numpy as np
@@ -34,8 +35,14 @@ from scipy.sparse.csgraph import connected_components
 from cdem.variables import QUANTITIES
 
 RUN_VARIABLES = (
-    "node_position", "node_velocity", "tet_volume", "face_tets",
-    "spring_area", "spring_tensile_damage", "spring_shear_damage", "spring_broken",
+    "node_position",
+    "node_velocity",
+    "tet_volume",
+    "face_tets",
+    "spring_area",
+    "spring_tensile_damage",
+    "spring_shear_damage",
+    "spring_broken",
 )
 
 #: Fragment rules (``numerics.fragment_rule``): the number of broken springs, of a
@@ -49,12 +56,10 @@ def _sum_by(index, values, n):
     values = np.asarray(values, dtype=float)
     if values.ndim == 1:
         return np.bincount(index, weights=values, minlength=n)
-    return np.stack([np.bincount(index, weights=values[:, j], minlength=n)
-                     for j in range(values.shape[1])], axis=1)
+    return np.stack([np.bincount(index, weights=values[:, j], minlength=n) for j in range(values.shape[1])], axis=1)
 
 
-def label_fragments(n_tets, face_tets, spring_broken, tet_volume=None,
-                    rule=DEFAULT_FRAGMENT_RULE):
+def label_fragments(n_tets, face_tets, spring_broken, tet_volume=None, rule=DEFAULT_FRAGMENT_RULE):
     """Label the fragments: connected components of tets (MODEL.md section 5).
 
     Two tets are joined across face f according to `rule` (:data:`FRAGMENT_RULES`):
@@ -67,15 +72,15 @@ def label_fragments(n_tets, face_tets, spring_broken, tet_volume=None,
     Returns labels (n_tets,) int64 in 0..n_fragments-1.
     """
     if rule not in FRAGMENT_RULES:
-        raise ValueError(f"unknown fragment rule {rule!r}; expected one of "
-                         + ", ".join(repr(r) for r in FRAGMENT_RULES))
+        raise ValueError(
+            f"unknown fragment rule {rule!r}; expected one of " + ", ".join(repr(r) for r in FRAGMENT_RULES)
+        )
     face_tets = np.asarray(face_tets, dtype=np.int64).reshape(-1, 2)
     broken = np.asarray(spring_broken).reshape(-1, 3) != 0
     if broken.shape[0] != face_tets.shape[0]:
         raise ValueError("spring_broken must have 3 springs per face of face_tets")
     joined = face_tets[broken.sum(axis=1) < FRAGMENT_RULES[rule]]
-    adjacency = coo_matrix((np.ones(len(joined)), (joined[:, 0], joined[:, 1])),
-                           shape=(n_tets, n_tets))
+    adjacency = coo_matrix((np.ones(len(joined)), (joined[:, 0], joined[:, 1])), shape=(n_tets, n_tets))
     n_comp, comp = connected_components(adjacency, directed=False)
     # np.unique's first-occurrence index of each component is its smallest tet index
     _, first_tet = np.unique(comp, return_index=True)
@@ -101,7 +106,7 @@ def _sieve_size(node_frag, node_position, n_frag):
     d = node_position - mean[node_frag]
     outer = (d[:, :, None] * d[:, None, :]).reshape(-1, 9)
     cov = (_sum_by(node_frag, outer, n_frag) / count[:, None]).reshape(-1, 3, 3)
-    _, axes = np.linalg.eigh(cov)                      # columns are the principal axes
+    _, axes = np.linalg.eigh(cov)  # columns are the principal axes
     proj = np.einsum("ni,nij->nj", d, axes[node_frag])
     hi = np.full((n_frag, 3), -np.inf)
     lo = np.full((n_frag, 3), np.inf)
@@ -122,7 +127,7 @@ def interior_damage(labels, face_tets, spring_area, spring_damage):
     labels = np.asarray(labels, dtype=np.int64)
     n_frag = int(labels.max()) + 1 if labels.size else 0
     face_tets = np.asarray(face_tets, dtype=np.int64).reshape(-1, 2)
-    frag_a = np.repeat(labels[face_tets[:, 0]], 3)     # spring s = 3 f + i
+    frag_a = np.repeat(labels[face_tets[:, 0]], 3)  # spring s = 3 f + i
     frag_b = np.repeat(labels[face_tets[:, 1]], 3)
     inside = frag_a == frag_b
     owner = frag_a[inside]
@@ -135,8 +140,17 @@ def interior_damage(labels, face_tets, spring_area, spring_damage):
         return np.where(n_springs > 0, weighted / total, np.nan), total
 
 
-def fragment_properties(labels, tet_volume, density, node_position, node_velocity,
-                        face_tets, spring_area, spring_tensile_damage, spring_shear_damage):
+def fragment_properties(
+    labels,
+    tet_volume,
+    density,
+    node_position,
+    node_velocity,
+    face_tets,
+    spring_area,
+    spring_tensile_damage,
+    spring_shear_damage,
+):
     """Per-fragment size, mass, kinematics and damage factors.
 
     `labels` (n_tets,) must use every label 0..n_frag-1 (as `label_fragments` does).
@@ -160,7 +174,7 @@ def fragment_properties(labels, tet_volume, density, node_position, node_velocit
 
     pos = np.asarray(node_position, dtype=float)
     vel = np.asarray(node_velocity, dtype=float)
-    tet_pos = pos.reshape(4, n_tets, 3).mean(axis=0)   # node k * n_tets + e
+    tet_pos = pos.reshape(4, n_tets, 3).mean(axis=0)  # node k * n_tets + e
     tet_vel = vel.reshape(4, n_tets, 3).mean(axis=0)
     tet_mass_sum = np.bincount(labels, weights=tet_mass, minlength=n_frag)[:, None]
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -234,7 +248,7 @@ def d50(size, mass):
         return float(sizes[0])
     if 0.5 >= position[-1]:
         return float(sizes[-1])
-    k = int(np.searchsorted(position, 0.5, side="right")) - 1   # p_k <= 0.5 < p_{k+1}
+    k = int(np.searchsorted(position, 0.5, side="right")) - 1  # p_k <= 0.5 < p_{k+1}
     p0, p1 = position[k], position[k + 1]
     t = (0.5 - p0) / (p1 - p0)
     return float(np.exp(np.log(sizes[k]) + t * (np.log(sizes[k + 1]) - np.log(sizes[k]))))
@@ -247,6 +261,7 @@ def mean_damage(tensile_damage, shear_damage, weights=None):
     interface); with `weights` (e.g. the fragment masses) the weighted mean over
     them. Returns (F_AT, F_AC); each NaN if no fragment has a finite value.
     """
+
     def mean(x):
         x = np.asarray(x, dtype=float)
         keep = np.isfinite(x)
@@ -256,6 +271,7 @@ def mean_damage(tensile_damage, shear_damage, weights=None):
             return float(x[keep].mean())
         w = np.asarray(weights, dtype=float)[keep]
         return float(np.sum(w * x[keep]) / np.sum(w)) if np.sum(w) > 0 else float("nan")
+
     return mean(tensile_damage), mean(shear_damage)
 
 
@@ -269,15 +285,18 @@ def _q(dims, data, name, **extra):
     return _var(dims, data, units, long_name, **extra)
 
 
-_D50_COMMENT = ("mass-median of the empirical grading curve: each distinct size at the "
-                "middle of its own mass step, log(size) interpolated between these "
-                "plotting positions, clamped to the smallest/largest size (cdem.post.fragments.d50)")
-_DAMAGE_COMMENT = ("over the springs of the faces inside each fragment (both tets in it); "
-                   "fragments without an interior interface are left out")
+_D50_COMMENT = (
+    "mass-median of the empirical grading curve: each distinct size at the "
+    "middle of its own mass step, log(size) interpolated between these "
+    "plotting positions, clamped to the smallest/largest size (cdem.post.fragments.d50)"
+)
+_DAMAGE_COMMENT = (
+    "over the springs of the faces inside each fragment (both tets in it); "
+    "fragments without an interior interface are left out"
+)
 
 
-def fragments_dataset(labels, props, impact_velocity=None, attrs=None,
-                      rule=DEFAULT_FRAGMENT_RULE):
+def fragments_dataset(labels, props, impact_velocity=None, attrs=None, rule=DEFAULT_FRAGMENT_RULE):
     """Build the fragments dataset (CF units and long_name on every variable).
 
     Dimensions: `fragment`, `xyz` (3), `tet`, `grading_point` (grading curve of the
@@ -304,46 +323,51 @@ def fragments_dataset(labels, props, impact_velocity=None, attrs=None,
         "fragment_n_tets": _var(frag, props["n_tets"], "1", "number of tetrahedra in fragment"),
         "fragment_volume": _var(frag, props["volume"], "m3", "fragment volume (reference tet volumes)"),
         "fragment_mass": _var(frag, mass, "kg", "fragment mass"),
-        "fragment_equivalent_diameter": _var(frag, props["equivalent_diameter"], "m",
-                                             "equivalent sphere diameter (6V/pi)^(1/3)"),
-        "fragment_sieve_size": _var(frag, props["sieve_size"], "m",
-                                    "intermediate principal extent of fragment (sieve size)"),
+        "fragment_equivalent_diameter": _var(
+            frag, props["equivalent_diameter"], "m", "equivalent sphere diameter (6V/pi)^(1/3)"
+        ),
+        "fragment_sieve_size": _var(
+            frag, props["sieve_size"], "m", "intermediate principal extent of fragment (sieve size)"
+        ),
         "fragment_centroid": _var(vec, props["centroid"], "m", "mass-weighted fragment centroid"),
         "fragment_velocity": _var(vec, props["velocity"], "m s-1", "mass-weighted fragment velocity"),
-        "fragment_tensile_damage": _q(frag, tensile, "fragment_tensile_damage",
-                                      comment="NaN: no interior interface (single tet)"),
-        "fragment_shear_damage": _q(frag, shear, "fragment_shear_damage",
-                                    comment="NaN: no interior interface (single tet)"),
+        "fragment_tensile_damage": _q(
+            frag, tensile, "fragment_tensile_damage", comment="NaN: no interior interface (single tet)"
+        ),
+        "fragment_shear_damage": _q(
+            frag, shear, "fragment_shear_damage", comment="NaN: no interior interface (single tet)"
+        ),
         "grading_size": _var(gp, g_size, "m", "equivalent diameter of grading curve point"),
-        "grading_passing": _var(gp, g_pass, "1",
-                                "mass fraction passing (equivalent diameter <= grading_size)"),
+        "grading_passing": _var(gp, g_pass, "1", "mass fraction passing (equivalent diameter <= grading_size)"),
         "grading_plotting_position": _q(gp, g_pos, "grading_plotting_position"),
         "grading_sieve_size": _var(sp, s_size, "m", "sieve size of grading curve point"),
-        "grading_sieve_passing": _var(sp, s_pass, "1",
-                                      "mass fraction passing (sieve size <= grading_sieve_size)"),
+        "grading_sieve_passing": _var(sp, s_pass, "1", "mass fraction passing (sieve size <= grading_sieve_size)"),
         "grading_sieve_plotting_position": _q(sp, s_pos, "grading_sieve_plotting_position"),
         "d50": _q((), d50(props["equivalent_diameter"], mass), "d50", comment=_D50_COMMENT),
         "d50_sieve": _q((), d50(props["sieve_size"], mass), "d50_sieve", comment=_D50_COMMENT),
         "fragment_count": _q((), np.int64(mass.size), "fragment_count"),
         "fragments_without_interior_interface": _q(
-            (), np.int64(np.count_nonzero(~has_interior)), "fragments_without_interior_interface"),
+            (), np.int64(np.count_nonzero(~has_interior)), "fragments_without_interior_interface"
+        ),
         "fragments_with_interior_interface": _q(
-            (), np.int64(np.count_nonzero(has_interior)), "fragments_with_interior_interface"),
-        "largest_fragment_mass_fraction": _q((), mass.max() / total if mass.size and total > 0
-                                             else np.nan, "largest_fragment_mass_fraction"),
+            (), np.int64(np.count_nonzero(has_interior)), "fragments_with_interior_interface"
+        ),
+        "largest_fragment_mass_fraction": _q(
+            (), mass.max() / total if mass.size and total > 0 else np.nan, "largest_fragment_mass_fraction"
+        ),
         "mean_tensile_damage": _q((), f_at, "mean_tensile_damage", comment=_DAMAGE_COMMENT),
         "mean_shear_damage": _q((), f_ac, "mean_shear_damage", comment=_DAMAGE_COMMENT),
-        "mean_tensile_damage_mass_weighted": _q((), f_at_m, "mean_tensile_damage_mass_weighted",
-                                                comment=_DAMAGE_COMMENT),
-        "mean_shear_damage_mass_weighted": _q((), f_ac_m, "mean_shear_damage_mass_weighted",
-                                              comment=_DAMAGE_COMMENT),
+        "mean_tensile_damage_mass_weighted": _q(
+            (), f_at_m, "mean_tensile_damage_mass_weighted", comment=_DAMAGE_COMMENT
+        ),
+        "mean_shear_damage_mass_weighted": _q((), f_ac_m, "mean_shear_damage_mass_weighted", comment=_DAMAGE_COMMENT),
         "total_mass": _var((), total, "kg", "total mass of all fragments"),
-        "tet_fragment": _var(("tet",), np.asarray(labels, dtype=np.int64), "1",
-                             "fragment label of each tetrahedron (0 = largest)"),
+        "tet_fragment": _var(
+            ("tet",), np.asarray(labels, dtype=np.int64), "1", "fragment label of each tetrahedron (0 = largest)"
+        ),
     }
     if interior_area is not None:
-        v["fragment_interior_spring_area"] = _q(frag, np.asarray(interior_area, float),
-                                                "fragment_interior_spring_area")
+        v["fragment_interior_spring_area"] = _q(frag, np.asarray(interior_area, float), "fragment_interior_spring_area")
     if impact_velocity is not None:
         v["impact_velocity"] = _q((), float(impact_velocity), "impact_velocity")
     return xr.Dataset(v, attrs={**dict(attrs or {}), "fragment_rule": rule})
@@ -353,8 +377,9 @@ def fragment_rule_of(config):
     """The fragment rule of a config dict: numerics.fragment_rule, default if missing."""
     rule = (config.get("numerics") or {}).get("fragment_rule", DEFAULT_FRAGMENT_RULE)
     if rule not in FRAGMENT_RULES:
-        raise ValueError(f"numerics.fragment_rule = {rule!r}; expected one of "
-                         + ", ".join(repr(r) for r in FRAGMENT_RULES))
+        raise ValueError(
+            f"numerics.fragment_rule = {rule!r}; expected one of " + ", ".join(repr(r) for r in FRAGMENT_RULES)
+        )
     return rule
 
 
@@ -387,11 +412,18 @@ def fragments_from_run(run_ds, rule=None):
     rule = fragment_rule_of(config)
     a = {name: np.asarray(run_ds[name].values) for name in RUN_VARIABLES}
     n_tets = a["tet_volume"].size
-    labels = label_fragments(n_tets, a["face_tets"], a["spring_broken"], a["tet_volume"],
-                             rule=rule)
-    props = fragment_properties(labels, a["tet_volume"], density, a["node_position"],
-                                a["node_velocity"], a["face_tets"], a["spring_area"],
-                                a["spring_tensile_damage"], a["spring_shear_damage"])
+    labels = label_fragments(n_tets, a["face_tets"], a["spring_broken"], a["tet_volume"], rule=rule)
+    props = fragment_properties(
+        labels,
+        a["tet_volume"],
+        density,
+        a["node_position"],
+        a["node_velocity"],
+        a["face_tets"],
+        a["spring_area"],
+        a["spring_tensile_damage"],
+        a["spring_shear_damage"],
+    )
     attrs = {k: run_ds.attrs[k] for k in ("cdem_version", "git_commit") if k in run_ds.attrs}
     attrs["config"] = json.dumps(config, sort_keys=True)
     source = str(run_ds.encoding.get("source", ""))

@@ -13,6 +13,7 @@ a user compares like with like from one file.
 
 It only reads datasets; it never reruns physics.
 """
+
 from __future__ import annotations
 
 import json
@@ -89,17 +90,31 @@ _VELOCITY_TOL = 1e-6
 # (units, long_name) of the summary variables.
 _META = {
     name: QUANTITIES[name]
-    for name in ("d50", "d50_sieve", "fracture_degree", "damage_degree", "mean_tensile_damage", "mean_shear_damage",
-                 "fragment_count", "largest_fragment_mass_fraction", "initial_kinetic_energy", "wall_time", "n_tets",
-                 "n_steps", "time_step") + FRAGMENTS_OPTIONAL
+    for name in (
+        "d50",
+        "d50_sieve",
+        "fracture_degree",
+        "damage_degree",
+        "mean_tensile_damage",
+        "mean_shear_damage",
+        "fragment_count",
+        "largest_fragment_mass_fraction",
+        "initial_kinetic_energy",
+        "wall_time",
+        "n_tets",
+        "n_steps",
+        "time_step",
+    )
+    + FRAGMENTS_OPTIONAL
 }
-_META.update({
-    "energy_residual_fraction": ("1", "final energy residual / initial kinetic energy"),
-    "max_abs_energy_residual_fraction": (
-        "1", "maximum over time of |energy residual| / initial kinetic energy"),
-    "max_wall_force": ("N", "maximum over time of the wall contact force"),
-    "final_time": ("s", "simulated time at the last output"),
-})
+_META.update(
+    {
+        "energy_residual_fraction": ("1", "final energy residual / initial kinetic energy"),
+        "max_abs_energy_residual_fraction": ("1", "maximum over time of |energy residual| / initial kinetic energy"),
+        "max_wall_force": ("N", "maximum over time of the wall contact force"),
+        "final_time": ("s", "simulated time at the last output"),
+    }
+)
 for _name in ENERGY_NAMES:
     _META[f"{_name}_fraction"] = ("1", f"final {ENERGY_LONG_NAMES[_name]} / initial kinetic energy")
 
@@ -180,8 +195,11 @@ def _config_differences(a, b):
     """Dotted keys whose values differ between configs `a` and `b`, with both values."""
     fa, fb = _flatten(a), _flatten(b)
     keys = sorted(set(fa) | set(fb))
-    return [f"{k}: {fa.get(k, '<missing>')!r} vs {fb.get(k, '<missing>')!r}"
-            for k in keys if fa.get(k, "<missing>") != fb.get(k, "<missing>")]
+    return [
+        f"{k}: {fa.get(k, '<missing>')!r} vs {fb.get(k, '<missing>')!r}"
+        for k in keys
+        if fa.get(k, "<missing>") != fb.get(k, "<missing>")
+    ]
 
 
 def _scalar(ds, name):
@@ -206,8 +224,8 @@ def _run_row(ds, path):
         "fracture_degree": _final(ds, "fracture_degree"),
         "damage_degree": _final(ds, "damage_degree"),
         "energy_residual_fraction": _final(ds, "energy_residual") / e0,
-        "max_abs_energy_residual_fraction":
-            float(np.nanmax(np.abs(np.asarray(ds["energy_residual"].values, float)))) / e0,
+        "max_abs_energy_residual_fraction": float(np.nanmax(np.abs(np.asarray(ds["energy_residual"].values, float))))
+        / e0,
         "initial_kinetic_energy": e0,
         "max_wall_force": float(np.nanmax(np.asarray(ds["wall_force"].values, float))),
         "final_time": float(ds["time"].values[-1]) if "time" in ds.variables else math.nan,
@@ -229,8 +247,7 @@ def _fragments_row(ds):
         "largest_fragment_mass_fraction": float(_scalar(ds, "largest_fragment_mass_fraction")),
         "mean_tensile_damage": float(_scalar(ds, "mean_tensile_damage")),
         "mean_shear_damage": float(_scalar(ds, "mean_shear_damage")),
-        **{name: float(_scalar(ds, name)) if name in ds.variables else math.nan
-           for name in FRAGMENTS_OPTIONAL},
+        **{name: float(_scalar(ds, name)) if name in ds.variables else math.nan for name in FRAGMENTS_OPTIONAL},
     }
 
 
@@ -261,7 +278,8 @@ def build_summary(run_paths, fragment_paths):
     if len(run_paths) != len(fragment_paths):
         raise SummaryInputError(
             f"{len(run_paths)} run files but {len(fragment_paths)} fragments files; "
-            "give one fragments file per run, in the same order")
+            "give one fragments file per run, in the same order"
+        )
 
     rows = []
     first_cfg = first_path = None
@@ -277,29 +295,33 @@ def build_summary(run_paths, fragment_paths):
             diff = _config_differences(_without_velocities(first_cfg), _without_velocities(cfg))
             if diff:
                 raise SummaryInputError(
-                    f"{run_path}: config differs from {first_path} in more than the velocity: "
-                    + "; ".join(diff))
+                    f"{run_path}: config differs from {first_path} in more than the velocity: " + "; ".join(diff)
+                )
         frag_velocity = float(_scalar(frag, "impact_velocity"))
         if abs(frag_velocity - velocity) > _VELOCITY_TOL:
             raise SummaryInputError(
                 f"{frag_path}: fragments at impact_velocity {frag_velocity:g} m/s, but its run "
-                f"{run_path} is at {velocity:g} m/s")
+                f"{run_path} is at {velocity:g} m/s"
+            )
         if "config" in frag.attrs:
             diff = _config_differences(_without_post(cfg), _without_post(_config(frag, frag_path, filled)))
             if diff:
-                raise SummaryInputError(
-                    f"{frag_path}: config differs from its run {run_path}: " + "; ".join(diff))
+                raise SummaryInputError(f"{frag_path}: config differs from its run {run_path}: " + "; ".join(diff))
         rule = frag.attrs.get("fragment_rule", "any_spring_intact")
         if rows and rule != rows[0]["fragment_rule"]:
             raise SummaryInputError(
                 f"{frag_path}: fragments made with fragment_rule {rule!r}, but {rows[0]['fragments']} "
-                f"with {rows[0]['fragment_rule']!r}")
+                f"with {rows[0]['fragment_rule']!r}"
+            )
         for other in rows:
             if abs(other["impact_velocity"] - velocity) <= _VELOCITY_TOL:
-                raise SummaryInputError(
-                    f"{run_path}: impact_velocity {velocity:g} m/s already given by {other['run']}")
-        row = {"impact_velocity": velocity, "run": Path(run_path).name,
-               "fragments": Path(frag_path).name, "fragment_rule": rule}
+                raise SummaryInputError(f"{run_path}: impact_velocity {velocity:g} m/s already given by {other['run']}")
+        row = {
+            "impact_velocity": velocity,
+            "run": Path(run_path).name,
+            "fragments": Path(frag_path).name,
+            "fragment_rule": rule,
+        }
         row.update(_run_row(run, run_path))
         row.update(_fragments_row(frag))
         rows.append(row)
@@ -317,24 +339,35 @@ def build_summary(run_paths, fragment_paths):
         units, long_name = _META[name]
         values = np.array([paper_value(name, v) for v in velocities], dtype=float)
         data_vars[f"paper_{name}"] = xr.Variable(
-            dim, values, {"units": units, "long_name": f"{long_name}, Liu et al. 2022",
-                          "comment": "NaN where the paper reports no value",
-                          "references": PAPER_CITATION})
+            dim,
+            values,
+            {
+                "units": units,
+                "long_name": f"{long_name}, Liu et al. 2022",
+                "comment": "NaN where the paper reports no value",
+                "references": PAPER_CITATION,
+            },
+        )
     behaviour = []
     for v in velocities:
         match = [text for pv, text in PAPER_BEHAVIOUR.items() if abs(pv - v) <= _VELOCITY_TOL]
         behaviour.append(match[0] if match else "")
     data_vars["paper_behaviour"] = xr.Variable(
-        dim, np.array(behaviour, dtype=object),
-        {"long_name": "behaviour the paper reports, Liu et al. 2022",
-         "comment": "empty where the paper reports none", "references": PAPER_CITATION})
+        dim,
+        np.array(behaviour, dtype=object),
+        {
+            "long_name": "behaviour the paper reports, Liu et al. 2022",
+            "comment": "empty where the paper reports none",
+            "references": PAPER_CITATION,
+        },
+    )
     data_vars["run_file"] = xr.Variable(
-        dim, np.array([r["run"] for r in rows], dtype=object), {"long_name": "run file name"})
+        dim, np.array([r["run"] for r in rows], dtype=object), {"long_name": "run file name"}
+    )
     data_vars["fragments_file"] = xr.Variable(
-        dim, np.array([r["fragments"] for r in rows], dtype=object),
-        {"long_name": "fragments file name"})
-    coords = {"impact_velocity": xr.Variable(dim, velocities,
-                                             {"units": "m s-1", "long_name": "impact velocity"})}
+        dim, np.array([r["fragments"] for r in rows], dtype=object), {"long_name": "fragments file name"}
+    )
+    coords = {"impact_velocity": xr.Variable(dim, velocities, {"units": "m s-1", "long_name": "impact velocity"})}
 
     study_cfg = json.loads(json.dumps(first_cfg))
     study_cfg.setdefault("numerics", {})["fragment_rule"] = rows[0]["fragment_rule"]
@@ -344,9 +377,11 @@ def build_summary(run_paths, fragment_paths):
     attrs.update(
         title="CDEM impact crushing of a brittle sphere: study summary",
         references=PAPER_CITATION,
-        comment=("Final values at the end of each run; energies normalised by the initial "
-                 "kinetic energy E0. paper_* variables: the values Liu et al. 2022 report "
-                 "(NaN where none)."),
+        comment=(
+            "Final values at the end of each run; energies normalised by the initial "
+            "kinetic energy E0. paper_* variables: the values Liu et al. 2022 report "
+            "(NaN where none)."
+        ),
     )
     attrs["fragment_rule"] = rows[0]["fragment_rule"]
     if filled:
@@ -364,12 +399,21 @@ def write_summary(run_paths, fragment_paths, out_path):
 
 #: Columns of the run table (:func:`summary_table`), with their display scale and unit.
 TABLE_COLUMNS = (
-    ("d50", 1e3, "mm"), ("largest_fragment_mass_fraction", 100.0, "%"), ("fragment_count", 1, "1"),
-    ("fracture_degree", 100.0, "%"), ("damage_degree", 100.0, "%"), ("mean_tensile_damage", 1, "1"),
-    ("mean_shear_damage", 1, "1"), ("kinetic_energy_fraction", 100.0, "% E0"),
-    ("spring_fracture_energy_fraction", 100.0, "% E0"), ("friction_energy_fraction", 100.0, "% E0"),
-    ("damping_energy_fraction", 100.0, "% E0"), ("max_abs_energy_residual_fraction", 100.0, "% E0"),
-    ("n_tets", 1, "1"), ("n_steps", 1, "1"), ("wall_time", 1, "s"),
+    ("d50", 1e3, "mm"),
+    ("largest_fragment_mass_fraction", 100.0, "%"),
+    ("fragment_count", 1, "1"),
+    ("fracture_degree", 100.0, "%"),
+    ("damage_degree", 100.0, "%"),
+    ("mean_tensile_damage", 1, "1"),
+    ("mean_shear_damage", 1, "1"),
+    ("kinetic_energy_fraction", 100.0, "% E0"),
+    ("spring_fracture_energy_fraction", 100.0, "% E0"),
+    ("friction_energy_fraction", 100.0, "% E0"),
+    ("damping_energy_fraction", 100.0, "% E0"),
+    ("max_abs_energy_residual_fraction", 100.0, "% E0"),
+    ("n_tets", 1, "1"),
+    ("n_steps", 1, "1"),
+    ("wall_time", 1, "s"),
 )
 
 

@@ -4,6 +4,7 @@ The checkpoint is keyed by the run's inputs (config, mesh, velocity) and the
 simulator's code version (:func:`cdem.io.code_version` of ``sim``), so an edit of the
 post-processing or the figures keeps a killed run's checkpoint valid.
 """
+
 from __future__ import annotations
 
 import logging
@@ -17,6 +18,7 @@ log = logging.getLogger(__name__)
 
 def log_info(msg: str) -> None:
     log.info(msg)
+
 
 class Checkpoint:
     """Full solver state on disk, written atomically every ``interval`` of simulated time.
@@ -34,8 +36,13 @@ class Checkpoint:
         keys = sorted(rows[0])
         arrays = {f"state_{name}": getattr(sim, name) for name in sim.STATE}
         arrays.update(
-            key=np.array(self.key), row_keys=np.array(keys), rows=np.array([[r[k] for k in keys] for r in rows]),
-            times=np.array(times), n_steps=np.array(sim.n_steps), e0=np.array(e0), wall_time=np.array(wall_time),
+            key=np.array(self.key),
+            row_keys=np.array(keys),
+            rows=np.array([[r[k] for k in keys] for r in rows]),
+            times=np.array(times),
+            n_steps=np.array(sim.n_steps),
+            e0=np.array(e0),
+            wall_time=np.array(wall_time),
             snapshot_count=np.array(len(sim.snapshots)),
         )
         for i, snap in enumerate(sim.snapshots):
@@ -67,12 +74,14 @@ class Checkpoint:
         n_steps = int(data["n_steps"])
         self.log(f"resuming from checkpoint {self.path} at step {n_steps}")
         return {
-            "n_steps": n_steps, "e0": float(data["e0"]), "wall_time": float(data["wall_time"]),
+            "n_steps": n_steps,
+            "e0": float(data["e0"]),
+            "wall_time": float(data["wall_time"]),
             "times": [float(t) for t in data["times"]],
             "rows": [{k: float(v) for k, v in zip(keys, row)} for row in data["rows"]],
             "state": {name[6:]: data[name] for name in data if name.startswith("state_")},
             "snapshots": [
-                {name[len(f"snap{i}_"):]: data[name] for name in data if name.startswith(f"snap{i}_")}
+                {name[len(f"snap{i}_") :]: data[name] for name in data if name.startswith(f"snap{i}_")}
                 for i in range(int(data["snapshot_count"]))
             ],
         }

@@ -15,6 +15,7 @@ Arrays are structure-of-arrays: vectors are stored as (3, n).  Node ``k*n_tets +
 is corner k of block e.  Dissipated work is accumulated per spring / per node so that
 the energy sums are taken (deterministically) only at output times.
 """
+
 from __future__ import annotations
 
 import math
@@ -77,7 +78,9 @@ def nodal_forces(f, grad, e, n, p00, p01, p02, p10, p11, p12, p20, p21, p22):
 def strain_energy(volume, lam, mu, e00, e11, e22, e01, e02, e12):
     """V (μ E:E + λ tr(E)²/2) of a symmetric strain."""
     tr = e00 + e11 + e22
-    return volume * (mu * (e00 * e00 + e11 * e11 + e22 * e22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12)) + 0.5 * lam * tr * tr)
+    return volume * (
+        mu * (e00 * e00 + e11 * e11 + e22 * e22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12)) + 0.5 * lam * tr * tr
+    )
 
 
 @nb.njit(**JIT)
@@ -110,7 +113,10 @@ def block_forces(x, grad, volume, lam, mu, f, w_block, record):
         # first Piola-Kirchhoff P = F S, times -V
         v = -volume[e]
         nodal_forces(
-            f, grad, e, n,
+            f,
+            grad,
+            e,
+            n,
             v * (f00 * s00 + f01 * s01 + f02 * s02),
             v * (f00 * s01 + f01 * s11 + f02 * s12),
             v * (f00 * s02 + f01 * s12 + f02 * s22),
@@ -148,10 +154,19 @@ def block_forces_small_strain(x, grad, volume, lam, mu, f, w_block, record):
         s02 = v * 2.0 * mu * e02
         s12 = v * 2.0 * mu * e12
         nodal_forces(
-            f, grad, e, n,
-            v * (lam * tr + 2.0 * mu * e00), s01, s02,
-            s01, v * (lam * tr + 2.0 * mu * e11), s12,
-            s02, s12, v * (lam * tr + 2.0 * mu * e22),
+            f,
+            grad,
+            e,
+            n,
+            v * (lam * tr + 2.0 * mu * e00),
+            s01,
+            s02,
+            s01,
+            v * (lam * tr + 2.0 * mu * e11),
+            s12,
+            s02,
+            s12,
+            v * (lam * tr + 2.0 * mu * e22),
         )
         if record:
             w_block[e] = strain_energy(volume[e], lam, mu, e00, e11, e22, e01, e02, e12)
@@ -567,7 +582,13 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
     # through arrays reached inside a tuple
     fn, fs, u_pn, u_ps = st.fn, st.fs, st.u_pn, st.u_ps
     softening_t, softening_c, peak_t, peak_c, broken = st.softening_t, st.softening_c, st.peak_t, st.peak_c, st.broken
-    strength_t, strength_c, w_fracture, w_friction, force = st.strength_t, st.strength_c, st.w_fracture, st.w_friction, st.force
+    strength_t, strength_c, w_fracture, w_friction, force = (
+        st.strength_t,
+        st.strength_c,
+        st.w_fracture,
+        st.w_friction,
+        st.force,
+    )
     rate_t, rate_c = st.rate_t, st.rate_c
     for j in prange(active.shape[0]):
         s = active[j]
@@ -721,8 +742,24 @@ def block_mean_velocity(v, v_mean):
 
 @nb.njit(**JIT)
 def node_update(
-    x, v, dt, f_block, force, node_spring, node_sign, mass, k_wall, wall_friction,
-    wall_fn, wall_ft, w_wall_friction, damping, w_damping, v_mid, record, v_ref,
+    x,
+    v,
+    dt,
+    f_block,
+    force,
+    node_spring,
+    node_sign,
+    mass,
+    k_wall,
+    wall_friction,
+    wall_fn,
+    wall_ft,
+    w_wall_friction,
+    damping,
+    w_damping,
+    v_mid,
+    record,
+    v_ref,
 ):
     """Sum the forces on each node, add the rigid plane z = 0 and local damping, step.
 

@@ -1,8 +1,10 @@
 """Progress reporting of a run (a tracker called at every output time)."""
+
 from __future__ import annotations
 
 import math
 import sys
+
 
 def print_progress(stream=None, every: float | None = None):
     """A progress callback: simulated time, step rate and ETA.

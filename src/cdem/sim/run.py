@@ -4,6 +4,7 @@ The run dataset holds the simulator's own output only: the time histories of the
 energies, degrees and wall force, and the final state (and the snapshots); fragments
 and every other statistic are post-processing (:mod:`cdem.post`).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -28,8 +29,10 @@ log = logging.getLogger(__name__)
 #: The parts of the package a run depends on (its rerun trigger and checkpoint key).
 CODE_PARTS = ("sim",)
 
-def run_impact(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float, progress=None,
-               checkpoint=None) -> xr.Dataset:
+
+def run_impact(
+    cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float, progress=None, checkpoint=None
+) -> xr.Dataset:
     """Simulate one impact at ``velocity`` (m/s) and return the run Dataset.
 
     ``checkpoint``: a :class:`cdem.sim.checkpoint.Checkpoint` to save to / resume from.
@@ -39,9 +42,15 @@ def run_impact(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float,
     params = Parameters.from_config(cfg)
     sim = impact_simulation(points, tets, params, velocity)
     scene = cfg["scene"]
-    hist = sim.run(scene["duration"], scene["output_interval"], progress=progress, checkpoint=checkpoint,
-                   snapshot_times=scene.get("snapshot_times", ()))
+    hist = sim.run(
+        scene["duration"],
+        scene["output_interval"],
+        progress=progress,
+        checkpoint=checkpoint,
+        snapshot_times=scene.get("snapshot_times", ()),
+    )
     return run_dataset(sim, hist, cfg, velocity)
+
 
 def checkpoint_for(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float, out_path) -> Checkpoint | None:
     """The checkpoint of a run written to ``out_path``: ``.<name>.checkpoint.npz`` beside it,
@@ -56,6 +65,7 @@ def checkpoint_for(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: fl
     digest.update(np.ascontiguousarray(points, np.float64).tobytes())
     digest.update(np.ascontiguousarray(tets, np.int64).tobytes())
     return Checkpoint(out_path.with_name(f".{out_path.name}.checkpoint.npz"), interval, digest.hexdigest())
+
 
 def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
     """Pack the time histories and final state of a Simulation into a Dataset."""
@@ -83,29 +93,74 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
     f_dt, f_dc = sim.damage_factors()
     broken = sim.broken.astype(np.int8)
     v.update(
-        node_position=(("node", "xyz"), sim.x.T.copy(), {"units": "m", "long_name": "final position of the split nodes (node k*n_tets+e is corner k of tet e)"}),
-        node_velocity=(("node", "xyz"), sim.v.T.copy(), {"units": "m s-1", "long_name": "final velocity of the split nodes"}),
+        node_position=(
+            ("node", "xyz"),
+            sim.x.T.copy(),
+            {"units": "m", "long_name": "final position of the split nodes (node k*n_tets+e is corner k of tet e)"},
+        ),
+        node_velocity=(
+            ("node", "xyz"),
+            sim.v.T.copy(),
+            {"units": "m s-1", "long_name": "final velocity of the split nodes"},
+        ),
         tet_volume=(("tet",), b.volume, {"units": "m3", "long_name": "reference volume of each block"}),
-        mesh_node_position=(("mesh_node", "xyz"), _mesh_points(b), {"units": "m", "long_name": "reference position of the mesh nodes (the split nodes of corner k of tet e start at mesh_node_position[tet_node_connectivity[e, k]])"}),
-        tet_node_connectivity=(("tet", "corner"), b.tets, {"units": "1", "long_name": "mesh nodes of each block", "start_index": 0}),
+        mesh_node_position=(
+            ("mesh_node", "xyz"),
+            _mesh_points(b),
+            {
+                "units": "m",
+                "long_name": "reference position of the mesh nodes (the split nodes of corner k of tet e start at mesh_node_position[tet_node_connectivity[e, k]])",
+            },
+        ),
+        tet_node_connectivity=(
+            ("tet", "corner"),
+            b.tets,
+            {"units": "1", "long_name": "mesh nodes of each block", "start_index": 0},
+        ),
         face_tets=(("face", "side"), b.face_tets, {"units": "1", "long_name": "blocks A and B of each interior face"}),
-        spring_area=(("spring",), b.spring_area, {"units": "m2", "long_name": "tributary area A_c of each spring (spring 3f+i on face f)"}),
+        spring_area=(
+            ("spring",),
+            b.spring_area,
+            {"units": "m2", "long_name": "tributary area A_c of each spring (spring 3f+i on face f)"},
+        ),
         spring_tensile_damage=(("spring",), f_dt, {"units": "1", "long_name": "tensile damage factor F_dt (eq. 20)"}),
         spring_shear_damage=(("spring",), f_dc, {"units": "1", "long_name": "shear damage factor F_dc (eq. 21)"}),
-        spring_broken=(("spring",), broken, {"units": "1", "long_name": "spring broken flag", "flag_values": np.array([0, 1], np.int8), "flag_meanings": "intact broken"}),
-        spring_normal_force=(("spring",), sim.fn, {"units": "N", "long_name": "final normal spring force (compression positive)"}),
+        spring_broken=(
+            ("spring",),
+            broken,
+            {
+                "units": "1",
+                "long_name": "spring broken flag",
+                "flag_values": np.array([0, 1], np.int8),
+                "flag_meanings": "intact broken",
+            },
+        ),
+        spring_normal_force=(
+            ("spring",),
+            sim.fn,
+            {"units": "N", "long_name": "final normal spring force (compression positive)"},
+        ),
     )
     v.update(snapshot_variables(sim))
     ds = xr.Dataset(v, coords={"time": time})
     ds["time"].attrs.update(units="s", long_name="simulated time")
     ds.attrs.update(provenance_attrs(cfg, kind="run"))
     ds.attrs["title"] = f"CDEM impact of a brittle sphere at {velocity:g} m/s"
-    ds["added_mass_fraction"] = ((), float(sim.added_mass_fraction), {
-        "units": "1", "long_name": "mass added by selective mass scaling over the lumped mass (numerics.mass_scaling_dt)"})
+    ds["added_mass_fraction"] = (
+        (),
+        float(sim.added_mass_fraction),
+        {
+            "units": "1",
+            "long_name": "mass added by selective mass scaling over the lumped mass (numerics.mass_scaling_dt)",
+        },
+    )
     info = getattr(sim, "stable_step_info", None)  # numerics.time_step_method = power
     if info is not None:
-        ds.attrs.update(omega_max=float(info["omega_max"]), omega_max_products=int(info["products"]),
-                        omega_max_seconds=float(info["seconds"]))
+        ds.attrs.update(
+            omega_max=float(info["omega_max"]),
+            omega_max_products=int(info["products"]),
+            omega_max_seconds=float(info["seconds"]),
+        )
     return ds
 
 
@@ -124,19 +179,38 @@ def snapshot_variables(sim) -> dict:
     damage = [sim.damage_factors(s) for s in snaps]
     stack = lambda values: np.stack(values)  # noqa: E731
     return {
-        "snapshot_time": (("snapshot",), np.array([float(s["time"]) for s in snaps]), {
-            "units": "s", "long_name": "simulated time of each full-state snapshot"}),
-        "snapshot_node_position": (("snapshot", "node", "xyz"), stack([s["x"].T for s in snaps]), {
-            "units": "m", "long_name": "position of the split nodes at each snapshot"}),
-        "snapshot_node_velocity": (("snapshot", "node", "xyz"), stack([s["v"].T for s in snaps]), {
-            "units": "m s-1", "long_name": "velocity of the split nodes at each snapshot"}),
-        "snapshot_spring_broken": (("snapshot", "spring"), stack([s["broken"].astype(np.int8) for s in snaps]), {
-            "units": "1", "long_name": "spring broken flag at each snapshot"}),
-        "snapshot_spring_tensile_damage": (("snapshot", "spring"), stack([d[0] for d in damage]), {
-            "units": "1", "long_name": "tensile damage factor F_dt at each snapshot (eq. 20)"}),
-        "snapshot_spring_shear_damage": (("snapshot", "spring"), stack([d[1] for d in damage]), {
-            "units": "1", "long_name": "shear damage factor F_dc at each snapshot (eq. 21)"}),
+        "snapshot_time": (
+            ("snapshot",),
+            np.array([float(s["time"]) for s in snaps]),
+            {"units": "s", "long_name": "simulated time of each full-state snapshot"},
+        ),
+        "snapshot_node_position": (
+            ("snapshot", "node", "xyz"),
+            stack([s["x"].T for s in snaps]),
+            {"units": "m", "long_name": "position of the split nodes at each snapshot"},
+        ),
+        "snapshot_node_velocity": (
+            ("snapshot", "node", "xyz"),
+            stack([s["v"].T for s in snaps]),
+            {"units": "m s-1", "long_name": "velocity of the split nodes at each snapshot"},
+        ),
+        "snapshot_spring_broken": (
+            ("snapshot", "spring"),
+            stack([s["broken"].astype(np.int8) for s in snaps]),
+            {"units": "1", "long_name": "spring broken flag at each snapshot"},
+        ),
+        "snapshot_spring_tensile_damage": (
+            ("snapshot", "spring"),
+            stack([d[0] for d in damage]),
+            {"units": "1", "long_name": "tensile damage factor F_dt at each snapshot (eq. 20)"},
+        ),
+        "snapshot_spring_shear_damage": (
+            ("snapshot", "spring"),
+            stack([d[1] for d in damage]),
+            {"units": "1", "long_name": "shear damage factor F_dc at each snapshot (eq. 21)"},
+        ),
     }
+
 
 def cohesive_zone(sim) -> dict:
     """Cohesive-zone (Hillerborg) length E·Gft/σ² of the run against its element length.
@@ -151,14 +225,29 @@ def cohesive_zone(sim) -> dict:
     with np.errstate(divide="ignore", invalid="ignore"):
         zones = p.youngs_modulus * gf / peaks**2
     zone = float(np.median(zones)) if zones.size else float("nan")
-    static = p.youngs_modulus * p.tensile_fracture_energy / p.tensile_strength**2 if p.tensile_strength > 0 else math.inf
+    static = (
+        p.youngs_modulus * p.tensile_fracture_energy / p.tensile_strength**2 if p.tensile_strength > 0 else math.inf
+    )
     element = float(np.median(b.spring_length))
     return {
-        "cohesive_zone_length": (zone, "m", "median cohesive-zone length E Gft / sigma_peak^2 over the springs that reached their rate-enhanced tensile peak"),
+        "cohesive_zone_length": (
+            zone,
+            "m",
+            "median cohesive-zone length E Gft / sigma_peak^2 over the springs that reached their rate-enhanced tensile peak",
+        ),
         "cohesive_zone_length_static": (static, "m", "cohesive-zone length E Gft / sigma_t0^2 at the static strength"),
-        "element_length": (element, "m", "median characteristic length L of the interface springs (mean block altitude)"),
-        "cohesive_zone_resolution": (zone / element, "1", "cohesive-zone length over element length (< 1: fractures under-resolved)"),
+        "element_length": (
+            element,
+            "m",
+            "median characteristic length L of the interface springs (mean block altitude)",
+        ),
+        "cohesive_zone_resolution": (
+            zone / element,
+            "1",
+            "cohesive-zone length over element length (< 1: fractures under-resolved)",
+        ),
     }
+
 
 def simulate_file(cfg: dict, mesh_path, velocity: float, out_path, progress=True) -> xr.Dataset:
     """Read a mesh file, run one impact (resuming from a checkpoint if one matches),

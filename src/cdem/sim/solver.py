@@ -5,6 +5,7 @@ blocks and springs from a mesh and a config (MODEL.md §2, §8), chooses the sta
 step, runs the loop, samples the energy and damage statistics of MODEL.md §4–5 at a
 fixed output interval, and returns an xarray Dataset.
 """
+
 from __future__ import annotations
 
 import math
@@ -13,11 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels
 from cdem.config import DEFAULTS
 from cdem.variables import ENERGIES
 
+from . import kernels
 from .topology import Blocks, build_blocks
+
 
 class SimulationDiverged(RuntimeError):
     """The explicit integration blew up (non-finite state or runaway energy)."""
@@ -146,20 +148,30 @@ class Simulation:
         self.shear_ratio = p.shear_modulus / p.p_wave_modulus
         self.mass = np.tile(p.density * b.volume / 4.0, 4)
         # rigid plane: penalty k_w = beta E h_min of the node's block
-        self.k_wall = np.tile(p.wall_stiffness_factor * p.youngs_modulus * b.h_min if wall else np.zeros(b.n_tets), 4)  # per node
+        self.k_wall = np.tile(
+            p.wall_stiffness_factor * p.youngs_modulus * b.h_min if wall else np.zeros(b.n_tets), 4
+        )  # per node
         self.tan_phi = math.tan(math.radians(p.friction_angle))
         # the interface springs as three records (kernels.SpringGeometry, SpringState, InterfaceLaw)
         self.geometry = kernels.SpringGeometry(b.spring_a, b.spring_b, b.spring_area, b.spring_length, self.k_normal)
         self.law = kernels.InterfaceLaw(
-            fracture=bool(p.fracture), shear_ratio=float(self.shear_ratio), tensile_strength=float(p.tensile_strength),
-            cohesion=float(p.cohesion), tan_phi=float(self.tan_phi), gf_t=float(p.tensile_fracture_energy),
-            gf_s=float(p.shear_fracture_energy), e_t=float(p.rate_exponent_tensile),
-            e_s=float(p.rate_exponent_shear), rate_scaled_gf=bool(p.rate_scaled_fracture_energy),
+            fracture=bool(p.fracture),
+            shear_ratio=float(self.shear_ratio),
+            tensile_strength=float(p.tensile_strength),
+            cohesion=float(p.cohesion),
+            tan_phi=float(self.tan_phi),
+            gf_t=float(p.tensile_fracture_energy),
+            gf_s=float(p.shear_fracture_energy),
+            e_t=float(p.rate_exponent_tensile),
+            e_s=float(p.rate_exponent_shear),
+            rate_scaled_gf=bool(p.rate_scaled_fracture_energy),
             rate_from_state=not (p.strain_rate_measure == "spring" and p.strain_rate_memory == "current"),
         )
         if p.strain_rate_measure not in kernels.RATE_MEASURES:
-            raise ValueError(f"numerics.strain_rate_measure = {p.strain_rate_measure!r}: must be one of "
-                             f"{', '.join(kernels.RATE_MEASURES)}")
+            raise ValueError(
+                f"numerics.strain_rate_measure = {p.strain_rate_measure!r}: must be one of "
+                f"{', '.join(kernels.RATE_MEASURES)}"
+            )
         if p.damping not in ("local", "local_relative"):
             raise ValueError(f"numerics.damping = {p.damping!r}: must be 'local' or 'local_relative'")
         self.rate_measure = kernels.RATE_MEASURES[p.strain_rate_measure]
@@ -185,11 +197,21 @@ class Simulation:
         self.v_mid = np.zeros((3, nn))
         self.normal = np.zeros((3, b.n_faces))  # current unit normal of block A's face of every interface
         self.springs = kernels.SpringState(
-            fn=np.zeros(ns), fs=np.zeros((3, ns)), u_pn=np.zeros(ns), u_ps=np.zeros(ns),
-            softening_t=np.zeros(ns, np.int8), softening_c=np.zeros(ns, np.int8),
-            peak_t=np.zeros(ns), peak_c=np.zeros(ns), broken=np.zeros(ns, np.int8),
-            strength_t=np.full(ns, p.tensile_strength), strength_c=np.full(ns, p.cohesion),
-            rate_t=np.zeros(ns), rate_c=np.zeros(ns), w_fracture=np.zeros(ns), w_friction=np.zeros(ns),
+            fn=np.zeros(ns),
+            fs=np.zeros((3, ns)),
+            u_pn=np.zeros(ns),
+            u_ps=np.zeros(ns),
+            softening_t=np.zeros(ns, np.int8),
+            softening_c=np.zeros(ns, np.int8),
+            peak_t=np.zeros(ns),
+            peak_c=np.zeros(ns),
+            broken=np.zeros(ns, np.int8),
+            strength_t=np.full(ns, p.tensile_strength),
+            strength_c=np.full(ns, p.cohesion),
+            rate_t=np.zeros(ns),
+            rate_c=np.zeros(ns),
+            w_fracture=np.zeros(ns),
+            w_friction=np.zeros(ns),
             force=np.zeros((3, ns + 1)),
         )
         self.active = np.zeros(ns, np.bool_)  # scratch: springs handed to kernels.spring_law
@@ -246,9 +268,24 @@ class Simulation:
             if p.damping == "local_relative":
                 kernels.block_mean_velocity(self.v, self.v_damping_ref)
             kernels.node_update(
-                self.x, self.v, self.dt, self.f_block, self.spring_force, b.node_spring, b.node_sign, self.mass,
-                self.k_wall, p.wall_friction, self.wall_fn, self.wall_ft, self.w_wall_friction, p.local_damping,
-                self.w_damping, self.v_mid, record, self.v_damping_ref,
+                self.x,
+                self.v,
+                self.dt,
+                self.f_block,
+                self.spring_force,
+                b.node_spring,
+                b.node_sign,
+                self.mass,
+                self.k_wall,
+                p.wall_friction,
+                self.wall_fn,
+                self.wall_ft,
+                self.w_wall_friction,
+                p.local_damping,
+                self.w_damping,
+                self.v_mid,
+                record,
+                self.v_damping_ref,
             )
         self.n_steps += n
         self.time = self.n_steps * self.dt
@@ -259,8 +296,17 @@ class Simulation:
         b = self.blocks
         kernels.face_normals(self.x, b.face_nodes, self.normal)
         if self.law.rate_from_state:  # eq. (5)'s rates by numerics.strain_rate_measure
-            kernels.interface_strain_rates(self.x, v, b.grad, self.normal, b.face_tets, self.geometry, self.springs,
-                                           self.rate_measure, self.params.strain_rate_memory == "max")
+            kernels.interface_strain_rates(
+                self.x,
+                v,
+                b.grad,
+                self.normal,
+                b.face_tets,
+                self.geometry,
+                self.springs,
+                self.rate_measure,
+                self.params.strain_rate_memory == "max",
+            )
         kernels.elastic_springs(v, dt, self.normal, self.geometry, self.springs, self.law, self.active)
         active = np.flatnonzero(self.active).astype(np.int32)
         kernels.spring_law(self.x, v, dt, self.normal, self.geometry, self.springs, self.law, active)
@@ -341,9 +387,28 @@ class Simulation:
     # ------------------------------------------------------------------ loop
     # state that carries over from step to step (all else is recomputed every step)
     STATE = (
-        "x", "v", "fn", "fs", "u_pn", "u_ps", "softening_t", "softening_c", "peak_t", "peak_c", "broken",
-        "strength_t", "strength_c", "rate_t", "rate_c",
-        "w_fracture", "w_friction", "spring_force", "wall_fn", "wall_ft", "w_wall_friction", "w_damping",
+        "x",
+        "v",
+        "fn",
+        "fs",
+        "u_pn",
+        "u_ps",
+        "softening_t",
+        "softening_c",
+        "peak_t",
+        "peak_c",
+        "broken",
+        "strength_t",
+        "strength_c",
+        "rate_t",
+        "rate_c",
+        "w_fracture",
+        "w_friction",
+        "spring_force",
+        "wall_fn",
+        "wall_ft",
+        "w_wall_friction",
+        "w_damping",
     )
 
     SNAPSHOT = ("x", "v", "broken", "u_pn", "u_ps", "peak_t", "peak_c")
@@ -354,8 +419,7 @@ class Simulation:
         snap["time"] = self.time
         return snap
 
-    def run(self, duration: float, output_interval: float, progress=None, checkpoint=None,
-            snapshot_times=()) -> dict:
+    def run(self, duration: float, output_interval: float, progress=None, checkpoint=None, snapshot_times=()) -> dict:
         """Integrate to ``duration``, sampling statistics every ``output_interval``.
 
         Returns a dict of numpy arrays over the output times (including t = 0).  Raises
@@ -386,8 +450,16 @@ class Simulation:
             self.v_mid[:] = self.v
             p = self.params
             block_kernel = kernels.block_forces if p.objective_stress else kernels.block_forces_small_strain
-            block_kernel(self.x, self.blocks.grad, self.blocks.volume, p.lame_lambda, p.shear_modulus,
-                         self.f_block, self.w_block, True)
+            block_kernel(
+                self.x,
+                self.blocks.grad,
+                self.blocks.volume,
+                p.lame_lambda,
+                p.shear_modulus,
+                self.f_block,
+                self.w_block,
+                True,
+            )
             rows, times, wall_before = [self.statistics()], [0.0], 0.0
             if 0 in snap_steps:
                 self.snapshots.append(self.snapshot())

@@ -28,6 +28,7 @@ residual norm (there is an eigenvalue within it of θ).  The critical step 2/ω_
 rounded *down* to 4 significant digits, so that BLAS round-off in the iteration never
 changes a run's time step in its last bits.
 """
+
 from __future__ import annotations
 
 import math
@@ -57,17 +58,28 @@ class StiffnessOperator:
         self.f_ref = np.zeros_like(b.x0)
         self.f = np.zeros_like(b.x0)
         self._w = np.zeros(b.n_tets)
-        kernels.block_forces_small_strain(b.x0, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_ref,
-                                          self._w, False)
+        kernels.block_forces_small_strain(
+            b.x0, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_ref, self._w, False
+        )
         self.normal = np.zeros((3, b.n_faces))
         kernels.face_normals(b.x0, b.face_nodes, self.normal)
         ns = b.n_springs
         # an undamaged spring state with infinite strengths: the elastic pass stays linear
         self.springs = kernels.SpringState(
-            fn=np.zeros(ns), fs=np.zeros((3, ns)), u_pn=np.zeros(ns), u_ps=np.zeros(ns),
-            softening_t=np.zeros(ns, np.int8), softening_c=np.zeros(ns, np.int8), peak_t=np.zeros(ns),
-            peak_c=np.zeros(ns), broken=np.zeros(ns, np.int8), strength_t=np.full(ns, np.inf),
-            strength_c=np.full(ns, np.inf), rate_t=np.zeros(ns), rate_c=np.zeros(ns), w_fracture=np.zeros(ns),
+            fn=np.zeros(ns),
+            fs=np.zeros((3, ns)),
+            u_pn=np.zeros(ns),
+            u_ps=np.zeros(ns),
+            softening_t=np.zeros(ns, np.int8),
+            softening_c=np.zeros(ns, np.int8),
+            peak_t=np.zeros(ns),
+            peak_c=np.zeros(ns),
+            broken=np.zeros(ns, np.int8),
+            strength_t=np.full(ns, np.inf),
+            strength_c=np.full(ns, np.inf),
+            rate_t=np.zeros(ns),
+            rate_c=np.zeros(ns),
+            w_fracture=np.zeros(ns),
             w_friction=np.zeros(ns),
             force=np.zeros((3, ns + 1)),
         )
@@ -85,8 +97,9 @@ class StiffnessOperator:
         if umax == 0.0:
             return np.zeros_like(u)
         s = self.scale / umax
-        kernels.block_forces_small_strain(self.x0 + s * u, b.grad, b.volume, p.lame_lambda, p.shear_modulus,
-                                          self.f, self._w, False)
+        kernels.block_forces_small_strain(
+            self.x0 + s * u, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f, self._w, False
+        )
         ku = (self.f_ref - self.f) / s
         self.springs.fn[:] = 0.0
         self.springs.fs[:] = 0.0

@@ -8,6 +8,7 @@ copies in A and B of the face's i-th vertex, with tributary area A_c = face area
 
 Everything here is plain numpy arrays, built once before the time loop.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -6,6 +6,7 @@ Each study module (:mod:`~cdem.studies.convergence`, :mod:`~cdem.studies.stabili
 lists and tables; the figures are in :mod:`cdem.plot.studies`; the workflow rules call
 them through ``cdem study ...`` (:mod:`cdem.cli`).
 """
+
 from __future__ import annotations
 
 import copy
@@ -65,6 +66,7 @@ def label(value) -> str:
     """File-name label of a number: 100.0 -> '100', 0.25 -> '0.25'."""
     return f"{float(value):.6f}".rstrip("0").rstrip(".")
 
+
 def hertz(cfg_or_params: dict, velocity: float) -> dict:
     """Hertz impact of an elastic sphere on a rigid plane (MODEL.md §6)."""
     m = cfg_or_params
@@ -79,6 +81,7 @@ def hertz(cfg_or_params: dict, velocity: float) -> dict:
         "max_indentation": delta,
     }
 
+
 def relative_error(value, reference):
     """|value − reference| / |reference| (NaN when either is missing or the reference is 0)."""
     value, reference = np.asarray(value, float), float(reference)
@@ -86,8 +89,10 @@ def relative_error(value, reference):
         return np.full(value.shape, np.nan)
     return np.abs(value - reference) / abs(reference)
 
+
 def absolute_error(value, reference):
     return np.abs(np.asarray(value, float) - float(reference))
+
 
 def pareto_front(cost, error) -> np.ndarray:
     """Indices of the non-dominated points (lower cost and lower error are better),
@@ -103,6 +108,7 @@ def pareto_front(cost, error) -> np.ndarray:
             best = error[i]
     return np.array(front, dtype=int)
 
+
 def cheapest_within(cost, errors: dict, tolerances: dict):
     """Index of the cheapest point whose every error in ``tolerances`` is <= its tolerance
     (``errors`` and ``tolerances`` keyed by metric); None if none qualifies."""
@@ -114,9 +120,11 @@ def cheapest_within(cost, errors: dict, tolerances: dict):
     idx = np.nonzero(ok)[0]
     return int(idx[np.argmin(cost[idx])]) if idx.size else None
 
+
 def table_to_csv(ds, path):
     df = ds.drop_vars([k for k in ds.data_vars if ds[k].ndim == 0]).to_dataframe()
     df.to_csv(path, float_format="%.6g")
+
 
 def case_of(path) -> str:
     return Path(path).name[: -len(".nc")] if str(path).endswith(".nc") else Path(path).stem

@@ -8,6 +8,7 @@ against wall time and the cheapest setting within a tolerance of the finest.  Th
 study config is ``config/convergence.yaml``; the figures are drawn by
 :func:`cdem.plot.studies.convergence_figures`.
 """
+
 from __future__ import annotations
 
 import json
@@ -37,6 +38,7 @@ CONVERGENCE_DEFAULTS = {
     "tolerance": {"d50": 0.10, "fracture_degree": 0.05, "damage_degree": 0.05, "energy_residual": 0.01},
 }
 
+
 def load_convergence_config(path="config/convergence.yaml") -> dict:
     cfg = load_section(path, "convergence", CONVERGENCE_DEFAULTS, {"tolerance": ERROR_METRICS})
     cfg["resolutions"] = [int(n) for n in cfg["resolutions"]]
@@ -57,9 +59,14 @@ def load_convergence_config(path="config/convergence.yaml") -> dict:
         raise ValueError(f"{path}: convergence.resolutions: need at least two")
     return cfg
 
+
 def case_name(velocity, tets, alpha, factor, fracture=True, fracture_energy_factor=1.0) -> str:
-    return (f"v{label(velocity)}_t{int(tets)}_a{label(alpha)}_f{label(factor)}" + ("" if fracture else "_elastic")
-            + ("" if fracture_energy_factor == 1.0 else f"_g{label(fracture_energy_factor)}"))
+    return (
+        f"v{label(velocity)}_t{int(tets)}_a{label(alpha)}_f{label(factor)}"
+        + ("" if fracture else "_elastic")
+        + ("" if fracture_energy_factor == 1.0 else f"_g{label(fracture_energy_factor)}")
+    )
+
 
 def convergence_cases(cfg: dict) -> dict:
     """The runs of the convergence study: name -> settings (builtin types only).
@@ -74,11 +81,18 @@ def convergence_cases(cfg: dict) -> dict:
 
     def add(group, velocity, tets, alpha, factor, fracture, gf=1.0):
         name = case_name(velocity, tets, alpha, factor, fracture, gf)
-        case = cases.setdefault(name, {
-            "velocity": float(velocity), "target_tets": int(tets), "spring_stiffness_factor": float(alpha),
-            "time_step_factor": float(factor), "fracture": bool(fracture), "fracture_energy_factor": float(gf),
-            "groups": [],
-        })
+        case = cases.setdefault(
+            name,
+            {
+                "velocity": float(velocity),
+                "target_tets": int(tets),
+                "spring_stiffness_factor": float(alpha),
+                "time_step_factor": float(factor),
+                "fracture": bool(fracture),
+                "fracture_energy_factor": float(gf),
+                "groups": [],
+            },
+        )
         if group not in case["groups"]:
             case["groups"].append(group)
 
@@ -96,11 +110,18 @@ def convergence_cases(cfg: dict) -> dict:
         add("under_resolved", v, n, alpha0, f0, True, float(under["fracture_energy_factor"]))
     return cases
 
+
 def reference_case(cfg: dict) -> str:
     """The finest fracture run: the reference of every fracture metric."""
     base = cfg["baseline"]
-    return case_name(cfg["fracture_velocity"], max(cfg["resolutions"]), base["spring_stiffness_factor"],
-                     base["time_step_factor"], True)
+    return case_name(
+        cfg["fracture_velocity"],
+        max(cfg["resolutions"]),
+        base["spring_stiffness_factor"],
+        base["time_step_factor"],
+        True,
+    )
+
 
 def contact_metrics(time, force, threshold=1e-3) -> dict:
     """Contact time and peak of a wall-force history.
@@ -131,6 +152,7 @@ def contact_metrics(time, force, threshold=1e-3) -> dict:
     j = i_peak + int(after[0])
     return {"contact_time": float(crossing(j - 1, j) - start), "peak_force": peak}
 
+
 def run_metrics(run, fragments=None) -> dict:
     """The scalars of one run (and its fragments) that the convergence study compares."""
     e0 = float(run.initial_kinetic_energy)
@@ -158,6 +180,7 @@ def run_metrics(run, fragments=None) -> dict:
     out["rebound_energy"] = float(ke[-1]) / e0 if e0 > 0 else math.nan
     return out
 
+
 # metric -> (kind, reference) ; kind "relative" or "absolute"; reference "finest", "zero" or "hertz"
 ERROR_METRICS = {
     "d50": ("relative", "finest"),
@@ -177,12 +200,14 @@ SERIES_LABELS = {
     "under_resolved": "Gf x 0.01 (cohesive zone < element), mesh resolution",
 }
 
+
 def point_label(case: dict, group: str) -> str:
     if group in ("resolution", "elastic", "under_resolved"):
         return f"{case['n_tets']:,}"
     if group == "stiffness":
         return f"α={case['spring_stiffness_factor']:g}"
     return f"f={case['time_step_factor']:g}"
+
 
 def convergence_table(study: dict, runs: dict, fragments: dict):
     """The convergence table: one row per case, metrics and errors.
@@ -201,10 +226,28 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
     ref = rows[study["reference"]]
     base = study["base"]
     hz = hertz({**base["material"], "diameter": base["scene"]["diameter"]}, study["study"]["elastic_velocity"])
-    metrics = ["wall_time", "n_tets", "n_steps", "tet_steps", "ns_per_tet_step", "time_step", "critical_time_step", "d50", "n_fragments",
-               "fracture_degree", "damage_degree", "energy_residual", "contact_time", "peak_force",
-               "broken_area", "rebound_energy", "cohesive_zone_length", "cohesive_zone_length_static", "element_length",
-               "cohesive_zone_resolution"]
+    metrics = [
+        "wall_time",
+        "n_tets",
+        "n_steps",
+        "tet_steps",
+        "ns_per_tet_step",
+        "time_step",
+        "critical_time_step",
+        "d50",
+        "n_fragments",
+        "fracture_degree",
+        "damage_degree",
+        "energy_residual",
+        "contact_time",
+        "peak_force",
+        "broken_area",
+        "rebound_energy",
+        "cohesive_zone_length",
+        "cohesive_zone_length_static",
+        "element_length",
+        "cohesive_zone_resolution",
+    ]
     col = {m: np.array([rows[n][m] for n in names]) for m in metrics}
     fracture = np.array([bool(cases[n]["fracture"]) for n in names])
     gf = np.array([float(cases[n].get("fracture_energy_factor", 1.0)) for n in names])
@@ -220,19 +263,43 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
             e = relative_error(col[m], hz[m])
             e = np.where(fracture, np.nan, e)
         err[m] = e
-    units = {"wall_time": "s", "n_tets": "1", "n_steps": "1", "tet_steps": "1", "ns_per_tet_step": "ns", "time_step": "s", "critical_time_step": "s",
-             "d50": "m", "n_fragments": "1", "fracture_degree": "1", "damage_degree": "1", "energy_residual": "1",
-             "contact_time": "s", "peak_force": "N", "broken_area": "m2", "rebound_energy": "1", "cohesive_zone_length": "m",
-             "cohesive_zone_length_static": "m", "element_length": "m", "cohesive_zone_resolution": "1"}
+    units = {
+        "wall_time": "s",
+        "n_tets": "1",
+        "n_steps": "1",
+        "tet_steps": "1",
+        "ns_per_tet_step": "ns",
+        "time_step": "s",
+        "critical_time_step": "s",
+        "d50": "m",
+        "n_fragments": "1",
+        "fracture_degree": "1",
+        "damage_degree": "1",
+        "energy_residual": "1",
+        "contact_time": "s",
+        "peak_force": "N",
+        "broken_area": "m2",
+        "rebound_energy": "1",
+        "cohesive_zone_length": "m",
+        "cohesive_zone_length_static": "m",
+        "element_length": "m",
+        "cohesive_zone_resolution": "1",
+    }
     long = {
-        "wall_time": "wall-clock time of the solver loop", "n_tets": "number of blocks (tetrahedra)",
-        "n_steps": "number of time steps", "time_step": "time step",
+        "wall_time": "wall-clock time of the solver loop",
+        "n_tets": "number of blocks (tetrahedra)",
+        "n_steps": "number of time steps",
+        "time_step": "time step",
         "tet_steps": "blocks x time steps (machine-independent cost)",
-        "ns_per_tet_step": "wall time per block and time step", "critical_time_step": "estimated critical time step",
-        "d50": "D50 of the grading curve (equivalent sphere diameter)", "n_fragments": "number of fragments",
-        "fracture_degree": "fracture degree D_f at the end of the run", "damage_degree": "damage degree D_d at the end of the run",
+        "ns_per_tet_step": "wall time per block and time step",
+        "critical_time_step": "estimated critical time step",
+        "d50": "D50 of the grading curve (equivalent sphere diameter)",
+        "n_fragments": "number of fragments",
+        "fracture_degree": "fracture degree D_f at the end of the run",
+        "damage_degree": "damage degree D_d at the end of the run",
         "energy_residual": "largest |energy residual| over the outputs / E0",
-        "contact_time": "contact time from the wall-force history", "peak_force": "peak wall force",
+        "contact_time": "contact time from the wall-force history",
+        "peak_force": "peak wall force",
         "rebound_energy": "kinetic energy at the end / E0",
         "broken_area": "broken interface area (sum of A_c over broken springs) at the end: D_f x total interface area",
         "cohesive_zone_length": "median cohesive-zone length E Gft / sigma_peak^2 (rate-enhanced strength)",
@@ -242,21 +309,30 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
     }
     err_long = {
         "d50": "relative error of D50 against the finest run",
-        "broken_area": "relative error of the broken interface area against the finest run", "fracture_degree": "absolute error of D_f against the finest run",
-        "damage_degree": "absolute error of D_d against the finest run", "energy_residual": "largest |energy residual| / E0 (exact: 0)",
-        "contact_time": "relative error of the contact time against Hertz", "peak_force": "relative error of the peak force against Hertz",
+        "broken_area": "relative error of the broken interface area against the finest run",
+        "fracture_degree": "absolute error of D_f against the finest run",
+        "damage_degree": "absolute error of D_d against the finest run",
+        "energy_residual": "largest |energy residual| / E0 (exact: 0)",
+        "contact_time": "relative error of the contact time against Hertz",
+        "peak_force": "relative error of the peak force against Hertz",
     }
     v = {m: (("case",), col[m], {"units": units[m], "long_name": long[m]}) for m in metrics}
     for m, e in err.items():
         v[f"{m}_error"] = (("case",), e, {"units": "1", "long_name": err_long[m]})
     for key in ("velocity", "target_tets", "spring_stiffness_factor", "time_step_factor"):
-        v[key] = (("case",), np.array([cases[n][key] for n in names]),
-                  {"units": {"velocity": "m s-1"}.get(key, "1"), "long_name": key.replace("_", " ")})
+        v[key] = (
+            ("case",),
+            np.array([cases[n][key] for n in names]),
+            {"units": {"velocity": "m s-1"}.get(key, "1"), "long_name": key.replace("_", " ")},
+        )
     v["fracture"] = (("case",), fracture.astype(np.int8), {"units": "1", "long_name": "1: fracture on; 0: elastic"})
     v["fracture_energy_factor"] = (("case",), gf, {"units": "1", "long_name": "factor on Gft and Gfs (1: the paper's)"})
     for g in SERIES_LABELS:
-        v[f"in_{g}_series"] = (("case",), np.array([int(g in cases[n]["groups"]) for n in names], np.int8),
-                               {"units": "1", "long_name": f"1: the run belongs to the {SERIES_LABELS[g]} series"})
+        v[f"in_{g}_series"] = (
+            ("case",),
+            np.array([int(g in cases[n]["groups"]) for n in names], np.int8),
+            {"units": "1", "long_name": f"1: the run belongs to the {SERIES_LABELS[g]} series"},
+        )
     # cheapest fracture setting within tolerance of the finest, and the Pareto front per metric
     tol = study["study"]["tolerance"]
     errors = {m: err[m] for m in tol}
@@ -269,10 +345,22 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
             c[names.index(study["reference"])] = np.nan  # the reference has error 0 by definition
         on = np.zeros(len(names), np.int8)
         on[pareto_front(c, err[m])] = 1
-        v[f"pareto_{m}"] = (("case",), on, {"units": "1", "long_name": f"1: on the Pareto front of wall time against the {m} error"})
+        v[f"pareto_{m}"] = (
+            ("case",),
+            on,
+            {"units": "1", "long_name": f"1: on the Pareto front of wall time against the {m} error"},
+        )
     ds = xr.Dataset(v, coords={"case": ("case", np.array(names, dtype=object), {"long_name": "run name"})})
-    ds["hertz_contact_time"] = ((), hz["contact_time"], {"units": "s", "long_name": f"Hertz contact time at {study['study']['elastic_velocity']:g} m/s"})
-    ds["hertz_peak_force"] = ((), hz["peak_force"], {"units": "N", "long_name": f"Hertz peak force at {study['study']['elastic_velocity']:g} m/s"})
+    ds["hertz_contact_time"] = (
+        (),
+        hz["contact_time"],
+        {"units": "s", "long_name": f"Hertz contact time at {study['study']['elastic_velocity']:g} m/s"},
+    )
+    ds["hertz_peak_force"] = (
+        (),
+        hz["peak_force"],
+        {"units": "N", "long_name": f"Hertz peak force at {study['study']['elastic_velocity']:g} m/s"},
+    )
     ds.attrs.update(
         title="CDEM convergence study: wall time against error",
         cdem_kind="convergence_table",

@@ -6,6 +6,7 @@ with the mean, sample standard deviation, minimum and maximum over the members o
 every summary quantity.  The config is ``config/ensemble.yaml``; the figures are drawn
 by :func:`cdem.plot.studies.make_ensemble_figures`.
 """
+
 from __future__ import annotations
 
 import json
@@ -38,6 +39,7 @@ ENSEMBLE_QUANTITIES = (
 
 STATISTICS = ("mean", "std", "min", "max")
 
+
 class EnsembleInputError(ValueError):
     """A bad ensemble/model-study config or input file (the message names it)."""
 
@@ -61,6 +63,7 @@ def read_yaml(path):
         raise EnsembleInputError(f"{path}: must be a mapping of keys")
     return data
 
+
 def check_sets(path, key, sets):
     """Validate a {section.key: value} mapping with cdem's own config checks; return --set args."""
     import cdem.config
@@ -76,13 +79,18 @@ def check_sets(path, key, sets):
         raise EnsembleInputError(f"{path}: {key}: {exc}") from None
     return overrides
 
+
 def check_seeds(path, key, seeds):
-    if (not isinstance(seeds, list) or not seeds
-            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)):
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+    ):
         raise EnsembleInputError(f"{path}: {key} = {seeds!r}: must be a non-empty list of integers >= 0")
     if len(set(seeds)) != len(seeds):
         raise EnsembleInputError(f"{path}: {key} = {seeds!r}: seeds repeat")
     return [int(s) for s in seeds]
+
 
 def load_ensemble_config(path, study_velocities):
     """Read config/ensemble.yaml; returns dict(seeds, velocities, set (list of --set args), spread)."""
@@ -96,18 +104,24 @@ def load_ensemble_config(path, study_velocities):
         raise EnsembleInputError(f"{path}: velocities = {velocities!r}: must be numbers > 0")
     outside = [v for v in velocities if not any(abs(v - w) < 1e-9 for w in study_velocities)]
     if outside:
-        raise EnsembleInputError(f"{path}: velocities {outside} are not in the study's scene.velocities "
-                                 f"{list(study_velocities)} (the runs reuse the study's per-velocity config)")
+        raise EnsembleInputError(
+            f"{path}: velocities {outside} are not in the study's scene.velocities "
+            f"{list(study_velocities)} (the runs reuse the study's per-velocity config)"
+        )
     spread = data.get("spread", 1.0)
     if not isinstance(spread, (int, float)) or not spread > 0:
         raise EnsembleInputError(f"{path}: spread = {spread!r}: must be a number > 0")
-    return dict(seeds=seeds, velocities=[float(v) for v in velocities],
-                set=check_sets(path, "set", data.get("set")), spread=float(spread))
+    return dict(
+        seeds=seeds,
+        velocities=[float(v) for v in velocities],
+        set=check_sets(path, "set", data.get("set")),
+        spread=float(spread),
+    )
+
 
 def set_args(overrides):
     """Shell fragment ``--set 'k=v' ...`` of a list of overrides (single-quoted)."""
     return " ".join("--set '" + o.replace("'", "'\\''") + "'" for o in overrides)
-
 
 
 # ---------------------------------------------------------------------------
@@ -129,6 +143,7 @@ def member_statistics(values, axis=0):
             hi = np.nanmax(values, axis=axis)
     return {"mean": mean, "std": std, "min": lo, "max": hi, "count": n}
 
+
 def build_ensemble(member_paths, seeds, spread=1.0):
     """Ensemble dataset (dims seed, impact_velocity) from per-member summary files.
 
@@ -148,7 +163,9 @@ def build_ensemble(member_paths, seeds, spread=1.0):
         if velocities is None:
             velocities, first = v, ds
         elif v.shape != velocities.shape or not np.allclose(v, velocities):
-            raise EnsembleInputError(f"{path}: velocities {v.tolist()} differ from the first member's {velocities.tolist()}")
+            raise EnsembleInputError(
+                f"{path}: velocities {v.tolist()} differ from the first member's {velocities.tolist()}"
+            )
         members.append(ds)
     dims = ("seed", "impact_velocity")
     data = {}
@@ -169,22 +186,27 @@ def build_ensemble(member_paths, seeds, spread=1.0):
         if name.startswith("paper_") and name != "paper_behaviour":
             data[name] = first[name].variable.copy()
     coords = {
-        "seed": xr.Variable(("seed",), np.asarray(seeds, np.int64), {"long_name": "mesh seed (mesh.seed) of the member"}),
+        "seed": xr.Variable(
+            ("seed",), np.asarray(seeds, np.int64), {"long_name": "mesh seed (mesh.seed) of the member"}
+        ),
         "impact_velocity": first["impact_velocity"].variable.copy(),
     }
     cfg = json.loads(first.attrs.get("config", "{}") or "{}")
     attrs = provenance_attrs(cfg, kind="ensemble") if cfg else {"cdem_kind": "ensemble"}
     attrs.update(
         title="CDEM impact crushing of a brittle sphere: mesh ensemble",
-        comment=("Members differ only by mesh.seed (random rotation and interior node "
-                 "perturbation). *_std: sample std over the members; bands in the ensemble "
-                 f"figures: mean +- {spread:g} std."),
+        comment=(
+            "Members differ only by mesh.seed (random rotation and interior node "
+            "perturbation). *_std: sample std over the members; bands in the ensemble "
+            f"figures: mean +- {spread:g} std."
+        ),
         spread=float(spread),
         member_files=json.dumps([str(p) for p in member_paths]),
     )
     for ds in members:
         ds.close()
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
 
 def ensemble_table(ens):
     """A flat table (one row per velocity) of mean and std of the main quantities."""
@@ -193,15 +215,24 @@ def ensemble_table(ens):
     rows = []
     for i, v in enumerate(ens["impact_velocity"].values):
         row = {"impact_velocity": float(v), "members": int(ens.sizes["seed"])}
-        for name in ("d50", "fracture_degree", "damage_degree", "mean_tensile_damage",
-                     "mean_shear_damage", "fragment_count", "friction_energy_fraction",
-                     "damping_energy_fraction", "spring_fracture_energy_fraction",
-                     "kinetic_energy_fraction"):
+        for name in (
+            "d50",
+            "fracture_degree",
+            "damage_degree",
+            "mean_tensile_damage",
+            "mean_shear_damage",
+            "fragment_count",
+            "friction_energy_fraction",
+            "damping_energy_fraction",
+            "spring_fracture_energy_fraction",
+            "kinetic_energy_fraction",
+        ):
             if f"{name}_mean" in ens:
                 row[f"{name}_mean"] = float(ens[f"{name}_mean"].values[i])
                 row[f"{name}_std"] = float(ens[f"{name}_std"].values[i])
         rows.append(row)
     return pd.DataFrame(rows)
+
 
 def write_ensemble(member_paths, seeds, out_path, csv_path=None, spread=1.0):
     from cdem.io import write_netcdf_atomic
@@ -212,15 +243,24 @@ def write_ensemble(member_paths, seeds, out_path, csv_path=None, spread=1.0):
         ensemble_table(ens).to_csv(csv_path, index=False, float_format="%.6g")
     return ens
 
+
 def fmt_number(x, digits=3):
     return "—" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
 
+
 def ensemble_markdown(ens):
     """Mean ± std (min–max) of D50, D_f, D_d, F_AT, F_AC per velocity, paper values beside."""
-    rows = ["| v (m/s) | D50 (mm) | paper | D_f (%) | paper | D_d (%) | paper | F_AT | paper | F_AC | paper |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    spec = (("d50", 1e3), ("fracture_degree", 100.0), ("damage_degree", 100.0),
-            ("mean_tensile_damage", 1.0), ("mean_shear_damage", 1.0))
+    rows = [
+        "| v (m/s) | D50 (mm) | paper | D_f (%) | paper | D_d (%) | paper | F_AT | paper | F_AC | paper |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    spec = (
+        ("d50", 1e3),
+        ("fracture_degree", 100.0),
+        ("damage_degree", 100.0),
+        ("mean_tensile_damage", 1.0),
+        ("mean_shear_damage", 1.0),
+    )
     for i, v in enumerate(ens["impact_velocity"].values):
         cells = [f"{v:g}"]
         for name, sc in spec:

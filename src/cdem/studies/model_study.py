@@ -7,6 +7,7 @@ mesh and the ensemble's spread at that velocity.  The config is
 ``config/model_study.yaml``; the figure is drawn by
 :func:`cdem.plot.studies.make_model_study_figures`.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,6 +18,7 @@ import numpy as np
 import xarray as xr
 
 from .ensemble import EnsembleInputError, check_seeds, check_sets, fmt_number, member_statistics, read_yaml
+
 
 def load_model_study_config(path, ensemble_seeds):
     """Read config/model_study.yaml; returns dict(velocity, seeds, variants {name: [--set args]})."""
@@ -37,13 +39,15 @@ def load_model_study_config(path, ensemble_seeds):
     out = {}
     for name, sets in variants.items():
         if not isinstance(name, str) or not name or name == "baseline" or "/" in name:
-            raise EnsembleInputError(f"{path}: variant name {name!r}: must be a non-empty string without '/', not 'baseline'")
+            raise EnsembleInputError(
+                f"{path}: variant name {name!r}: must be a non-empty string without '/', not 'baseline'"
+            )
         out[name] = check_sets(path, f"variants.{name}", sets)
     snapshots = data.get("snapshots_us") or []
     if not isinstance(snapshots, list) or not all(isinstance(t, (int, float)) and t > 0 for t in snapshots):
         raise EnsembleInputError(f"{path}: snapshots_us = {snapshots!r}: must be a list of durations > 0 (us)")
-    return dict(velocity=float(velocity), seeds=seeds, variants=out,
-                snapshots_us=[f"{float(t):g}" for t in snapshots])
+    return dict(velocity=float(velocity), seeds=seeds, variants=out, snapshots_us=[f"{float(t):g}" for t in snapshots])
+
 
 def contacts_table(paths, out_csv):
     """CSV of interpenetration diagnostics (one JSON per run) against the run's end time."""
@@ -57,6 +61,7 @@ def contacts_table(paths, out_csv):
     df = pd.DataFrame(rows).sort_values("final_time")
     df.to_csv(out_csv, index=False, float_format="%.6g")
     return df
+
 
 #: Quantities of the model-study table (summary names; energies over E0).
 MODEL_QUANTITIES = (
@@ -78,9 +83,19 @@ MODEL_QUANTITIES = (
     "wall_time",
 )
 
-CONTACT_QUANTITIES = ("count", "count_never_adjacent", "count_over_1pct", "count_over_10pct",
-                      "max_depth", "mean_depth", "max_depth_over_element", "volume_fraction",
-                      "volume_fraction_over_10pct", "relative_kinetic_energy_fraction")
+CONTACT_QUANTITIES = (
+    "count",
+    "count_never_adjacent",
+    "count_over_1pct",
+    "count_over_10pct",
+    "max_depth",
+    "mean_depth",
+    "max_depth_over_element",
+    "volume_fraction",
+    "volume_fraction_over_10pct",
+    "relative_kinetic_energy_fraction",
+)
+
 
 def build_model_study(labels, run_paths, fragment_paths, contact_paths, ensemble_path=None):
     """Model-study dataset over (variant, seed).
@@ -124,10 +139,15 @@ def build_model_study(labels, run_paths, fragment_paths, contact_paths, ensemble
             contacts[q][i, j] = float(c.get(q, np.nan))
         cfg = json.loads(s.attrs.get("config", "{}") or "{}")
         num, mat = cfg.get("numerics", {}), cfg.get("material", {})
-        settings.setdefault(name, dict(objective_stress=int(bool(num.get("objective_stress", True))),
-                                       local_damping=float(num.get("local_damping", np.nan)),
-                                       rate_exponent_tensile=float(mat.get("rate_exponent_tensile", np.nan)),
-                                       rate_exponent_shear=float(mat.get("rate_exponent_shear", np.nan))))
+        settings.setdefault(
+            name,
+            dict(
+                objective_stress=int(bool(num.get("objective_stress", True))),
+                local_damping=float(num.get("local_damping", np.nan)),
+                rate_exponent_tensile=float(mat.get("rate_exponent_tensile", np.nan)),
+                rate_exponent_shear=float(mat.get("rate_exponent_shear", np.nan)),
+            ),
+        )
     dims = ("variant", "seed")
     data = {}
     for q in MODEL_QUANTITIES:
@@ -143,8 +163,11 @@ def build_model_study(labels, run_paths, fragment_paths, contact_paths, ensemble
         data[f"contact_{q}"] = xr.Variable(dims, contacts[q])
     for key in ("objective_stress", "local_damping", "rate_exponent_tensile", "rate_exponent_shear"):
         data[key] = xr.Variable(("variant",), np.array([settings[v][key] for v in variants]))
-    attrs = {"cdem_kind": "model_study", "impact_velocity": velocity,
-             "title": "Model study: what each piece of the model changes at the highest velocity"}
+    attrs = {
+        "cdem_kind": "model_study",
+        "impact_velocity": velocity,
+        "title": "Model study: what each piece of the model changes at the highest velocity",
+    }
     if ensemble_path:
         ens = xr.open_dataset(ensemble_path)
         k = int(np.argmin(np.abs(ens["impact_velocity"].values - velocity)))
@@ -156,9 +179,12 @@ def build_model_study(labels, run_paths, fragment_paths, contact_paths, ensemble
                 data[f"{q}_ensemble_std"] = xr.Variable((), float(ens[f"{q}_std"].values[k]))
         attrs["ensemble_members"] = int(ens.sizes["seed"])
         ens.close()
-    coords = {"variant": xr.Variable(("variant",), np.array(variants, dtype=object)),
-              "seed": xr.Variable(("seed",), np.asarray(seeds, np.int64))}
+    coords = {
+        "variant": xr.Variable(("variant",), np.array(variants, dtype=object)),
+        "seed": xr.Variable(("seed",), np.asarray(seeds, np.int64)),
+    }
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
 
 def model_study_table(ms):
     """One row per variant: mean over seeds, mean paired change, and its ratio to the ensemble std."""
@@ -178,17 +204,23 @@ def model_study_table(ms):
         rows.append(row)
     return pd.DataFrame(rows)
 
-_MD_QUANTITIES = (("d50", "D50 (mm)", 1e3), ("fracture_degree", "D_f (%)", 100.0),
-                  ("damage_degree", "D_d (%)", 100.0), ("mean_tensile_damage", "F_AT", 1.0),
-                  ("mean_shear_damage", "F_AC", 1.0),
-                  ("kinetic_energy_fraction", "kinetic", 100.0),
-                  ("spring_fracture_energy_fraction", "fracture", 100.0),
-                  ("friction_energy_fraction", "friction", 100.0),
-                  ("damping_energy_fraction", "damping", 100.0),
-                  ("wall_friction_energy_fraction", "wall friction", 100.0),
-                  ("element_strain_energy_fraction", "element strain", 100.0),
-                  ("spring_strain_energy_fraction", "spring strain", 100.0),
-                  ("wall_time", "wall time (s)", 1.0))
+
+_MD_QUANTITIES = (
+    ("d50", "D50 (mm)", 1e3),
+    ("fracture_degree", "D_f (%)", 100.0),
+    ("damage_degree", "D_d (%)", 100.0),
+    ("mean_tensile_damage", "F_AT", 1.0),
+    ("mean_shear_damage", "F_AC", 1.0),
+    ("kinetic_energy_fraction", "kinetic", 100.0),
+    ("spring_fracture_energy_fraction", "fracture", 100.0),
+    ("friction_energy_fraction", "friction", 100.0),
+    ("damping_energy_fraction", "damping", 100.0),
+    ("wall_friction_energy_fraction", "wall friction", 100.0),
+    ("element_strain_energy_fraction", "element strain", 100.0),
+    ("spring_strain_energy_fraction", "spring strain", 100.0),
+    ("wall_time", "wall time (s)", 1.0),
+)
+
 
 def model_study_markdown(ms):
     """Two tables: mean over the meshes per variant, and the paired change over the ensemble std."""
@@ -201,14 +233,21 @@ def model_study_markdown(ms):
             continue
         cells = [label] + [fmt_number(float(ms[f"{q}_mean"][i]) * sc) for i in range(len(names))]
         if f"{q}_ensemble_mean" in ms:
-            cells.append(f"{fmt_number(float(ms[f'{q}_ensemble_mean']) * sc)} ± "
-                         f"{fmt_number(float(ms[f'{q}_ensemble_std']) * sc, 2)}")
+            cells.append(
+                f"{fmt_number(float(ms[f'{q}_ensemble_mean']) * sc)} ± "
+                f"{fmt_number(float(ms[f'{q}_ensemble_std']) * sc, 2)}"
+            )
         else:
             cells.append("—")
         rows.append("| " + " | ".join(cells) + " |")
-    rows += ["", "Paired change (variant − baseline on the same mesh, mean ± std over the meshes), "
-             "in units of the ensemble std:", "",
-             "| quantity | " + " | ".join(names[1:]) + " |", "| --- |" + " --- |" * (len(names) - 1)]
+    rows += [
+        "",
+        "Paired change (variant − baseline on the same mesh, mean ± std over the meshes), "
+        "in units of the ensemble std:",
+        "",
+        "| quantity | " + " | ".join(names[1:]) + " |",
+        "| --- |" + " --- |" * (len(names) - 1),
+    ]
     for q, label, sc in _MD_QUANTITIES:
         if f"{q}_ensemble_std" not in ms or q == "wall_time":
             continue
@@ -219,17 +258,24 @@ def model_study_markdown(ms):
             ratio = c / sd if sd > 0 else math.nan
             cells.append(f"{fmt_number(c * sc)} ± {fmt_number(cs * sc, 2)} (**{ratio:+.1f} σ**)")
         rows.append("| " + " | ".join(cells) + " |")
-    rows += ["", "Interpenetration of blocks that were never face neighbours, at the end of the run "
-             "(mean over the meshes):", "",
-             "| variant | nodes inside | never adjacent | > 1 % of h | > 10 % of h | max depth (mm) | "
-             "mean depth (µm) | max / h | volume involved (%) | volume, > 10 % of h (%) | rel. KE / E0 (%) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    rows += [
+        "",
+        "Interpenetration of blocks that were never face neighbours, at the end of the run (mean over the meshes):",
+        "",
+        "| variant | nodes inside | never adjacent | > 1 % of h | > 10 % of h | max depth (mm) | "
+        "mean depth (µm) | max / h | volume involved (%) | volume, > 10 % of h (%) | rel. KE / E0 (%) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for i, name in enumerate(names):
+
         def c(q, sc=1.0, d=3, i=i):
             key = f"contact_{q}"
             return fmt_number(float(np.nanmean(ms[key].values[i])) * sc, d) if key in ms else "—"
-        rows.append(f"| {name} | {c('count', d=4)} | {c('count_never_adjacent', d=4)} | "
-                    f"{c('count_over_1pct', d=4)} | {c('count_over_10pct', d=4)} | {c('max_depth', 1e3)} | "
-                    f"{c('mean_depth', 1e6)} | {c('max_depth_over_element')} | {c('volume_fraction', 100.0)} | "
-                    f"{c('volume_fraction_over_10pct', 100.0)} | {c('relative_kinetic_energy_fraction', 100.0)} |")
+
+        rows.append(
+            f"| {name} | {c('count', d=4)} | {c('count_never_adjacent', d=4)} | "
+            f"{c('count_over_1pct', d=4)} | {c('count_over_10pct', d=4)} | {c('max_depth', 1e3)} | "
+            f"{c('mean_depth', 1e6)} | {c('max_depth_over_element')} | {c('volume_fraction', 100.0)} | "
+            f"{c('volume_fraction_over_10pct', 100.0)} | {c('relative_kinetic_energy_fraction', 100.0)} |"
+        )
     return "\n".join(rows)

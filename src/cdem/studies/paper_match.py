@@ -17,6 +17,7 @@ Everything here follows the pre-registration and its Amendment 1 exactly:
 * :func:`build_table` / :func:`write_table` / :func:`table_markdown`: the stage table
   (netCDF with CF attributes and provenance, CSV, markdown).
 """
+
 from __future__ import annotations
 
 import itertools
@@ -41,15 +42,30 @@ FRAGMENT_RULE_LABELS = {"any_spring_intact": "all3", "two_of_three_broken": "2of
 STAGES = ("s1a",)  # implemented stages (S1b and S2 follow once S1a has been run)
 
 #: Today's model (the bold levels of §1).
-TODAY = dict(strain_rate_measure="spring", strain_rate_memory="current", damping="local",
-             local_damping=0.05, fragment_rule="any_spring_intact")
+TODAY = dict(
+    strain_rate_measure="spring",
+    strain_rate_memory="current",
+    damping="local",
+    local_damping=0.05,
+    fragment_rule="any_spring_intact",
+)
 
 #: The config keys a candidate sets (A5: nothing else may differ from today's config).
-FACTOR_KEYS = (("numerics", "strain_rate_measure"), ("numerics", "strain_rate_memory"),
-               ("numerics", "damping"), ("numerics", "local_damping"), ("numerics", "fragment_rule"))
+FACTOR_KEYS = (
+    ("numerics", "strain_rate_measure"),
+    ("numerics", "strain_rate_memory"),
+    ("numerics", "damping"),
+    ("numerics", "local_damping"),
+    ("numerics", "fragment_rule"),
+)
 #: Keys a stage itself sets (its mesh, the velocity of each run): not factors, not A5 differences.
-STAGE_KEYS = (("mesh", "element_size"), ("mesh", "target_tets"), ("mesh", "seed"), ("mesh", "optimize"),
-              ("scene", "velocities"))
+STAGE_KEYS = (
+    ("mesh", "element_size"),
+    ("mesh", "target_tets"),
+    ("mesh", "seed"),
+    ("mesh", "optimize"),
+    ("scene", "velocities"),
+)
 
 
 def damping_label(damping, local_damping):
@@ -93,22 +109,32 @@ class Candidate:
         return f"{self.dynamic}-{FRAGMENT_RULE_LABELS[self.fragment_rule]}"
 
     def factors(self):
-        return dict(strain_rate_measure=self.strain_rate_measure, strain_rate_memory=self.strain_rate_memory,
-                    damping=self.damping, local_damping=self.local_damping, fragment_rule=self.fragment_rule)
+        return dict(
+            strain_rate_measure=self.strain_rate_measure,
+            strain_rate_memory=self.strain_rate_memory,
+            damping=self.damping,
+            local_damping=self.local_damping,
+            fragment_rule=self.fragment_rule,
+        )
 
     def run_sets(self):
         """``section.key=value`` overrides of the run (the fragment rule is left out)."""
-        return [f"numerics.strain_rate_measure={self.strain_rate_measure}",
-                f"numerics.strain_rate_memory={self.strain_rate_memory}",
-                f"numerics.damping={self.damping}",
-                f"numerics.local_damping={float(self.local_damping)!r}"]
+        return [
+            f"numerics.strain_rate_measure={self.strain_rate_measure}",
+            f"numerics.strain_rate_memory={self.strain_rate_memory}",
+            f"numerics.damping={self.damping}",
+            f"numerics.local_damping={float(self.local_damping)!r}",
+        ]
 
     def factors_changed(self):
         """How many of the four factors of §1 differ from today's model (the last tie-break)."""
         today_level = damping_label(TODAY["damping"], TODAY["local_damping"])
-        return int(self.strain_rate_measure != TODAY["strain_rate_measure"]) + int(
-            self.strain_rate_memory != TODAY["strain_rate_memory"]) + int(
-            self.damping_level != today_level) + int(self.fragment_rule != TODAY["fragment_rule"])
+        return (
+            int(self.strain_rate_measure != TODAY["strain_rate_measure"])
+            + int(self.strain_rate_memory != TODAY["strain_rate_memory"])
+            + int(self.damping_level != today_level)
+            + int(self.fragment_rule != TODAY["fragment_rule"])
+        )
 
     @property
     def is_today(self):
@@ -145,15 +171,20 @@ def load_paper_match_config(path, study_velocities=None):
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
         raise EnsembleInputError(f"{path}: threads_per_run = {threads!r}: must be an integer >= 1")
     velocities = data.get("velocities")
-    if not isinstance(velocities, list) or not velocities or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in velocities):
+    if (
+        not isinstance(velocities, list)
+        or not velocities
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in velocities)
+    ):
         raise EnsembleInputError(f"{path}: velocities = {velocities!r}: must be a non-empty list of numbers > 0")
     velocities = [float(v) for v in velocities]
     if study_velocities is not None:
         outside = [v for v in velocities if not any(abs(v - w) < 1e-9 for w in study_velocities)]
         if outside:
-            raise EnsembleInputError(f"{path}: velocities {outside} are not in the study's scene.velocities "
-                                     f"{list(study_velocities)} (the runs reuse the study's per-velocity config)")
+            raise EnsembleInputError(
+                f"{path}: velocities {outside} are not in the study's scene.velocities "
+                f"{list(study_velocities)} (the runs reuse the study's per-velocity config)"
+            )
     for v in (25.0, 50.0, 100.0):  # the calibration targets need them
         if not any(abs(v - w) < 1e-9 for w in velocities):
             raise EnsembleInputError(f"{path}: velocities must include {v:g} m/s (targets C1-C6)")
@@ -162,10 +193,15 @@ def load_paper_match_config(path, study_velocities=None):
         raise EnsembleInputError(f"{path}: mesh must map each stage ({stage} at least) to its mesh settings")
     mesh = {name: check_sets(path, f"mesh.{name}", sets) for name, sets in mesh.items()}
     factors = data.get("factors") or {}
-    if not isinstance(factors, dict) or set(factors) != {"strain_rate_measure", "strain_rate_memory", "damping",
-                                                         "fragment_rule"}:
-        raise EnsembleInputError(f"{path}: factors must have exactly strain_rate_measure, strain_rate_memory, "
-                                 "damping, fragment_rule")
+    if not isinstance(factors, dict) or set(factors) != {
+        "strain_rate_measure",
+        "strain_rate_memory",
+        "damping",
+        "fragment_rule",
+    }:
+        raise EnsembleInputError(
+            f"{path}: factors must have exactly strain_rate_measure, strain_rate_memory, damping, fragment_rule"
+        )
     out_factors = {
         "strain_rate_measure": _levels(path, factors, "strain_rate_measure", RATE_MEASURES),
         "strain_rate_memory": _levels(path, factors, "strain_rate_memory", RATE_MEMORIES),
@@ -173,11 +209,17 @@ def load_paper_match_config(path, study_velocities=None):
     }
     levels = []
     for item in factors.get("damping") or []:
-        if (not isinstance(item, dict) or set(item) != {"damping", "local_damping"}
-                or item["damping"] not in DAMPING_FORMS or not isinstance(item["local_damping"], (int, float))
-                or not 0.0 <= item["local_damping"] < 1.0):
-            raise EnsembleInputError(f"{path}: factors.damping entry {item!r}: must be "
-                                     "{damping: local|local_relative, local_damping: c_d in [0, 1)}")
+        if (
+            not isinstance(item, dict)
+            or set(item) != {"damping", "local_damping"}
+            or item["damping"] not in DAMPING_FORMS
+            or not isinstance(item["local_damping"], (int, float))
+            or not 0.0 <= item["local_damping"] < 1.0
+        ):
+            raise EnsembleInputError(
+                f"{path}: factors.damping entry {item!r}: must be "
+                "{damping: local|local_relative, local_damping: c_d in [0, 1)}"
+            )
         levels.append(DampingLevel(item["damping"], float(item["local_damping"])))
     if not levels:
         raise EnsembleInputError(f"{path}: factors.damping: no levels")
@@ -185,8 +227,14 @@ def load_paper_match_config(path, study_velocities=None):
     if len(set(names)) != len(names):
         raise EnsembleInputError(f"{path}: factors.damping: levels repeat ({names}; c_d = 0 is one level)")
     out_factors["damping"] = levels
-    gate = dict(velocity=25.0, contact_time=20.0e-6, end_time=150.67e-6, boost=100.0,
-                velocity_tolerance=1.0, damping_energy_tolerance=0.01)
+    gate = dict(
+        velocity=25.0,
+        contact_time=20.0e-6,
+        end_time=150.67e-6,
+        boost=100.0,
+        velocity_tolerance=1.0,
+        damping_energy_tolerance=0.01,
+    )
     given = data.get("gate") or {}
     if not isinstance(given, dict) or set(given) - set(gate):
         raise EnsembleInputError(f"{path}: gate: unknown keys {sorted(set(given) - set(gate))}")
@@ -196,15 +244,25 @@ def load_paper_match_config(path, study_velocities=None):
         gate[key] = float(value)
     if gate["end_time"] <= gate["contact_time"]:
         raise EnsembleInputError(f"{path}: gate.end_time must be > gate.contact_time")
-    return dict(stage=stage, top_s1a=top, threads_per_run=threads, velocities=velocities, mesh=mesh,
-                factors=out_factors, gate=gate)
+    return dict(
+        stage=stage,
+        top_s1a=top,
+        threads_per_run=threads,
+        velocities=velocities,
+        mesh=mesh,
+        factors=out_factors,
+        gate=gate,
+    )
 
 
 def candidates(factors):
     """The full factorial of §1 (measure × memory × damping level × fragment rule)."""
-    return [Candidate(m, mem, lv.damping, lv.local_damping, rule)
-            for m, mem, lv, rule in itertools.product(factors["strain_rate_measure"], factors["strain_rate_memory"],
-                                                      factors["damping"], factors["fragment_rule"])]
+    return [
+        Candidate(m, mem, lv.damping, lv.local_damping, rule)
+        for m, mem, lv, rule in itertools.product(
+            factors["strain_rate_measure"], factors["strain_rate_memory"], factors["damping"], factors["fragment_rule"]
+        )
+    ]
 
 
 def dynamic_candidates(factors):
@@ -240,18 +298,41 @@ class Target:
 
 #: Calibration targets C1–C6 (docs/paper_match.md §2; scales and paper values §3.3).
 TARGETS = (
-    Target("C1", "largest_fragment_mass_fraction", 25.0, 0.99, None, 0.01, None,
-           "largest(25) >= 0.99 (section 4.2: no through-going crack, essentially no breakage)"),
-    Target("C2", "fracture_degree", 25.0, None, 0.005, 0.005, 0.0001,
-           "D_f(25) <= 0.5 % (section 4.1: D_f from 0.01 %)"),
-    Target("C3", "mean_tensile_damage", 25.0, None, 0.10, 0.10, 0.02,
-           "F_AT(25) <= 0.10 (section 4.1: F_AT from 0.02)"),
-    Target("C4", "mean_shear_damage", 25.0, None, 0.10, 0.10, 0.01,
-           "F_AC(25) <= 0.10 (section 4.1: F_AC from 0.01)"),
-    Target("C5", "largest_fragment_mass_fraction", 50.0, 0.90, None, 0.10, None,
-           "largest(50) >= 0.90 (section 3.2: at <= 50 m/s no obvious breakage)"),
-    Target("C6", "d50", 100.0, 2.39e-3, 3.99e-3, 0.80e-3, 3.19e-3,
-           "D50(100) in [2.39, 3.99] mm (section 4.1: 3.19 mm +- 25 %)"),
+    Target(
+        "C1",
+        "largest_fragment_mass_fraction",
+        25.0,
+        0.99,
+        None,
+        0.01,
+        None,
+        "largest(25) >= 0.99 (section 4.2: no through-going crack, essentially no breakage)",
+    ),
+    Target(
+        "C2", "fracture_degree", 25.0, None, 0.005, 0.005, 0.0001, "D_f(25) <= 0.5 % (section 4.1: D_f from 0.01 %)"
+    ),
+    Target("C3", "mean_tensile_damage", 25.0, None, 0.10, 0.10, 0.02, "F_AT(25) <= 0.10 (section 4.1: F_AT from 0.02)"),
+    Target("C4", "mean_shear_damage", 25.0, None, 0.10, 0.10, 0.01, "F_AC(25) <= 0.10 (section 4.1: F_AC from 0.01)"),
+    Target(
+        "C5",
+        "largest_fragment_mass_fraction",
+        50.0,
+        0.90,
+        None,
+        0.10,
+        None,
+        "largest(50) >= 0.90 (section 3.2: at <= 50 m/s no obvious breakage)",
+    ),
+    Target(
+        "C6",
+        "d50",
+        100.0,
+        2.39e-3,
+        3.99e-3,
+        0.80e-3,
+        3.19e-3,
+        "D50(100) in [2.39, 3.99] mm (section 4.1: 3.19 mm +- 25 %)",
+    ),
 )
 TARGET_IDS = tuple(t.id for t in TARGETS)
 
@@ -269,12 +350,12 @@ HELD_OUT_BANDS = (
 HELD_OUT = {
     **{hid: f"{q}({v:g}) within +-25 % of {p:g}" for hid, q, v, p in HELD_OUT_BANDS},
     "H7": "largest(75), D_f(75) against both readings: section 4.1 (largest >= 0.90, no through crack) "
-          "and section 3.2 (breakage rising rapidly from 75 m/s: largest < 0.90)",
+    "and section 3.2 (breakage rising rapidly from 75 m/s: largest < 0.90)",
     "H8": "D50(100) > D50(125) > D50(150) and D50(100) - D50(125) > D50(125) - D50(150)",
     "H9": "increments per 25 m/s step of D_f, D_d, F_AT, F_AC each rise, then fall (one interior maximum)",
     "H10": "F_AT > F_AC at all six velocities",
     "H11": "at the end, v >= 50: W_R largest; (W_D - W_PC)/E0 increasing in v and > 0 at 150; W_EV next "
-           "(below W_R, W_D, W_PC, above W_PE, W_EE); W_PE, W_EE <= 1 % E0",
+    "(below W_R, W_D, W_PC, above W_PE, W_EE); W_PE, W_EE <= 1 % E0",
     "H12": "D_f and D_d at 20 us >= 80 % of their final values, v >= 50",
 }
 
@@ -312,8 +393,15 @@ def score(summary_ds):
         if t.paper is not None:
             tie += ((x - t.paper) / t.scale) ** 2 if math.isfinite(x) else math.inf
     distance = math.sqrt(sum(r * r for r in residuals.values()))
-    return dict(values=values, passed=passed, violations=violations, residuals=residuals,
-                n_passed=int(sum(passed.values())), distance=distance, tie_break=tie)
+    return dict(
+        values=values,
+        passed=passed,
+        violations=violations,
+        residuals=residuals,
+        n_passed=int(sum(passed.values())),
+        distance=distance,
+        tie_break=tie,
+    )
 
 
 def rank_key(sc):
@@ -369,7 +457,7 @@ def a3_from_junit(path):
         name = case.get("name", "")
         if not name.startswith("test_measures_are_zero_in_rigid_rotation["):
             continue
-        measure = name[name.index("[") + 1:-1]
+        measure = name[name.index("[") + 1 : -1]
         failed = any(child.tag in ("failure", "error", "skipped") for child in case)
         if measure in out:
             out[measure] = not failed
@@ -384,8 +472,11 @@ def a5_differences(summary_cfg, today_cfg, candidate):
     skip = {f"{s}.{k}" for s, k in STAGE_KEYS + FACTOR_KEYS}
     have = _flatten({k: v for k, v in summary_cfg.items() if k != "workflow"})
     ref = _flatten({k: v for k, v in today_cfg.items() if k != "workflow"})
-    out = [f"{k}: {have.get(k, '<missing>')!r} vs today's {ref.get(k, '<missing>')!r}"
-           for k in sorted(set(have) | set(ref)) if k not in skip and have.get(k, "<missing>") != ref.get(k, "<missing>")]
+    out = [
+        f"{k}: {have.get(k, '<missing>')!r} vs today's {ref.get(k, '<missing>')!r}"
+        for k in sorted(set(have) | set(ref))
+        if k not in skip and have.get(k, "<missing>") != ref.get(k, "<missing>")
+    ]
     for key, value in candidate.factors().items():
         got = have.get(f"numerics.{key}")
         same = (got is not None and float(got) == float(value)) if key == "local_damping" else got == value
@@ -431,27 +522,45 @@ def admissibility(summary_ds, candidate, velocities, gates, a3, today_cfg=None, 
                 reasons.append("A5 (" + "; ".join(diffs) + ")")
         else:
             a5 = True
-    return dict(admissible=a1 and a2 and a3_ok and a4 and a5, a1=a1, a2=a2, a3=a3_ok, a4=a4, a5=a5,
-                max_abs_energy_residual_fraction=worst, reasons="; ".join(reasons))
+    return dict(
+        admissible=a1 and a2 and a3_ok and a4 and a5,
+        a1=a1,
+        a2=a2,
+        a3=a3_ok,
+        a4=a4,
+        a5=a5,
+        max_abs_energy_residual_fraction=worst,
+        reasons="; ".join(reasons),
+    )
 
 
 # ---------------------------------------------------------------------------
 # Gate A4: Galilean invariance of the damping
 # ---------------------------------------------------------------------------
-def galilean_gate(cfg, points, tets, damping, local_damping, velocity=25.0, contact_time=20.0e-6,
-                  end_time=150.67e-6, boost=100.0, velocity_tolerance=1.0, damping_energy_tolerance=0.01,
-                  chunk=200):
+def galilean_gate(
+    cfg,
+    points,
+    tets,
+    damping,
+    local_damping,
+    velocity=25.0,
+    contact_time=20.0e-6,
+    end_time=150.67e-6,
+    boost=100.0,
+    velocity_tolerance=1.0,
+    damping_energy_tolerance=0.01,
+    chunk=200,
+):
     """A4 (§3.1): the elastic impact at ``velocity`` to ``contact_time``, then continued to
     ``end_time`` without the plane, once as is and once with ``boost`` (m/s) added along x
     (parallel to the plane).  Passes if the centre-of-mass velocities differ by <=
     ``velocity_tolerance`` besides the boost (Euclidean norm of the difference) and the
     damping energies W_D by <= ``damping_energy_tolerance`` × E0.  Returns a JSON-able dict.
     """
+    import cdem
     from cdem.config import config_json
     from cdem.io import code_version, git_commit
     from cdem.sim.solver import Parameters, Simulation, SimulationDiverged, impact_simulation
-
-    import cdem
 
     cfg = json.loads(json.dumps(cfg))
     cfg["numerics"].update(fracture=False, damping=str(damping), local_damping=float(local_damping))
@@ -475,8 +584,12 @@ def galilean_gate(cfg, points, tets, damping, local_damping, velocity=25.0, cont
                 raise SimulationDiverged(f"gate continuation diverged at t = {1e6 * free.time:.3f} us")
         m = free.mass
         com = (free.v * m).sum(axis=1) / m.sum()
-        return dict(com_velocity=[float(c) for c in com], damping_energy=float(free.w_damping.sum()),
-                    kinetic_energy=free.kinetic_energy_now(), time=float(free.time))
+        return dict(
+            com_velocity=[float(c) for c in com],
+            damping_energy=float(free.w_damping.sum()),
+            kinetic_energy=free.kinetic_energy_now(),
+            time=float(free.time),
+        )
 
     rest, moving = continued(0.0), continued(float(boost))
     diff = np.array(moving["com_velocity"]) - np.array(rest["com_velocity"]) - np.array([boost, 0.0, 0.0])
@@ -484,17 +597,32 @@ def galilean_gate(cfg, points, tets, damping, local_damping, velocity=25.0, cont
     dw = abs(moving["damping_energy"] - rest["damping_energy"]) / e0
     velocity_pass, energy_pass = dv <= velocity_tolerance, dw <= damping_energy_tolerance
     return dict(
-        gate="A4", damping=str(damping), local_damping=float(local_damping),
-        damping_level=damping_label(damping, local_damping), impact_velocity=float(velocity),
-        contact_time=float(contact_time), end_time=float(end_time), boost=float(boost),
-        velocity_tolerance=float(velocity_tolerance), damping_energy_tolerance=float(damping_energy_tolerance),
-        n_tets=int(sim.blocks.n_tets), time_step=float(sim.dt), n_steps=int(n_end),
-        initial_kinetic_energy=e0, damping_energy_at_release=float(sim.w_damping.sum()),
-        rest=rest, boosted=moving, com_velocity_difference=[float(c) for c in diff],
-        com_velocity_difference_norm=dv, damping_energy_difference_fraction=dw,
-        velocity_pass=bool(velocity_pass), damping_energy_pass=bool(energy_pass),
+        gate="A4",
+        damping=str(damping),
+        local_damping=float(local_damping),
+        damping_level=damping_label(damping, local_damping),
+        impact_velocity=float(velocity),
+        contact_time=float(contact_time),
+        end_time=float(end_time),
+        boost=float(boost),
+        velocity_tolerance=float(velocity_tolerance),
+        damping_energy_tolerance=float(damping_energy_tolerance),
+        n_tets=int(sim.blocks.n_tets),
+        time_step=float(sim.dt),
+        n_steps=int(n_end),
+        initial_kinetic_energy=e0,
+        damping_energy_at_release=float(sim.w_damping.sum()),
+        rest=rest,
+        boosted=moving,
+        com_velocity_difference=[float(c) for c in diff],
+        com_velocity_difference_norm=dv,
+        damping_energy_difference_fraction=dw,
+        velocity_pass=bool(velocity_pass),
+        damping_energy_pass=bool(energy_pass),
         **{"pass": bool(velocity_pass and energy_pass)},
-        config=config_json(cfg), cdem_version=cdem.__version__, git_commit=git_commit(),
+        config=config_json(cfg),
+        cdem_version=cdem.__version__,
+        git_commit=git_commit(),
         code_version=code_version("sim", "studies"),
     )
 
@@ -531,7 +659,7 @@ def _rise_then_fall(values):
     if inc.size < 3 or not np.all(np.isfinite(inc)):
         return False
     k = int(np.argmax(inc))
-    return 0 < k < inc.size - 1 and bool(np.all(np.diff(inc[:k + 1]) > 0) and np.all(np.diff(inc[k:]) < 0))
+    return 0 < k < inc.size - 1 and bool(np.all(np.diff(inc[: k + 1]) > 0) and np.all(np.diff(inc[k:]) < 0))
 
 
 def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
@@ -544,37 +672,62 @@ def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
     out = {}
     for hid, q, v, p in HELD_OUT_BANDS:
         x = at(q, v)
-        out[hid] = dict(value=x, paper=p, relative_error=(x - p) / p,
-                        **{"pass": None if not math.isfinite(x) else bool(abs(x - p) <= band * p)})
+        out[hid] = dict(
+            value=x,
+            paper=p,
+            relative_error=(x - p) / p,
+            **{"pass": None if not math.isfinite(x) else bool(abs(x - p) <= band * p)},
+        )
     largest75, df75 = at("largest_fragment_mass_fraction", 75.0), at("fracture_degree", 75.0)
-    out["H7"] = dict(largest=largest75, fracture_degree=df75,
-                     section_4_1=None if not math.isfinite(largest75) else bool(largest75 >= 0.90),
-                     section_3_2=None if not math.isfinite(largest75) else bool(largest75 < 0.90),
-                     **{"pass": None})
+    out["H7"] = dict(
+        largest=largest75,
+        fracture_degree=df75,
+        section_4_1=None if not math.isfinite(largest75) else bool(largest75 >= 0.90),
+        section_3_2=None if not math.isfinite(largest75) else bool(largest75 < 0.90),
+        **{"pass": None},
+    )
     d = [at("d50", v) for v in (100.0, 125.0, 150.0)]
-    out["H8"] = dict(value=d, **{"pass": None if not all(map(math.isfinite, d)) else
-                                 bool(d[0] > d[1] > d[2] and d[0] - d[1] > d[1] - d[2])})
+    out["H8"] = dict(
+        value=d,
+        **{"pass": None if not all(map(math.isfinite, d)) else bool(d[0] > d[1] > d[2] and d[0] - d[1] > d[1] - d[2])},
+    )
     velocities = [float(v) for v in summary_ds["impact_velocity"].values]
-    h9 = {q: _rise_then_fall([at(q, v) for v in velocities])
-          for q in ("fracture_degree", "damage_degree", "mean_tensile_damage", "mean_shear_damage")}
+    h9 = {
+        q: _rise_then_fall([at(q, v) for v in velocities])
+        for q in ("fracture_degree", "damage_degree", "mean_tensile_damage", "mean_shear_damage")
+    }
     out["H9"] = dict(**h9, **{"pass": bool(all(h9.values()))})
     fat = np.array([at("mean_tensile_damage", v) for v in velocities])
     fac = np.array([at("mean_shear_damage", v) for v in velocities])
     out["H10"] = dict(**{"pass": bool(len(velocities) >= 6 and np.all(fat > fac))})
     w = lambda name, v: at(f"{name}_fraction", v)  # noqa: E731
-    paper_terms = ("kinetic_energy", "element_strain_energy", "spring_strain_energy", "spring_fracture_energy",
-                   "friction_energy", "damping_energy")
+    paper_terms = (
+        "kinetic_energy",
+        "element_strain_energy",
+        "spring_strain_energy",
+        "spring_fracture_energy",
+        "friction_energy",
+        "damping_energy",
+    )
     high = [v for v in velocities if v >= 50.0 - _VELOCITY_TOL]
     friction_largest = all(w("friction_energy", v) >= max(w(t, v) for t in paper_terms) for v in high)
     excess = [w("damping_energy", v) - w("spring_fracture_energy", v) for v in high]
     excess_rising = bool(np.all(np.diff(excess) > 0)) and excess[-1] > 0 if high else False
-    kinetic_next = all(min(w("damping_energy", v), w("spring_fracture_energy", v)) >= w("kinetic_energy", v)
-                       >= max(w("spring_strain_energy", v), w("element_strain_energy", v)) for v in high)
+    kinetic_next = all(
+        min(w("damping_energy", v), w("spring_fracture_energy", v))
+        >= w("kinetic_energy", v)
+        >= max(w("spring_strain_energy", v), w("element_strain_energy", v))
+        for v in high
+    )
     elastic_small = all(w("spring_strain_energy", v) <= 0.01 and w("element_strain_energy", v) <= 0.01 for v in high)
-    out["H11"] = dict(friction_largest=friction_largest, damping_minus_fracture=excess,
-                      damping_minus_fracture_rising=excess_rising, kinetic_next=kinetic_next,
-                      elastic_small=elastic_small,
-                      **{"pass": bool(friction_largest and excess_rising and kinetic_next and elastic_small)})
+    out["H11"] = dict(
+        friction_largest=friction_largest,
+        damping_minus_fracture=excess,
+        damping_minus_fracture_rising=excess_rising,
+        kinetic_next=kinetic_next,
+        elastic_small=elastic_small,
+        **{"pass": bool(friction_largest and excess_rising and kinetic_next and elastic_small)},
+    )
     if runs:
         ratios = {}
         for v, run in runs.items():
@@ -637,90 +790,191 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
     rank_arr = np.array([ranks.get(nm, 0) for nm in names], np.int64)
     order = sorted((nm for nm in ranks), key=lambda nm: (ranks[nm], nm))
     top = set(order[: study["top_s1a"]])
-    cutoff_tie = bool(len(order) > study["top_s1a"] and ranks[order[study["top_s1a"] - 1]] == ranks[order[study["top_s1a"]]])
+    cutoff_tie = bool(
+        len(order) > study["top_s1a"] and ranks[order[study["top_s1a"] - 1]] == ranks[order[study["top_s1a"]]]
+    )
     flag = lambda key: np.array([int(adm[nm][key]) for nm in names], np.int8)  # noqa: E731
     cd = ("candidate",)
     data = {
-        "strain_rate_measure": xr.Variable(cd, np.array([c.strain_rate_measure for c in cands], object),
-                                           {"long_name": "numerics.strain_rate_measure of the candidate"}),
-        "strain_rate_memory": xr.Variable(cd, np.array([c.strain_rate_memory for c in cands], object),
-                                          {"long_name": "numerics.strain_rate_memory of the candidate"}),
-        "damping": xr.Variable(cd, np.array([c.damping for c in cands], object),
-                               {"long_name": "numerics.damping of the candidate (local: Cundall; local_relative: "
-                                             "Galilean-invariant)"}),
-        "local_damping": xr.Variable(cd, np.array([c.local_damping for c in cands]),
-                                     {"units": "1", "long_name": "numerics.local_damping c_d of the candidate"}),
-        "damping_level": xr.Variable(cd, np.array([c.damping_level for c in cands], object),
-                                     {"long_name": "damping level (cd0, cl<c_d>, rel<c_d>)"}),
-        "fragment_rule": xr.Variable(cd, np.array([c.fragment_rule for c in cands], object),
-                                     {"long_name": "numerics.fragment_rule (post-processing) of the candidate"}),
-        "dynamic_setting": xr.Variable(cd, np.array([c.dynamic for c in cands], object),
-                                       {"long_name": "run setting of the candidate (all factors but the fragment rule)"}),
-        "factors_changed": xr.Variable(cd, np.array([c.factors_changed() for c in cands], np.int64),
-                                       {"units": "1", "long_name": "number of the four factors differing from today's model"}),
-        "is_today": xr.Variable(cd, np.array([int(c.is_today) for c in cands], np.int8),
-                                {"units": "1", "long_name": "1 for today's model"}),
-        "target_value": xr.Variable(("candidate", "target"), value,
-                                    {"units": "1", "long_name": "value of the target's quantity (SI / fractions: D50 in m)",
-                                     "comment": "the unit of each target is in target_units"}),
-        "target_violation": xr.Variable(("candidate", "target"), violation,
-                                        {"units": "1", "long_name": "distance of the value from the target interval "
-                                                                   "(0 when passed; target's unit)"}),
-        "target_residual": xr.Variable(("candidate", "target"), residual,
-                                       {"units": "1", "long_name": "violation / scale (r_i of docs/paper_match.md 3.3)"}),
-        "target_passed": xr.Variable(("candidate", "target"), passed,
-                                     {"units": "1", "long_name": "1 if the candidate meets the target (bounds inclusive)"}),
-        "targets_passed": xr.Variable(cd, n_passed, {"units": "1", "long_name": "number of calibration targets met "
-                                                                               "(-1: not scored)"}),
+        "strain_rate_measure": xr.Variable(
+            cd,
+            np.array([c.strain_rate_measure for c in cands], object),
+            {"long_name": "numerics.strain_rate_measure of the candidate"},
+        ),
+        "strain_rate_memory": xr.Variable(
+            cd,
+            np.array([c.strain_rate_memory for c in cands], object),
+            {"long_name": "numerics.strain_rate_memory of the candidate"},
+        ),
+        "damping": xr.Variable(
+            cd,
+            np.array([c.damping for c in cands], object),
+            {"long_name": "numerics.damping of the candidate (local: Cundall; local_relative: Galilean-invariant)"},
+        ),
+        "local_damping": xr.Variable(
+            cd,
+            np.array([c.local_damping for c in cands]),
+            {"units": "1", "long_name": "numerics.local_damping c_d of the candidate"},
+        ),
+        "damping_level": xr.Variable(
+            cd,
+            np.array([c.damping_level for c in cands], object),
+            {"long_name": "damping level (cd0, cl<c_d>, rel<c_d>)"},
+        ),
+        "fragment_rule": xr.Variable(
+            cd,
+            np.array([c.fragment_rule for c in cands], object),
+            {"long_name": "numerics.fragment_rule (post-processing) of the candidate"},
+        ),
+        "dynamic_setting": xr.Variable(
+            cd,
+            np.array([c.dynamic for c in cands], object),
+            {"long_name": "run setting of the candidate (all factors but the fragment rule)"},
+        ),
+        "factors_changed": xr.Variable(
+            cd,
+            np.array([c.factors_changed() for c in cands], np.int64),
+            {"units": "1", "long_name": "number of the four factors differing from today's model"},
+        ),
+        "is_today": xr.Variable(
+            cd, np.array([int(c.is_today) for c in cands], np.int8), {"units": "1", "long_name": "1 for today's model"}
+        ),
+        "target_value": xr.Variable(
+            ("candidate", "target"),
+            value,
+            {
+                "units": "1",
+                "long_name": "value of the target's quantity (SI / fractions: D50 in m)",
+                "comment": "the unit of each target is in target_units",
+            },
+        ),
+        "target_violation": xr.Variable(
+            ("candidate", "target"),
+            violation,
+            {
+                "units": "1",
+                "long_name": "distance of the value from the target interval (0 when passed; target's unit)",
+            },
+        ),
+        "target_residual": xr.Variable(
+            ("candidate", "target"),
+            residual,
+            {"units": "1", "long_name": "violation / scale (r_i of docs/paper_match.md 3.3)"},
+        ),
+        "target_passed": xr.Variable(
+            ("candidate", "target"),
+            passed,
+            {"units": "1", "long_name": "1 if the candidate meets the target (bounds inclusive)"},
+        ),
+        "targets_passed": xr.Variable(
+            cd, n_passed, {"units": "1", "long_name": "number of calibration targets met (-1: not scored)"}
+        ),
         "distance": xr.Variable(cd, distance, {"units": "1", "long_name": "normalised distance d = sqrt(sum r_i^2)"}),
         "tie_break": xr.Variable(cd, tie, {"units": "1", "long_name": "sum over C2-C4, C6 of ((x - paper) / scale)^2"}),
         "max_abs_energy_residual_fraction": xr.Variable(
-            cd, np.array([adm[nm]["max_abs_energy_residual_fraction"] for nm in names]),
-            {"units": "1", "long_name": "worst over the runs of max over time |energy residual| / E0 (A1)"}),
+            cd,
+            np.array([adm[nm]["max_abs_energy_residual_fraction"] for nm in names]),
+            {"units": "1", "long_name": "worst over the runs of max over time |energy residual| / E0 (A1)"},
+        ),
         "a1_pass": xr.Variable(cd, flag("a1"), {"units": "1", "long_name": "A1: |residual| <= 0.5 % E0 in every run"}),
         "a2_pass": xr.Variable(cd, flag("a2"), {"units": "1", "long_name": "A2: every run present (none diverged)"}),
-        "a3_pass": xr.Variable(cd, flag("a3"), {"units": "1", "long_name": "A3: rate measure objective in rigid rotation"}),
-        "a4_pass": xr.Variable(cd, flag("a4"), {"units": "1", "long_name": "A4: damping level passed the Galilean gate"}),
-        "a5_pass": xr.Variable(cd, flag("a5"), {"units": "1", "long_name": "A5: config differs from today's only in the factors"}),
+        "a3_pass": xr.Variable(
+            cd, flag("a3"), {"units": "1", "long_name": "A3: rate measure objective in rigid rotation"}
+        ),
+        "a4_pass": xr.Variable(
+            cd, flag("a4"), {"units": "1", "long_name": "A4: damping level passed the Galilean gate"}
+        ),
+        "a5_pass": xr.Variable(
+            cd, flag("a5"), {"units": "1", "long_name": "A5: config differs from today's only in the factors"}
+        ),
         "admissible": xr.Variable(cd, flag("admissible"), {"units": "1", "long_name": "1 if A1-A5 all pass"}),
-        "exclusion_reasons": xr.Variable(cd, np.array([adm[nm]["reasons"] for nm in names], object),
-                                         {"long_name": "failed gates (empty when admissible)"}),
-        "rank": xr.Variable(cd, rank_arr, {"units": "1", "long_name": "rank among the admissible candidates "
-                                                                     "(competition ranking; 0: not ranked)"}),
-        "selected": xr.Variable(cd, np.array([int(nm in top) for nm in names], np.int8),
-                                {"units": "1", "long_name": f"1 for the {study['top_s1a']} best admissible candidates "
-                                                           "(go on to the next stage)"}),
-        "target_quantity": xr.Variable(("target",), np.array([t.quantity for t in TARGETS], object),
-                                       {"long_name": "summary variable of the target"}),
-        "target_velocity": xr.Variable(("target",), np.array([t.velocity for t in TARGETS]),
-                                       {"units": "m s-1", "long_name": "impact velocity of the target"}),
-        "target_lower": xr.Variable(("target",), np.array([np.nan if t.lower is None else t.lower for t in TARGETS]),
-                                    {"units": "1", "long_name": "inclusive lower bound (NaN: none; target's unit)"}),
-        "target_upper": xr.Variable(("target",), np.array([np.nan if t.upper is None else t.upper for t in TARGETS]),
-                                    {"units": "1", "long_name": "inclusive upper bound (NaN: none; target's unit)"}),
-        "target_scale": xr.Variable(("target",), np.array([t.scale for t in TARGETS]),
-                                    {"units": "1", "long_name": "scale of the normalised violation (target's unit)"}),
-        "target_paper": xr.Variable(("target",), np.array([np.nan if t.paper is None else t.paper for t in TARGETS]),
-                                    {"units": "1", "long_name": "the paper's value in the tie-break (NaN: not used)"}),
-        "target_units": xr.Variable(("target",), np.array(["m" if t.quantity == "d50" else "1" for t in TARGETS], object),
-                                    {"long_name": "unit of the target's quantity"}),
-        "target_statement": xr.Variable(("target",), np.array([t.statement for t in TARGETS], object),
-                                        {"long_name": "the target and the paper's statement it encodes"}),
+        "exclusion_reasons": xr.Variable(
+            cd,
+            np.array([adm[nm]["reasons"] for nm in names], object),
+            {"long_name": "failed gates (empty when admissible)"},
+        ),
+        "rank": xr.Variable(
+            cd,
+            rank_arr,
+            {"units": "1", "long_name": "rank among the admissible candidates (competition ranking; 0: not ranked)"},
+        ),
+        "selected": xr.Variable(
+            cd,
+            np.array([int(nm in top) for nm in names], np.int8),
+            {
+                "units": "1",
+                "long_name": f"1 for the {study['top_s1a']} best admissible candidates (go on to the next stage)",
+            },
+        ),
+        "target_quantity": xr.Variable(
+            ("target",),
+            np.array([t.quantity for t in TARGETS], object),
+            {"long_name": "summary variable of the target"},
+        ),
+        "target_velocity": xr.Variable(
+            ("target",),
+            np.array([t.velocity for t in TARGETS]),
+            {"units": "m s-1", "long_name": "impact velocity of the target"},
+        ),
+        "target_lower": xr.Variable(
+            ("target",),
+            np.array([np.nan if t.lower is None else t.lower for t in TARGETS]),
+            {"units": "1", "long_name": "inclusive lower bound (NaN: none; target's unit)"},
+        ),
+        "target_upper": xr.Variable(
+            ("target",),
+            np.array([np.nan if t.upper is None else t.upper for t in TARGETS]),
+            {"units": "1", "long_name": "inclusive upper bound (NaN: none; target's unit)"},
+        ),
+        "target_scale": xr.Variable(
+            ("target",),
+            np.array([t.scale for t in TARGETS]),
+            {"units": "1", "long_name": "scale of the normalised violation (target's unit)"},
+        ),
+        "target_paper": xr.Variable(
+            ("target",),
+            np.array([np.nan if t.paper is None else t.paper for t in TARGETS]),
+            {"units": "1", "long_name": "the paper's value in the tie-break (NaN: not used)"},
+        ),
+        "target_units": xr.Variable(
+            ("target",),
+            np.array(["m" if t.quantity == "d50" else "1" for t in TARGETS], object),
+            {"long_name": "unit of the target's quantity"},
+        ),
+        "target_statement": xr.Variable(
+            ("target",),
+            np.array([t.statement for t in TARGETS], object),
+            {"long_name": "the target and the paper's statement it encodes"},
+        ),
     }
-    coords = {"candidate": xr.Variable(cd, np.array(names, object), {"long_name": "candidate name"}),
-              "target": xr.Variable(("target",), np.array(TARGET_IDS, object), {"long_name": "calibration target id"})}
+    coords = {
+        "candidate": xr.Variable(cd, np.array(names, object), {"long_name": "candidate name"}),
+        "target": xr.Variable(("target",), np.array(TARGET_IDS, object), {"long_name": "calibration target id"}),
+    }
     attrs = provenance_attrs(today_cfg, kind="paper_match") if today_cfg else provenance_attrs(None, "paper_match")
     attrs.update(
         title=f"Paper-match identification study, stage {stage} (docs/paper_match.md)",
-        stage=stage, top=int(study["top_s1a"]), selection_tie_at_cutoff=int(cutoff_tie),
-        velocities=json.dumps(study["velocities"]), mesh_settings=json.dumps(study["mesh"].get(stage, [])),
-        gates=json.dumps({k: {"pass": g.get("pass"), "com_velocity_difference_norm": g.get("com_velocity_difference_norm"),
-                              "damping_energy_difference_fraction": g.get("damping_energy_difference_fraction")}
-                          for k, g in sorted(gates.items())}),
+        stage=stage,
+        top=int(study["top_s1a"]),
+        selection_tie_at_cutoff=int(cutoff_tie),
+        velocities=json.dumps(study["velocities"]),
+        mesh_settings=json.dumps(study["mesh"].get(stage, [])),
+        gates=json.dumps(
+            {
+                k: {
+                    "pass": g.get("pass"),
+                    "com_velocity_difference_norm": g.get("com_velocity_difference_norm"),
+                    "damping_energy_difference_fraction": g.get("damping_energy_difference_fraction"),
+                }
+                for k, g in sorted(gates.items())
+            }
+        ),
         a3=json.dumps(a3 or {}),
-        comment=("Scores by docs/paper_match.md section 3 (C1-C6 only; held-out H1-H12 are not computed "
-                 "at this stage). Ranking: targets passed (desc), distance d, tie-break, factors changed; "
-                 "inadmissible candidates are not ranked."),
+        comment=(
+            "Scores by docs/paper_match.md section 3 (C1-C6 only; held-out H1-H12 are not computed "
+            "at this stage). Ranking: targets passed (desc), distance d, tie-break, factors changed; "
+            "inadmissible candidates are not ranked."
+        ),
     )
     if today_cfg is None:
         attrs.pop("config", None)
@@ -733,17 +987,33 @@ def table_frame(table):
 
     rows = []
     for i, name in enumerate(table["candidate"].values):
-        row = {"candidate": str(name), "rank": int(table["rank"].values[i]),
-               "admissible": int(table["admissible"].values[i]), "selected": int(table["selected"].values[i]),
-               "targets_passed": int(table["targets_passed"].values[i]),
-               "distance": float(table["distance"].values[i]), "tie_break": float(table["tie_break"].values[i]),
-               "factors_changed": int(table["factors_changed"].values[i])}
+        row = {
+            "candidate": str(name),
+            "rank": int(table["rank"].values[i]),
+            "admissible": int(table["admissible"].values[i]),
+            "selected": int(table["selected"].values[i]),
+            "targets_passed": int(table["targets_passed"].values[i]),
+            "distance": float(table["distance"].values[i]),
+            "tie_break": float(table["tie_break"].values[i]),
+            "factors_changed": int(table["factors_changed"].values[i]),
+        }
         for j, tid in enumerate(table["target"].values):
             row[f"{tid}_value"] = float(table["target_value"].values[i, j])
             row[f"{tid}_passed"] = int(table["target_passed"].values[i, j])
-        for key in ("strain_rate_measure", "strain_rate_memory", "damping", "local_damping", "fragment_rule",
-                    "max_abs_energy_residual_fraction", "a1_pass", "a2_pass", "a3_pass", "a4_pass", "a5_pass",
-                    "exclusion_reasons"):
+        for key in (
+            "strain_rate_measure",
+            "strain_rate_memory",
+            "damping",
+            "local_damping",
+            "fragment_rule",
+            "max_abs_energy_residual_fraction",
+            "a1_pass",
+            "a2_pass",
+            "a3_pass",
+            "a4_pass",
+            "a5_pass",
+            "exclusion_reasons",
+        ):
             v = table[key].values[i]
             row[key] = v.item() if hasattr(v, "item") else v
         rows.append(row)
@@ -760,27 +1030,54 @@ def table_markdown(table):
     """Markdown: the ranked admissible candidates, then every excluded one with its failed gate."""
     df = table_frame(table)
     shown = {"C1": 1.0, "C2": 100.0, "C3": 1.0, "C4": 1.0, "C5": 1.0, "C6": 1e3}
-    head = ("| rank | candidate | passed | d | tie-break | changed | largest(25) | D_f(25) % | F_AT(25) | "
-            "F_AC(25) | largest(50) | D50(100) mm | max res. % E0 |")
-    lines = [f"Stage {table.attrs.get('stage', '')}: admissible candidates", "", head,
-             "| --- " * 13 + "|"]
+    head = (
+        "| rank | candidate | passed | d | tie-break | changed | largest(25) | D_f(25) % | F_AT(25) | "
+        "F_AC(25) | largest(50) | D50(100) mm | max res. % E0 |"
+    )
+    lines = [f"Stage {table.attrs.get('stage', '')}: admissible candidates", "", head, "| --- " * 13 + "|"]
     for _, r in df[df["admissible"] == 1].iterrows():
-        cells = [str(r["rank"]) + (" *" if r["selected"] else ""), r["candidate"], str(r["targets_passed"]),
-                 _fmt(r["distance"]), _fmt(r["tie_break"]), str(r["factors_changed"])]
+        cells = [
+            str(r["rank"]) + (" *" if r["selected"] else ""),
+            r["candidate"],
+            str(r["targets_passed"]),
+            _fmt(r["distance"]),
+            _fmt(r["tie_break"]),
+            str(r["factors_changed"]),
+        ]
         for tid, sc in shown.items():
             cells.append(_fmt(r[f"{tid}_value"] * sc) + (" ✓" if r[f"{tid}_passed"] else " ✗"))
         cells.append(_fmt(100 * r["max_abs_energy_residual_fraction"], 2))
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "\\* selected for the next stage", "", "Excluded candidates", "",
-              "| candidate | failed | passed | d |", "| --- | --- | --- | --- |"]
+    lines += [
+        "",
+        "\\* selected for the next stage",
+        "",
+        "Excluded candidates",
+        "",
+        "| candidate | failed | passed | d |",
+        "| --- | --- | --- | --- |",
+    ]
     for _, r in df[df["admissible"] == 0].iterrows():
-        lines.append(f"| {r['candidate']} | {r['exclusion_reasons']} | "
-                     f"{r['targets_passed'] if r['targets_passed'] >= 0 else '—'} | {_fmt(r['distance'])} |")
+        lines.append(
+            f"| {r['candidate']} | {r['exclusion_reasons']} | "
+            f"{r['targets_passed'] if r['targets_passed'] >= 0 else '—'} | {_fmt(r['distance'])} |"
+        )
     return "\n".join(lines) + "\n"
 
 
-def write_table(study_path, names, summary_paths, gate_paths, out_path, csv_path=None, markdown_path=None,
-                a3_path=None, today_path=None, status_paths=(), study_velocities=None):
+def write_table(
+    study_path,
+    names,
+    summary_paths,
+    gate_paths,
+    out_path,
+    csv_path=None,
+    markdown_path=None,
+    a3_path=None,
+    today_path=None,
+    status_paths=(),
+    study_velocities=None,
+):
     """Read the inputs, build the table (:func:`build_table`), write netCDF (+ CSV, markdown).
 
     An empty summary file stands for a candidate one of whose runs diverged (the workflow

@@ -5,6 +5,7 @@ the solver's critical-step estimate, classified stable / unstable by the solver'
 blow-up detection.  The study config is ``config/stability.yaml``; the figure is drawn
 by :func:`cdem.plot.studies.stability_figure`.
 """
+
 from __future__ import annotations
 
 import copy
@@ -32,6 +33,7 @@ STABILITY_DEFAULTS = {
     "velocities": [25.0, 150.0],
 }
 
+
 def load_stability_config(path="config/stability.yaml") -> dict:
     cfg = load_section(path, "stability", STABILITY_DEFAULTS)
     cfg["target_tets"] = int(cfg["target_tets"])
@@ -41,15 +43,25 @@ def load_stability_config(path="config/stability.yaml") -> dict:
             raise ValueError(f"{path}: stability.{key}: a non-empty list of numbers > 0")
     return cfg
 
+
 def stability_cells(cfg: dict) -> dict:
     """One job per (spring stiffness factor, velocity): name -> settings."""
     return {
         f"a{label(a)}_v{label(v)}": {"spring_stiffness_factor": a, "velocity": v}
-        for a in cfg["spring_stiffness_factors"] for v in cfg["velocities"]
+        for a in cfg["spring_stiffness_factors"]
+        for v in cfg["velocities"]
     }
 
-def stability_point(blocks, params, velocity: float, factor: float, duration: float, output_interval: float,
-                    dt_critical: float | None = None) -> dict:
+
+def stability_point(
+    blocks,
+    params,
+    velocity: float,
+    factor: float,
+    duration: float,
+    output_interval: float,
+    dt_critical: float | None = None,
+) -> dict:
     """One short impact at dt = ``factor`` × the solver's critical-step estimate.
 
     Goes through :class:`cdem.sim.solver.Simulation` with an explicit ``dt`` (which bypasses
@@ -75,14 +87,26 @@ def stability_point(blocks, params, velocity: float, factor: float, duration: fl
         out.update(stable=False, diverged_at=float(sim.time), max_energy_residual=math.nan, message=str(exc))
     else:
         e0 = float(sim.initial_kinetic_energy)
-        out.update(stable=True, diverged_at=math.nan,
-                   max_energy_residual=float(np.abs(hist["energy_residual"]).max() / e0) if e0 > 0 else math.nan,
-                   message="")
+        out.update(
+            stable=True,
+            diverged_at=math.nan,
+            max_energy_residual=float(np.abs(hist["energy_residual"]).max() / e0) if e0 > 0 else math.nan,
+            message="",
+        )
     out.update(n_steps=int(sim.n_steps), wall_time=_time.perf_counter() - t0)
     return out
 
-def stability_cell(cfg: dict, points, tets, spring_stiffness_factor: float, velocity: float, factors,
-                   duration: float, output_interval: float):
+
+def stability_cell(
+    cfg: dict,
+    points,
+    tets,
+    spring_stiffness_factor: float,
+    velocity: float,
+    factors,
+    duration: float,
+    output_interval: float,
+):
     """All time-step factors of one (stiffness factor, velocity) cell of the map: a Dataset."""
     import xarray as xr
 
@@ -98,33 +122,68 @@ def stability_cell(cfg: dict, points, tets, spring_stiffness_factor: float, velo
     dt_critical = Simulation(blocks, params).dt_critical
     rows = [stability_point(blocks, params, velocity, f, duration, output_interval, dt_critical) for f in factors]
     for r in rows:
-        log.info(f"alpha = {spring_stiffness_factor:g}, v = {velocity:g} m/s, dt = {r['time_step_factor']:g} x "
-              f"{dt_critical:.3e} s: {'stable' if r['stable'] else 'UNSTABLE'}"
-              + (f" (diverged at {1e6 * r['diverged_at']:.3f} us)" if not r["stable"] else ""))
+        log.info(
+            f"alpha = {spring_stiffness_factor:g}, v = {velocity:g} m/s, dt = {r['time_step_factor']:g} x "
+            f"{dt_critical:.3e} s: {'stable' if r['stable'] else 'UNSTABLE'}"
+            + (f" (diverged at {1e6 * r['diverged_at']:.3f} us)" if not r["stable"] else "")
+        )
     f = np.array([r["time_step_factor"] for r in rows])
     ds = xr.Dataset(
         {
-            "stable": (("time_step_factor",), np.array([int(r["stable"]) for r in rows], np.int8),
-                       {"units": "1", "long_name": "1: ran to the end; 0: stopped by the solver's blow-up detection (SimulationDiverged)"}),
-            "diverged_at": (("time_step_factor",), np.array([r["diverged_at"] for r in rows]),
-                            {"units": "s", "long_name": "simulated time at which the blow-up was detected (NaN: stable)"}),
-            "max_energy_residual": (("time_step_factor",), np.array([r["max_energy_residual"] for r in rows]),
-                                    {"units": "1", "long_name": "largest |energy residual| / E0 over the outputs (stable runs)"}),
-            "n_steps": (("time_step_factor",), np.array([r["n_steps"] for r in rows], np.int64),
-                        {"units": "1", "long_name": "time steps taken"}),
-            "wall_time": (("time_step_factor",), np.array([r["wall_time"] for r in rows]),
-                          {"units": "s", "long_name": "wall-clock time of the run"}),
+            "stable": (
+                ("time_step_factor",),
+                np.array([int(r["stable"]) for r in rows], np.int8),
+                {
+                    "units": "1",
+                    "long_name": "1: ran to the end; 0: stopped by the solver's blow-up detection (SimulationDiverged)",
+                },
+            ),
+            "diverged_at": (
+                ("time_step_factor",),
+                np.array([r["diverged_at"] for r in rows]),
+                {"units": "s", "long_name": "simulated time at which the blow-up was detected (NaN: stable)"},
+            ),
+            "max_energy_residual": (
+                ("time_step_factor",),
+                np.array([r["max_energy_residual"] for r in rows]),
+                {"units": "1", "long_name": "largest |energy residual| / E0 over the outputs (stable runs)"},
+            ),
+            "n_steps": (
+                ("time_step_factor",),
+                np.array([r["n_steps"] for r in rows], np.int64),
+                {"units": "1", "long_name": "time steps taken"},
+            ),
+            "wall_time": (
+                ("time_step_factor",),
+                np.array([r["wall_time"] for r in rows]),
+                {"units": "s", "long_name": "wall-clock time of the run"},
+            ),
             "time_step": (("time_step_factor",), f * dt_critical, {"units": "s", "long_name": "time step"}),
-            "critical_time_step": ((), dt_critical, {"units": "s", "long_name": "the solver's critical time step estimate"}),
-            "spring_stiffness_factor": ((), float(spring_stiffness_factor), {"units": "1", "long_name": "spring stiffness factor alpha"}),
+            "critical_time_step": (
+                (),
+                dt_critical,
+                {"units": "s", "long_name": "the solver's critical time step estimate"},
+            ),
+            "spring_stiffness_factor": (
+                (),
+                float(spring_stiffness_factor),
+                {"units": "1", "long_name": "spring stiffness factor alpha"},
+            ),
             "impact_velocity": ((), float(velocity), {"units": "m s-1", "long_name": "impact velocity"}),
             "n_tets": ((), int(blocks.n_tets), {"units": "1", "long_name": "number of blocks (tetrahedra)"}),
         },
-        coords={"time_step_factor": ("time_step_factor", f, {"units": "1", "long_name": "time step over the solver's critical-step estimate"})},
+        coords={
+            "time_step_factor": (
+                "time_step_factor",
+                f,
+                {"units": "1", "long_name": "time step over the solver's critical-step estimate"},
+            )
+        },
     )
     ds.attrs.update(provenance_attrs(cfg, kind="stability_cell"))
     ds.attrs["messages"] = json.dumps([r["message"] for r in rows])
     return ds
+
 
 def stability_table(cells):
     """Combine cell Datasets into one over (impact_velocity, spring_stiffness_factor, time_step_factor)."""
@@ -150,8 +209,11 @@ def stability_table(cells):
         for j in range(st.shape[1]):
             ok = f[st[i, j]]
             limit[i, j] = ok.max() if ok.size else np.nan
-    ds["largest_stable_factor"] = (("impact_velocity", "spring_stiffness_factor"), limit,
-                                   {"units": "1", "long_name": "largest time-step factor that ran stably"})
+    ds["largest_stable_factor"] = (
+        ("impact_velocity", "spring_stiffness_factor"),
+        limit,
+        {"units": "1", "long_name": "largest time-step factor that ran stably"},
+    )
     ds.attrs["title"] = "CDEM stability map: time-step factor x spring stiffness factor x impact velocity"
     ds.attrs["cdem_kind"] = "stability_table"
     return ds
