@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from test_workflow import job_counts  # tests/ is on sys.path (pytest's prepend import mode)
 
 REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = shutil.which("snakemake")
@@ -60,19 +61,6 @@ AFTER_POST = {"fragments": VELOCITIES, "summary": 1, **FIGURES, "all": 1}
 AFTER_PLOT = {**FIGURES, "all": 1}
 
 EDIT = "\n# rerun-trigger test: an edit that changes nothing but the file's content\n"
-
-
-def job_counts(output):
-    """{rule: count} from the 'Job stats' table of a dry run (as in test_workflow.py)."""
-    counts = {}
-    table = output.split("Job stats:", 1)[1] if "Job stats:" in output else ""
-    for line in table.splitlines()[3:]:
-        m = re.match(r"^(\w+)\s+(\d+)$", line.strip())
-        if not m:
-            break
-        counts[m.group(1)] = int(m.group(2))
-    counts.pop("total", None)
-    return counts
 
 
 def _copy_repository(dest):

@@ -46,6 +46,7 @@ def job_counts(output):
         if not m:
             break
         counts[m.group(1)] = int(m.group(2))
+    counts.pop("total", None)
     return counts
 
 

@@ -90,16 +90,11 @@ def cmd_fragments(args):
 
 
 def cmd_summary(args):
-    from .io import write_netcdf_atomic
-    from .post.summary import build_summary, write_summary_table
+    from .post.summary import write_summary
 
     _check_output(args.output)
-    ds = build_summary(args.runs, args.fragments)
-    write_netcdf_atomic(ds, args.output)
-    print(f"wrote {args.output}", file=sys.stderr)
-    if args.csv:
-        write_summary_table(ds, args.csv)
-        print(f"wrote {args.csv}", file=sys.stderr)
+    write_summary(args.runs, args.fragments, args.output, args.csv)
+    print(f"wrote {args.output}" + (f" and {args.csv}" if args.csv else ""), file=sys.stderr)
 
 
 def cmd_figures(args):
@@ -147,27 +142,14 @@ def cmd_figures3d(args):
 def cmd_contacts(args):
     import json
 
-    from .io import open_cdem_dataset
+    from .io import open_cdem_dataset, write_text_atomic
     from .post.diagnostics import run_interpenetrations
 
     _check_output(args.output)
     out = run_interpenetrations(open_cdem_dataset(args.run, "run"))
     out["run"] = str(args.run)
-    _write_text(args.output, json.dumps(out, indent=1))
+    write_text_atomic(json.dumps(out, indent=1), args.output)
     print(json.dumps(out), file=sys.stderr)
-
-
-def _write_text(path, text):
-    """Write ``text`` to ``path`` atomically (temporary file, then rename)."""
-    tmp = f"{path}.tmp-{os.getpid()}"
-    try:
-        with open(tmp, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 # ---------------------------------------------------------------------------- studies
@@ -341,10 +323,11 @@ def cmd_study_paper_match_gate(args):
 def cmd_study_paper_match_status(args):
     import json
 
+    from .io import write_text_atomic
     from .studies.paper_match import run_status
 
     st = run_status(args.setting, args.velocity, args.run, args.log)
-    _write_text(args.output, json.dumps(st, indent=1) + "\n")
+    write_text_atomic(json.dumps(st, indent=1) + "\n", args.output)
     print(json.dumps(st), file=sys.stderr)
 
 

@@ -22,6 +22,10 @@ import yaml
 
 SCHEMA_PATH = Path(__file__).parent / "config.schema.json"
 
+#: (section, key) of the post-processing keys: a run does not depend on them (the workflow
+#: leaves them out of the run configs; a fragments file may set them itself).
+POST_PROCESSING_KEYS = (("numerics", "fragment_rule"),)
+
 
 def _schema_defaults(schema: dict) -> dict:
     """{section: {key: default}} of the cdem sections of the JSON schema."""

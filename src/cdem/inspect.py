@@ -7,6 +7,8 @@ import json
 import numpy as np
 import xarray as xr
 
+from cdem.variables import ENERGIES
+
 
 def _provenance(ds: xr.Dataset) -> list[str]:
     lines = [
@@ -30,16 +32,7 @@ def _run(ds: xr.Dataset) -> list[str]:
         f"{100 * float(ds.damage_degree[-1]):.2f} %, peak wall force {1e-3 * float(ds.wall_force.max()):.2f} kN",
         f"  energies at the end, fraction of E0 = {e0:.4g} J:",
     ]
-    for name in (
-        "kinetic_energy",
-        "element_strain_energy",
-        "spring_strain_energy",
-        "spring_fracture_energy",
-        "friction_energy",
-        "damping_energy",
-        "wall_strain_energy",
-        "wall_friction_energy",
-    ):
+    for name in ENERGIES:
         lines.append(f"    {name:24s} {float(ds[name][-1]) / e0:8.4f}")
     lines.append(f"  max |energy residual| {100 * float(np.abs(ds.energy_residual).max()) / e0:.3f} % of E0")
     return lines

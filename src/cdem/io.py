@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import os
 import subprocess
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -37,24 +38,38 @@ def _encoding(ds):
     return encoding
 
 
-def write_netcdf_atomic(ds, path):
-    """Write Dataset ``ds`` to ``path`` (netCDF4) so that ``path`` is never half-written.
+@contextmanager
+def atomic_output(path):
+    """Context manager for writing ``path`` so that it is never half-written.
 
-    The data go to a hidden temporary file in the same directory, which is
-    renamed onto ``path`` only after a complete write; on any error the
-    temporary file is removed and the error re-raised (an existing ``path`` is
-    left untouched).  The parent directory is created if needed.
+    Yields a hidden temporary path in the same directory to write to; when the block
+    ends without error it is renamed onto ``path``, on any error it is removed and the
+    error re-raised (an existing ``path`` is left untouched).  The parent directory is
+    created if needed.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
+        yield tmp
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    return path
+
+
+def write_text_atomic(text, path):
+    """Write the string ``text`` to ``path`` (UTF-8) through :func:`atomic_output`; returns the path."""
+    with atomic_output(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
+
+
+def write_netcdf_atomic(ds, path):
+    """Write Dataset ``ds`` to ``path`` (netCDF4) through :func:`atomic_output`; returns the path."""
+    with atomic_output(path) as tmp:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
+    return Path(path)
 
 
 def _git(args, cwd):

@@ -43,6 +43,12 @@ KINETIC_ENERGY_BLOCK = Energy(
 #: Names of the balance terms.
 ENERGIES = tuple(e.name for e in ENERGY_TERMS)
 
+#: The paper's six energies (eqs. 6-15), without the rigid plane's two.
+PAPER_ENERGIES = tuple(e.name for e in ENERGY_TERMS if e.symbol)
+
+#: Summary names of the balance terms at the end of a run over E0 (``<energy>_fraction``).
+ENERGY_FRACTIONS = tuple(f"{name}_fraction" for name in ENERGIES)
+
 #: Every energy history of a run dataset (J over time): the balance terms and the block kinetic energy.
 ENERGY_HISTORIES = ENERGY_TERMS[:1] + (KINETIC_ENERGY_BLOCK,) + ENERGY_TERMS[1:]
 ENERGY_NAMES = tuple(e.name for e in ENERGY_HISTORIES)

@@ -154,7 +154,7 @@ def mesh_config_json():
 
 #: Post-processing keys of the cdem config: left out of the run config files, so that
 #: changing them redoes the fragments, not the simulations.
-POST_KEYS = (("numerics", "fragment_rule"),)
+POST_KEYS = cdem.config.POST_PROCESSING_KEYS
 FRAGMENT_RULE = CDEM_CONFIG["numerics"]["fragment_rule"]
 
 
@@ -169,12 +169,8 @@ def run_config_json(wildcards):
 
 def write_config_file(content_json, path, log):
     """Write the JSON `content_json` as YAML to `path` (atomically) and note it in `log`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     header = "# Written by the cdem workflow from the validated config; do not edit.\n"
-    tmp.write_text(header + yaml.safe_dump(json.loads(content_json), sort_keys=True))
-    os.replace(tmp, path)
+    cdem.io.write_text_atomic(header + yaml.safe_dump(json.loads(content_json), sort_keys=True), path)
     Path(log).write_text(f"wrote {path}\n")
 
 

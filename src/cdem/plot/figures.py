@@ -17,10 +17,11 @@ importing this module is cheap (the workflow imports it for FIGURE_NAMES).
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
+
+from cdem.variables import ENERGY_LABELS, ENERGY_NAMES
 
 #: Output base names, in order (the workflow's targets are NAME.png and NAME.pdf).
 FIGURE_NAMES = (
@@ -48,17 +49,19 @@ _PAPER_SIZES = {"*": 14, "D": 8}  # similar visual weight
 _PAPER_MARKERS = ("*", "D")  # first and second quantity of a figure
 
 # Energy histories of Fig. 12: (variable, label, colour, line style).
-_ENERGY_STYLES = (
-    ("kinetic_energy", "kinetic (nodal)", "tab:blue", "-"),
-    ("kinetic_energy_block", "kinetic (block, eq. 7)", "tab:blue", ":"),
-    ("element_strain_energy", "element strain", "tab:orange", "-"),
-    ("spring_strain_energy", "spring strain", "tab:green", "-"),
-    ("spring_fracture_energy", "spring fracture", "tab:red", "-"),
-    ("friction_energy", "friction", "tab:purple", "-"),
-    ("damping_energy", "damping", "tab:brown", "-"),
-    ("wall_strain_energy", "wall strain", "tab:pink", "-"),
-    ("wall_friction_energy", "wall friction", "tab:olive", "-"),
-)
+# colour and line style of each energy history (names and legend labels: cdem.variables)
+_ENERGY_LINES = {
+    "kinetic_energy": ("tab:blue", "-"),
+    "kinetic_energy_block": ("tab:blue", ":"),
+    "element_strain_energy": ("tab:orange", "-"),
+    "spring_strain_energy": ("tab:green", "-"),
+    "spring_fracture_energy": ("tab:red", "-"),
+    "friction_energy": ("tab:purple", "-"),
+    "damping_energy": ("tab:brown", "-"),
+    "wall_strain_energy": ("tab:pink", "-"),
+    "wall_friction_energy": ("tab:olive", "-"),
+}
+_ENERGY_STYLES = tuple((name, ENERGY_LABELS[name], *_ENERGY_LINES[name]) for name in ENERGY_NAMES)
 
 # The paper's three stages (MODEL.md section 6), in µs.
 _STAGES = ((0.0, 5.0, "I"), (5.0, 20.0, "II"), (20.0, None, "III"))
@@ -91,17 +94,14 @@ def _new_figure(width=6.4, height=4.6, **subplots):
 
 def _save(fig, outdir, name):
     """Write `fig` as NAME.png and NAME.pdf in `outdir`, each via a temporary file + rename."""
+    from cdem.io import atomic_output
+
     written = []
     for ext in FORMATS:
         path = Path(outdir) / f"{name}.{ext}"
-        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
         metadata = {"CreationDate": None} if ext == "pdf" else None  # reproducible PDFs
-        try:
+        with atomic_output(path) as tmp:
             fig.savefig(tmp, format=ext, dpi=DPI, metadata=metadata)
-            os.replace(tmp, path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
         written.append(path)
     return written
 

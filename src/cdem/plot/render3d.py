@@ -35,12 +35,11 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
-from cdem.io import open_cdem_dataset
+from cdem.io import atomic_output, open_cdem_dataset
 from cdem.post.export import (
     block_damage,
     face_means,
@@ -383,16 +382,9 @@ def fig05_damage(run_ds, ax=None, *, title=None, colorbar=True, reference=None):
 
 def save_png_atomic(fig, path):
     """Save a Figure as PNG (:data:`DPI`) to ``path`` via a temporary file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
+    with atomic_output(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return Path(path)
 
 
 def _open_pair(run_path, fragments_path):

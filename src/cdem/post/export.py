@@ -54,13 +54,12 @@ PVD never lists a file that does not exist.
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from cdem.io import CdemInputError, open_cdem_dataset
+from cdem.io import CdemInputError, atomic_output, open_cdem_dataset, write_text_atomic
 from cdem.post.fragments import label_fragments
 from cdem.sim.topology import FACE_CORNERS
 
@@ -316,24 +315,13 @@ def state_meshes(a, state, labels=None, sizes=None):
 # ------------------------------------------------------------------ writing
 
 
-def _tmp_for(path):
-    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
-
-
 def write_vtu_atomic(mesh, path):
     """Write a meshio.Mesh as VTU (binary, zlib) to ``path`` via a temporary file."""
     import meshio
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_for(path)
-    try:
+    with atomic_output(path) as tmp:
         meshio.write(tmp, mesh, file_format="vtu")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return Path(path)
 
 
 def pvd_text(entries):
@@ -347,20 +335,6 @@ def pvd_text(entries):
         lines.append(f'    <DataSet timestep="{float(time):.9g}" group="" part="0" file={quoteattr(str(name))}/>')
     lines += ["  </Collection>", "</VTKFile>", ""]
     return "\n".join(lines)
-
-
-def write_text_atomic(text, path):
-    """Write ``text`` to ``path`` via a temporary file in the same directory."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_for(path)
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
 
 
 def output_base(run_path, out_path):

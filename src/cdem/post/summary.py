@@ -174,9 +174,12 @@ def _without_velocities(cfg):
 
 def _without_post(cfg):
     """Copy of a config without the post-processing keys a fragments file may set itself."""
+    from cdem.config import POST_PROCESSING_KEYS
+
     cfg = json.loads(json.dumps(cfg))
-    if isinstance(cfg.get("numerics"), dict):
-        cfg["numerics"].pop("fragment_rule", None)
+    for section, key in POST_PROCESSING_KEYS:
+        if isinstance(cfg.get(section), dict):
+            cfg[section].pop(key, None)
     return cfg
 
 
@@ -389,11 +392,14 @@ def build_summary(run_paths, fragment_paths):
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
 
-def write_summary(run_paths, fragment_paths, out_path):
-    """Build the summary (:func:`build_summary`) and write it atomically to `out_path`."""
+def write_summary(run_paths, fragment_paths, out_path, csv_path=None):
+    """Build the summary (:func:`build_summary`) and write it atomically to `out_path`,
+    and its run table (:func:`write_summary_table`) to `csv_path` if given."""
     from cdem.io import write_netcdf_atomic
 
     ds = build_summary(run_paths, fragment_paths)
+    if csv_path is not None:
+        write_summary_table(ds, csv_path)
     return write_netcdf_atomic(ds, out_path)
 
 
@@ -434,14 +440,8 @@ def summary_table(ds):
 
 def write_summary_table(ds, path):
     """:func:`summary_table` as CSV, written atomically."""
-    import os
+    from cdem.io import atomic_output
 
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
+    with atomic_output(path) as tmp:
         summary_table(ds).to_csv(tmp, index=False, float_format="%.6g")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return Path(path)

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cdem.io import atomic_output
+
 log = logging.getLogger(__name__)
 
 
@@ -47,16 +49,10 @@ class Checkpoint:
         )
         for i, snap in enumerate(sim.snapshots):
             arrays.update({f"snap{i}_{name}": np.asarray(value) for name, value in snap.items()})
-        tmp = self.path.with_name(self.path.name + f".tmp-{os.getpid()}.npz")
-        try:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, self.path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+        with atomic_output(self.path) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
 
     def load(self) -> dict | None:
         if not self.path.is_file():

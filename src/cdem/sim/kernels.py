@@ -133,7 +133,8 @@ def block_forces(x, grad, volume, lam, mu, f, w_block, record):
 
 @nb.njit(**JIT)
 def block_forces_small_strain(x, grad, volume, lam, mu, f, w_block, record):
-    """Non-objective variant of :func:`block_forces` for the model study (issue 4).
+    """Non-objective variant of :func:`block_forces` for the model study
+    (docs/model_needs.md).
 
     Small-strain linear elasticity, ε = sym(F) − I, σ = λ tr(ε) I + 2μ ε, f_k = −V σ ∇N_k:
     eq. (1) without any rotation correction, so a rotating block is spuriously
@@ -251,6 +252,30 @@ class SpringState(NamedTuple):
     w_fracture: np.ndarray  # (S,) cumulative work of softening of the intact spring, J (eqs. 10-11)
     w_friction: np.ndarray  # (S,) cumulative Coulomb slip work of the broken spring, J (eqs. 12-14)
     force: np.ndarray  # (3, S + 1) force on node B (node A gets −force); column S stays 0
+
+
+def undamaged_springs(n_springs: int, strength_t: float, strength_c: float) -> SpringState:
+    """The state of ``n_springs`` unloaded, undamaged springs whose current strengths (for
+    the elastic pass) are ``strength_t`` and ``strength_c`` (Pa; σt0 and c0 in a run)."""
+    ns = n_springs
+    return SpringState(
+        fn=np.zeros(ns),
+        fs=np.zeros((3, ns)),
+        u_pn=np.zeros(ns),
+        u_ps=np.zeros(ns),
+        softening_t=np.zeros(ns, np.int8),
+        softening_c=np.zeros(ns, np.int8),
+        peak_t=np.zeros(ns),
+        peak_c=np.zeros(ns),
+        broken=np.zeros(ns, np.int8),
+        strength_t=np.full(ns, strength_t),
+        strength_c=np.full(ns, strength_c),
+        rate_t=np.zeros(ns),
+        rate_c=np.zeros(ns),
+        w_fracture=np.zeros(ns),
+        w_friction=np.zeros(ns),
+        force=np.zeros((3, ns + 1)),
+    )
 
 
 class InterfaceLaw(NamedTuple):

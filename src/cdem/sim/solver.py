@@ -196,24 +196,7 @@ class Simulation:
         self.w_block = np.zeros(b.n_tets)
         self.v_mid = np.zeros((3, nn))
         self.normal = np.zeros((3, b.n_faces))  # current unit normal of block A's face of every interface
-        self.springs = kernels.SpringState(
-            fn=np.zeros(ns),
-            fs=np.zeros((3, ns)),
-            u_pn=np.zeros(ns),
-            u_ps=np.zeros(ns),
-            softening_t=np.zeros(ns, np.int8),
-            softening_c=np.zeros(ns, np.int8),
-            peak_t=np.zeros(ns),
-            peak_c=np.zeros(ns),
-            broken=np.zeros(ns, np.int8),
-            strength_t=np.full(ns, p.tensile_strength),
-            strength_c=np.full(ns, p.cohesion),
-            rate_t=np.zeros(ns),
-            rate_c=np.zeros(ns),
-            w_fracture=np.zeros(ns),
-            w_friction=np.zeros(ns),
-            force=np.zeros((3, ns + 1)),
-        )
+        self.springs = kernels.undamaged_springs(ns, p.tensile_strength, p.cohesion)
         self.active = np.zeros(ns, np.bool_)  # scratch: springs handed to kernels.spring_law
         # reference velocity of the local damping per block: 0 (classical) or the block's mean
         self.v_damping_ref = np.zeros((3, b.n_tets if p.damping == "local_relative" else 1))

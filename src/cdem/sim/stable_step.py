@@ -65,24 +65,7 @@ class StiffnessOperator:
         kernels.face_normals(b.x0, b.face_nodes, self.normal)
         ns = b.n_springs
         # an undamaged spring state with infinite strengths: the elastic pass stays linear
-        self.springs = kernels.SpringState(
-            fn=np.zeros(ns),
-            fs=np.zeros((3, ns)),
-            u_pn=np.zeros(ns),
-            u_ps=np.zeros(ns),
-            softening_t=np.zeros(ns, np.int8),
-            softening_c=np.zeros(ns, np.int8),
-            peak_t=np.zeros(ns),
-            peak_c=np.zeros(ns),
-            broken=np.zeros(ns, np.int8),
-            strength_t=np.full(ns, np.inf),
-            strength_c=np.full(ns, np.inf),
-            rate_t=np.zeros(ns),
-            rate_c=np.zeros(ns),
-            w_fracture=np.zeros(ns),
-            w_friction=np.zeros(ns),
-            force=np.zeros((3, ns + 1)),
-        )
+        self.springs = kernels.undamaged_springs(ns, np.inf, np.inf)
         self.force = self.springs.force
         self.law = sim.law._replace(fracture=False)
         self.active = np.zeros(ns, np.bool_)

@@ -105,7 +105,7 @@ def build_blocks(points: np.ndarray, tets: np.ndarray) -> Blocks:
         raise ValueError("a face is shared by more than two tets: the mesh is not a valid tet mesh")
     ga, gb = order[first], order[first + 1]  # global face slots (tet*4 + k)
     # side A = the lower block index, faces ordered by it: the spring pass then streams
-    # through block A's nodes (memory locality, see NOTES.md: the step is bandwidth-bound)
+    # through block A's nodes (memory locality: the step is memory-bandwidth bound)
     ga, gb = np.minimum(ga, gb), np.maximum(ga, gb)
     by_a = np.argsort(ga, kind="stable")
     ga, gb = ga[by_a], gb[by_a]

@@ -15,6 +15,8 @@ import math
 import numpy as np
 import xarray as xr
 
+from cdem.variables import ENERGY_FRACTIONS
+
 #: Summary quantities carried into the ensemble (per member, then statistics).
 ENSEMBLE_QUANTITIES = (
     "d50",
@@ -26,14 +28,7 @@ ENSEMBLE_QUANTITIES = (
     "fragment_count",
     "largest_fragment_mass_fraction",
     "energy_residual_fraction",
-    "kinetic_energy_fraction",
-    "element_strain_energy_fraction",
-    "spring_strain_energy_fraction",
-    "spring_fracture_energy_fraction",
-    "friction_energy_fraction",
-    "damping_energy_fraction",
-    "wall_strain_energy_fraction",
-    "wall_friction_energy_fraction",
+    *ENERGY_FRACTIONS,
     "wall_time",
 )
 

@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from cdem.variables import ENERGY_FRACTIONS
+
 from .ensemble import EnsembleInputError, check_seeds, check_sets, fmt_number, member_statistics, read_yaml
 
 
@@ -71,14 +73,7 @@ MODEL_QUANTITIES = (
     "mean_tensile_damage",
     "mean_shear_damage",
     "fragment_count",
-    "kinetic_energy_fraction",
-    "element_strain_energy_fraction",
-    "spring_strain_energy_fraction",
-    "spring_fracture_energy_fraction",
-    "friction_energy_fraction",
-    "damping_energy_fraction",
-    "wall_strain_energy_fraction",
-    "wall_friction_energy_fraction",
+    *ENERGY_FRACTIONS,
     "energy_residual_fraction",
     "wall_time",
 )

@@ -29,6 +29,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from cdem.variables import PAPER_ENERGIES
+
 from .ensemble import EnsembleInputError, read_yaml
 
 # ---------------------------------------------------------------------------
@@ -701,14 +703,7 @@ def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
     fac = np.array([at("mean_shear_damage", v) for v in velocities])
     out["H10"] = dict(**{"pass": bool(len(velocities) >= 6 and np.all(fat > fac))})
     w = lambda name, v: at(f"{name}_fraction", v)  # noqa: E731
-    paper_terms = (
-        "kinetic_energy",
-        "element_strain_energy",
-        "spring_strain_energy",
-        "spring_fracture_energy",
-        "friction_energy",
-        "damping_energy",
-    )
+    paper_terms = PAPER_ENERGIES
     high = [v for v in velocities if v >= 50.0 - _VELOCITY_TOL]
     friction_largest = all(w("friction_energy", v) >= max(w(t, v) for t in paper_terms) for v in high)
     excess = [w("damping_energy", v) - w("spring_fracture_energy", v) for v in high]
@@ -1114,9 +1109,9 @@ def write_table(
 
 def gate_from_files(config_path, overrides, mesh_path, damping, local_damping, out_path, **gate_kwargs):
     """``cdem study paper-match-gate``: run :func:`galilean_gate` and write its JSON atomically."""
-    import os
 
     from cdem.config import load_config
+    from cdem.io import write_text_atomic
     from cdem.mesh import read_mesh
 
     cfg = load_config(config_path, overrides)
@@ -1124,9 +1119,5 @@ def gate_from_files(config_path, overrides, mesh_path, damping, local_damping, o
     points, tets, _ = read_mesh(mesh_path)
     result = galilean_gate(cfg, points, tets, damping, local_damping, **gate_kwargs)
     result["mesh"] = str(mesh_path)
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_path.with_name(f".{out_path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(result, indent=1) + "\n")
-    os.replace(tmp, out_path)
+    write_text_atomic(json.dumps(result, indent=1) + "\n", out_path)
     return result
