@@ -9,14 +9,18 @@ import xarray as xr
 
 from cdem.post.fragments import (
     FRAGMENT_RULES,
+    POST_QUANTITIES,
     d50,
+    d50_lab,
     fragment_properties,
     fragments_dataset,
     fragments_from_run,
     grading_curve,
     interior_damage,
+    lab_sieves,
     label_fragments,
     mean_damage,
+    sieve_passing,
 )
 
 RHO = 3200.0
@@ -185,65 +189,91 @@ def test_labels_deterministic():
 
 
 def test_grading_curve_equal_masses():
-    sizes, passing, position = grading_curve(np.array([8, 2, 1, 4]) * MM, np.ones(4))
+    sizes, passing = grading_curve(np.array([8, 2, 1, 4]) * MM, np.ones(4))
     np.testing.assert_array_equal(sizes, np.array([1, 2, 4, 8]) * MM)
     np.testing.assert_array_equal(passing, [0.25, 0.5, 0.75, 1.0])
-    np.testing.assert_array_equal(position, [0.125, 0.375, 0.625, 0.875])  # mid-step
-    # equal masses: the sample median, here the geometric mean of the two middle sizes
-    assert d50(np.array([8, 2, 1, 4]) * MM, np.ones(4)) == pytest.approx(math.sqrt(8) * MM, rel=1e-12)
+    # the step of 2 mm ends exactly at one half: the tie rule gives 2 mm (the lower median)
+    assert d50(np.array([8, 2, 1, 4]) * MM, np.ones(4)) == 2 * MM
 
 
 def test_grading_curve_merges_equal_sizes():
-    sizes, passing, position = grading_curve([2.0, 1.0, 2.0], [1.0, 1.0, 2.0])
+    sizes, passing = grading_curve([2.0, 1.0, 2.0], [1.0, 1.0, 2.0])
     np.testing.assert_array_equal(sizes, [1.0, 2.0])
     np.testing.assert_array_equal(passing, [0.25, 1.0])
-    np.testing.assert_array_equal(position, [0.125, 0.625])
 
 
-def test_d50_log_interpolation_between_plotting_positions():
-    # masses 1,2,3,4 -> passing 0.1, 0.3, 0.6, 1.0, plotting positions 0.05, 0.2,
-    # 0.45, 0.8; 0.5 lies 1/7 of the way from size 4 to size 8: 4 * 2**(1/7)
-    assert d50([1.0, 2.0, 4.0, 8.0], [1.0, 2.0, 3.0, 4.0]) == pytest.approx(4 * 2 ** (1 / 7), rel=1e-12)
-    # 0.5 exactly on a plotting position: that size
+def test_d50_is_the_size_whose_step_contains_one_half():
+    # masses 1, 2, 3, 4 -> passing 0.1, 0.3, 0.6, 1.0: the step of 4 runs from 0.3 to 0.6
+    assert d50([1.0, 2.0, 4.0, 8.0], [1.0, 2.0, 3.0, 4.0]) == 4.0
+    # order of the input does not matter
+    assert d50([8.0, 1.0, 4.0, 2.0], [4.0, 1.0, 3.0, 2.0]) == 4.0
+    # passing 0.25, 0.75, 1.0: the step of 2 runs from 0.25 to 0.75
     assert d50([1.0, 2.0, 4.0], [1.0, 2.0, 1.0]) == 2.0
 
 
-def test_d50_dominant_body_plus_chips():
-    """25 m/s: one body of 9.98 mm with 99 % (or 99.9 %) of the mass, the rest in chips."""
+def test_d50_tie_rule():
+    # a step that ends exactly at one half gives its own size, also when the cumulative
+    # sum rounds to just below it: 0.3 + 1.9 + 1.7 = 3.9 is half of 7.8, but
+    # cumsum / total is 0.49999999999999994 in floating point
+    masses = [0.3, 1.9, 1.7, 2.7, 0.9, 0.3]
+    assert np.cumsum(masses)[2] / np.sum(masses) < 0.5
+    assert d50([1.0, 2.0, 3.0, 4.0, 5.0, 6.0], masses) == 3.0
+    # just above the tolerance the next fragment
+    assert d50([1.0, 2.0], [1.0, 1.0 + 1e-9]) == 2.0
+
+
+def test_d50_dominant_piece():
+    """A piece with more than half of the mass gives its own size, wherever it is in size order."""
     rng = np.random.default_rng(1)
-    for w in (0.99, 0.999):
+    for w in (0.51, 0.75, 0.99, 0.999):
         chips = rng.uniform(0.3, 1.5, 40) * MM
         chip_mass = (1 - w) * chips**3 / np.sum(chips**3)
         size = np.concatenate([chips, [9.98 * MM]])
         mass = np.concatenate([chip_mass, [w]])
-        got = d50(size, mass)
-        # the body's step runs from 1 - w to 1, its plotting position 1 - w/2 > 0.5:
-        # D50 lies between the largest chip and the body, at the stated distance
-        biggest = np.argmax(chips)
-        expected = 9.98 * MM * (chips[biggest] / (9.98 * MM)) ** ((1 - w) / (w + chip_mass[biggest]))
-        assert got == pytest.approx(expected, rel=1e-12)
-        assert 0.96 * 9.98 * MM < got <= 9.98 * MM
-        assert abs(got / (9.98 * MM) - 1) < (1 - w) / w * math.log(9.98 * MM / chips.max())
-    # the same body below its chips in size order (a large fragment in the middle)
+        assert d50(size, mass) == 9.98 * MM
+    # the same body below a bigger chip in size order (a large fragment in the middle)
     size = np.array([0.5, 0.6, 9.98, 12.0]) * MM
     mass = np.array([0.002, 0.003, 0.99, 0.005])
-    assert 9.98 * MM * 0.97 < d50(size, mass) < 9.98 * MM * 1.03
+    assert d50(size, mass) == 9.98 * MM
 
 
-def test_d50_two_equal_fragments():
-    assert d50([2 * MM, 8 * MM], [1.0, 1.0]) == pytest.approx(4 * MM, rel=1e-12)
+def test_d50_100_m_s_case():
+    """MODEL.md section 5: a 75 % piece of 9.1 mm whose next piece is 2.2 mm gives 9.1 mm.
+
+    The mid-step plotting position placed the piece at 1 - 0.75/2 = 0.625 and the 2.2 mm
+    piece below 0.25, and interpolated 0.5 into the empty gap between them (5.8 mm at
+    100 m/s); the step function crosses one half inside the 9.1 mm piece's step.
+    """
+    rest = np.geomspace(0.3, 2.2, 30) * MM  # the other 25 %, the largest of them 2.2 mm
+    size = np.concatenate([[9.1 * MM], rest])
+    mass = np.concatenate([[0.75], np.full(30, 0.25 / 30)])
+    assert d50(size, mass) == 9.1 * MM
+    # the same two sizes only
+    assert d50([2.2 * MM, 9.1 * MM], [0.25, 0.75]) == 9.1 * MM
+
+
+def test_d50_two_equal_pieces():
+    # equal masses: the 2 mm step ends at exactly one half, the tie rule gives 2 mm
+    assert d50([2 * MM, 8 * MM], [1.0, 1.0]) == 2 * MM
+    assert d50([8 * MM, 2 * MM], [1.0, 1.0]) == 2 * MM
     assert d50([3 * MM, 3 * MM], [1.0, 1.0]) == 3 * MM
+    # a little more mass in the larger piece: its size
+    assert d50([2 * MM, 8 * MM], [1.0, 1.01]) == 8 * MM
 
 
-def test_d50_many_equal_fragments():
+def test_d50_many_small_pieces():
     # identical fragments: their size
-    assert d50(np.full(1000, 1.7 * MM), np.ones(1000)) == pytest.approx(1.7 * MM, rel=1e-12)
+    assert d50(np.full(1000, 1.7 * MM), np.ones(1000)) == 1.7 * MM
     # equal masses, distinct sizes: the sample median (odd n: the middle one)
     size = np.random.default_rng(2).permutation(np.geomspace(0.1, 10.0, 101)) * MM
-    assert d50(size, np.ones(101)) == pytest.approx(np.median(size), rel=1e-12)
+    assert d50(size, np.ones(101)) == np.median(size)
+    # even n: the 50th of 100 ends its step at exactly one half, the lower middle size
     even = size[:100]
-    mid = np.sort(even)[49:51]
-    assert d50(even, np.ones(100)) == pytest.approx(math.sqrt(mid[0] * mid[1]), rel=1e-12)
+    assert d50(even, np.ones(100)) == np.sort(even)[49]
+    # 20 pieces of 0.1 ... 2 mm, mass 1 ... 20: cumulative k(k+1)/2 of 210 first >= 105
+    # at k = 14 (105, exactly half: the tie rule), so the 14th size, 1.4 mm
+    sizes = np.arange(1, 21) * 0.1 * MM
+    assert d50(sizes, np.arange(1.0, 21.0)) == sizes[13]
 
 
 def test_d50_log_normal_sample():
@@ -254,21 +284,61 @@ def test_d50_log_normal_sample():
     mass = RHO * math.pi / 6 * size**3
     got = d50(size, mass)
     assert got == pytest.approx(MM * math.exp(3 * sigma**2), rel=0.02)
-    # and the empirical weighted median of the same sample, to far better accuracy
+    # and exactly the weighted median of the sample: the first size whose cumulative mass >= 1/2
     order = np.argsort(size)
     cum = np.cumsum(mass[order]) / mass.sum()
-    assert got == pytest.approx(size[order][np.searchsorted(cum, 0.5)], rel=1e-3)
+    assert got == size[order][np.searchsorted(cum, 0.5)]
 
 
 def test_d50_single_fragment_and_degenerate():
     assert d50([0.01], [4.0]) == 0.01
-    # two fragments of unequal mass: p = 0.375, 0.875, 1/4 of the log step
-    assert d50([1.0, 5.0], [3.0, 1.0]) == pytest.approx(5**0.25, rel=1e-12)
-    # clamped outside the plotting positions (zero-mass neighbours)
+    # two fragments of unequal mass: passing 0.75 at the smaller one
+    assert d50([1.0, 5.0], [3.0, 1.0]) == 1.0
+    assert d50([1.0, 5.0], [1.0, 3.0]) == 5.0
+    # zero-mass fragments do not move it
     assert d50([1.0, 5.0], [1.0, 0.0]) == 1.0
     assert d50([1.0, 5.0], [0.0, 1.0]) == 5.0
     assert math.isnan(d50([], []))
     assert math.isnan(d50([1.0, 2.0], [0.0, 0.0]))
+
+
+def test_lab_sieve_series():
+    # the standard series: 0.125 mm * sqrt(2)^k, k = 0..14, i.e. 0.125 ... 16 mm
+    series = lab_sieves([1 * MM, 9.1 * MM])
+    np.testing.assert_allclose(series, 0.125 * MM * np.sqrt(2.0) ** np.arange(15), rtol=1e-12)
+    assert series[0] == pytest.approx(0.125 * MM) and series[-1] == pytest.approx(16 * MM)
+    # extended upward so that the largest fragment passes the top sieve (20 mm -> 22.6 mm),
+    # downward so that the smallest stays on the bottom one (0.1 mm -> 0.0884 mm)
+    wide = lab_sieves([20 * MM, 0.1 * MM])
+    assert wide[-1] == pytest.approx(16 * math.sqrt(2) * MM) and wide[-2] == pytest.approx(16 * MM)
+    assert wide[0] == pytest.approx(0.125 / math.sqrt(2) * MM) and wide[1] == pytest.approx(0.125 * MM)
+    # passing: size <= aperture
+    np.testing.assert_allclose(sieve_passing([1.0, 2.0, 3.0], [1.0, 1.0, 2.0], [0.5, 1.0, 2.5, 3.0]), [0, 0.25, 0.5, 1])
+
+
+def test_d50_lab_inside_the_dominant_pieces_sieve_class():
+    # 75 % at 9.1 mm, 15 % at 2.2 mm, 10 % at 1 mm: passing 25 % at the 8 mm sieve,
+    # 100 % at 11.3 mm, so ln D50 = ln 8 + (0.25 / 0.75) ln sqrt(2): 8 * 2^(1/6) mm
+    size, mass = [9.1 * MM, 2.2 * MM, 1.0 * MM], [0.75, 0.15, 0.10]
+    got = d50_lab(size, mass)
+    assert got == pytest.approx(8 * 2 ** (1 / 6) * MM, rel=1e-12)
+    assert 8 * MM < got <= 8 * math.sqrt(2) * MM  # inside the class of the 9.1 mm piece
+    assert d50(size, mass) == 9.1 * MM  # the step-function D50 of the same fragments
+    # one unbroken 10 mm sphere: 0 % through 8 mm, 100 % through 11.3 mm: 8 * 2^(1/4) mm
+    assert d50_lab([10 * MM], [1.0]) == pytest.approx(8 * 2 ** (1 / 4) * MM, rel=1e-12)
+
+
+def test_d50_lab_many_small_pieces():
+    # masses 1, 2, 1 at 0.3, 0.6, 1.2 mm: passing 25 % at the 0.5 mm sieve, 75 % at the
+    # 0.707 mm one, so 0.5 is half-way in the log: 0.5 * 2^(1/4) mm
+    assert d50_lab([0.3 * MM, 0.6 * MM, 1.2 * MM], [1.0, 2.0, 1.0]) == pytest.approx(0.5 * 2**0.25 * MM, rel=1e-12)
+    # equal masses: 0.3 and 0.4 mm pass the 0.5 mm sieve, exactly 50 %: that aperture
+    got = d50_lab([0.3 * MM, 0.4 * MM, 1.2 * MM, 1.3 * MM], np.ones(4))
+    assert got == pytest.approx(0.5 * MM, rel=1e-12)
+    # two equal pieces of 1.9 and 8.5 mm: 0 % through 1.41 mm, 50 % through 2 mm: 2 mm
+    assert d50_lab([1.9 * MM, 8.5 * MM], [1.0, 1.0]) == pytest.approx(2.0 * MM, rel=1e-12)
+    assert math.isnan(d50_lab([], []))
+    assert math.isnan(d50_lab([1.0 * MM], [0.0]))
 
 
 # ---------------------------------------------------------------- damage factors
@@ -392,12 +462,17 @@ def test_fragments_from_run(tmp_path):
     assert float(ds["total_mass"]) == pytest.approx(RHO * 3 * box_v, rel=1e-12)
     assert float(ds["largest_fragment_mass_fraction"]) == pytest.approx(2 / 3, rel=1e-12)
     d_eq = (6 * np.array([2 * box_v, box_v]) / math.pi) ** (1 / 3)
-    # steps: the smaller diameter holds 1/3, the larger 2/3; plotting positions 1/6
-    # and 2/3 -> 0.5 at 2/3 of the log step from the smaller to the larger
-    expected_d50 = math.exp(math.log(d_eq[1]) + (2 / 3) * (math.log(d_eq[0]) - math.log(d_eq[1])))
-    assert float(ds["d50"]) == pytest.approx(expected_d50, rel=1e-12)
+    # steps: the smaller diameter holds 1/3, the larger 2/3, whose step (1/3, 1] contains
+    # one half: D50 is the larger fragment's equivalent diameter
+    assert float(ds["d50"]) == pytest.approx(d_eq[0], rel=1e-12)
     np.testing.assert_allclose(ds["grading_passing"].values, [1 / 3, 1.0], rtol=1e-12)
-    np.testing.assert_allclose(ds["grading_plotting_position"].values, [1 / 6, 2 / 3], rtol=1e-12)
+    # the same rule on the sieve size, and the sieve analysis beside it
+    sieve = ds["fragment_sieve_size"].values
+    assert float(ds["d50_sieve"]) == sieve[0]
+    assert float(ds["d50_lab"]) == pytest.approx(d50_lab(sieve, ds["fragment_mass"].values), rel=1e-12)
+    np.testing.assert_allclose(ds["lab_sieve_aperture"].values, lab_sieves(sieve), rtol=1e-12)
+    assert ds["lab_sieve_passing"].values[0] == 0.0 and ds["lab_sieve_passing"].values[-1] == 1.0
+    assert "grading_plotting_position" not in ds
     np.testing.assert_allclose(ds["fragment_velocity"].values, [[0, 0, -50.0]] * 2, atol=1e-9)
     # interior interfaces only: fragment 0 has the 4 + 4 faces inside boxes 0, 1 and the
     # 2 between them, fragment 1 the 4 inside box 2, all at 0.25; the 2 broken cut
@@ -500,7 +575,9 @@ def test_fragments_dataset_variables_have_units():
         "mean_shear_damage_mass_weighted",
         "fragments_without_interior_interface",
         "fragments_with_interior_interface",
-        "grading_plotting_position",
         "fragment_tensile_damage",
     ):
         assert (ds[name].attrs["units"], ds[name].attrs["long_name"]) == QUANTITIES[name], name
+    for name in ("d50_lab", "lab_sieve_aperture", "lab_sieve_passing"):
+        assert (ds[name].attrs["units"], ds[name].attrs["long_name"]) == POST_QUANTITIES[name], name
+    assert "sieve" in ds["d50_lab"].attrs["comment"] and "no interpolation" in ds["d50"].attrs["comment"]

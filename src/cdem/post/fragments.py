@@ -9,10 +9,15 @@ Post-processing of a finished run (Liu, Feng, Lin 2022, eqs. 16-21):
   them once two of the three springs are broken;
 * the characteristic size of a fragment is its equivalent sphere diameter
   (6 V / pi)^(1/3); a sieve-like size (the intermediate principal extent) is kept too;
-* the grading curve is the empirical mass distribution: the staircase of the
+* the grading curve is the empirical mass distribution: the step function of the
   cumulative mass fraction passing vs size (:func:`grading_curve`); D50 is its
-  mass-median with the mid-step plotting position (:func:`d50`, the rule stated
-  there), the same for the sieve size;
+  mass-median, the size of the fragment whose mass step contains one half
+  (:func:`d50`, the rule and its tie rule stated there), on the equivalent
+  diameter and on the sieve size; beside it the D50 of a sieve analysis on the
+  sieve size (:func:`d50_lab`: sqrt(2) series, log-linear between sieves);
+* the JKMRC breakage index t_n (:func:`breakage_index`) and the specific
+  comminution energy E_cs (:func:`specific_comminution_energy`) for the summary
+  and its t10 fit (cdem.post.summary, docs/breakage.md);
 * the per-fragment damage factor (eqs. 18-21) is F_Ai = sum(A_c F) / sum(A_c) over
   the springs of the interior interfaces of fragment i: the springs of every face
   whose two tets both belong to i (broken or not). Springs on faces between two
@@ -202,12 +207,12 @@ def fragment_properties(
 def grading_curve(size, mass):
     """Grading curve (Fig. 6): the empirical cumulative mass distribution.
 
-    Returns (sizes, passing, position): the distinct sizes ascending (fragments of
-    equal size merged into one step), the fraction P_k of the total mass in
-    fragments of size <= sizes[k] (the top of the k-th step of the staircase), and
-    the plotting position p_k = P_{k-1} + w_k / 2 = (P_{k-1} + P_k) / 2 of each
-    size, at the middle of its own mass step (w_k the mass fraction at sizes[k],
-    P_{-1} = 0). All NaN for zero total mass.
+    Returns (sizes, passing): the distinct sizes ascending (fragments of equal size
+    merged into one step) and the fraction P_k of the total mass in fragments of
+    size <= sizes[k]. As a function of size the curve is a right-continuous step
+    function: 0 below sizes[0], P_k on [sizes[k], sizes[k+1]), 1 from sizes[-1] on;
+    the step at sizes[k] has height w_k = P_k - P_{k-1} (the mass fraction of that
+    size, P_{-1} = 0). Passing all NaN for zero total mass.
     """
     size = np.asarray(size, dtype=float)
     mass = np.asarray(mass, dtype=float)
@@ -215,43 +220,141 @@ def grading_curve(size, mass):
     mass_at = np.bincount(inverse.ravel(), weights=mass, minlength=sizes.size)
     total = mass_at.sum()
     if not total > 0:
-        nan = np.full(sizes.size, np.nan)
-        return sizes, nan, nan.copy()
-    passing = np.cumsum(mass_at) / total
-    position = passing - 0.5 * mass_at / total
-    return sizes, passing, position
+        return sizes, np.full(sizes.size, np.nan)
+    return sizes, np.cumsum(mass_at) / total
+
+
+#: A step of the grading curve that ends within this relative distance of one half
+#: counts as reaching it (the tie rule of :func:`d50`; it keeps rounding in the
+#: cumulative sum, e.g. 0.1 + 0.2 + 0.2, from moving D50 to the next fragment).
+HALF_TOLERANCE = 1e-12
 
 
 def d50(size, mass):
-    """D50: mass-median size of the empirical grading curve, mid-step plotting position.
+    """D50: the mass-median of the empirical grading curve (MODEL.md section 5).
 
-    The rule: merge fragments of equal size, sort by size d_1 < ... < d_n, give size
-    d_k the plotting position p_k = P_{k-1} + w_k / 2 (w_k its mass fraction, P_k
-    the cumulative passing, so each size sits at the middle of its own mass step);
-    then D50 is log(d) interpolated linearly in p between the two plotting
-    positions that bracket 0.5 (p_k <= 0.5 <= p_{k+1}), clamped to d_1 if
-    0.5 <= p_1 and to d_n if 0.5 >= p_n.
+    The rule: merge fragments of equal size, sort by size d_1 < ... < d_n, let P_k
+    be the mass fraction passing d_k (size <= d_k). The cumulative mass passing is
+    a step function of the size that rises by the mass fraction w_k at d_k, and
+    D50 is where it crosses one half: the size d_k of the fragment whose mass step
+    (P_{k-1}, P_k] contains 0.5, i.e. the smallest k with P_k >= 0.5. No
+    interpolation between fragments: D50 is always the size of a fragment.
 
-    What it gives: with equal masses, the sample median (the middle size, or the
-    geometric mean of the two middle ones); two fragments of equal mass give
-    sqrt(d_1 d_2). If the step of fragment k contains 50 % (P_{k-1} <= 0.5 <= P_k),
-    D50 lies between d_{k-1} and d_{k+1}: below d_k if 0.5 < p_k, above if
-    0.5 > p_k. For a largest fragment holding w > 1/2 of the mass,
-    p_n = 1 - w/2 and ln(d_n / D50) = (1 - w) / (w + w_{n-1}) ln(d_n / d_{n-1})
-    < (1 - w) / w ln(d_n / d_{n-1}): D50 approaches d_n as w -> 1. One fragment
-    gives its own size; NaN for no fragments or zero mass.
+    Tie rule: a step that ends exactly at one half (P_k = 0.5, to within the
+    relative :data:`HALF_TOLERANCE`) gives its own size d_k, the smallest size
+    through which half of the mass passes (the lower weighted median,
+    min{d : P(d) >= 0.5}; every size in [d_k, d_{k+1}) passes exactly half).
+
+    What it gives: a fragment holding more than half of the mass gives its own
+    size; two fragments of equal mass give the smaller size; n fragments of equal
+    mass give the sample median for odd n and the lower of the two middle sizes
+    for even n; one fragment gives its own size. NaN for no fragments or zero mass.
     """
-    sizes, _, position = grading_curve(size, mass)
-    if sizes.size == 0 or not np.isfinite(position[-1]):
+    sizes, passing = grading_curve(size, mass)
+    if sizes.size == 0 or not np.isfinite(passing[-1]):
         return float("nan")
-    if 0.5 <= position[0]:
-        return float(sizes[0])
-    if 0.5 >= position[-1]:
-        return float(sizes[-1])
-    k = int(np.searchsorted(position, 0.5, side="right")) - 1  # p_k <= 0.5 < p_{k+1}
-    p0, p1 = position[k], position[k + 1]
+    k = int(np.argmax(passing >= 0.5 * (1.0 - HALF_TOLERANCE)))  # first step that reaches 0.5
+    return float(sizes[k])
+
+
+#: The standard sieve series of :func:`lab_sieves`: apertures SIEVE_BASE * sqrt(2)^k
+#: for k = SIEVE_STEPS[0] ... SIEVE_STEPS[1], i.e. 0.125, 0.177, 0.25, ... 11.3, 16 mm
+#: (exact powers of sqrt(2); the nominal ISO 565 R 20/3 apertures 0.18, 0.355, ...
+#: 11.2 mm are these rounded).
+SIEVE_BASE = 0.125e-3
+SIEVE_STEPS = (0, 14)
+
+
+def lab_sieves(size):
+    """Apertures (m, ascending) of the sqrt(2) sieve series for fragments of `size` (m).
+
+    The standard series (:data:`SIEVE_BASE`, :data:`SIEVE_STEPS`: 0.125 to 16 mm),
+    extended in sqrt(2) steps upward until the largest fragment passes the top
+    sieve (size <= aperture) and downward until the smallest fragment stays on the
+    bottom sieve (size > aperture), so that the mass passing the series runs from
+    0 at the bottom sieve to 1 at the top one.
+    """
+    size = np.asarray(size, dtype=float)
+    size = size[np.isfinite(size) & (size > 0)]
+    lo, hi = SIEVE_STEPS
+    aperture = lambda k: SIEVE_BASE * np.sqrt(2.0) ** k  # noqa: E731
+    if size.size:
+        while aperture(hi) < size.max():
+            hi += 1
+        while aperture(lo) >= size.min():
+            lo -= 1
+    return aperture(np.arange(lo, hi + 1))
+
+
+def sieve_passing(size, mass, apertures):
+    """Mass fraction of the fragments passing each aperture (size <= aperture); NaN for zero mass."""
+    size = np.asarray(size, dtype=float)
+    mass = np.asarray(mass, dtype=float)
+    total = mass.sum()
+    if not total > 0:
+        return np.full(np.shape(apertures), np.nan)
+    order = np.argsort(size, kind="stable")
+    cum = np.concatenate([[0.0], np.cumsum(mass[order])])
+    return cum[np.searchsorted(size[order], apertures, side="right")] / total
+
+
+def d50_lab(size, mass):
+    """The D50 a laboratory would report: a sieve analysis of the fragments (MODEL.md section 5).
+
+    The mass passing each sieve of the sqrt(2) series (:func:`lab_sieves`; a
+    fragment passes an aperture a when its size <= a) is read at the two sieves
+    a_j < a_{j+1} whose passing brackets one half, P_j < 0.5 <= P_{j+1}, and
+    interpolated log-linearly: ln D50 = ln a_j + (0.5 - P_j) / (P_{j+1} - P_j)
+    ln(a_{j+1} / a_j). A fragment that holds more than half of the mass puts D50
+    inside its own sieve class (a_j, a_{j+1}]. NaN for no fragments, zero mass, or
+    half of the mass in fragments of zero size (which no sieve retains).
+    Use it on the sieve-like size (``sieve_size``), as a sieve measures.
+    """
+    size = np.asarray(size, dtype=float)
+    mass = np.asarray(mass, dtype=float)
+    if size.size == 0 or not mass.sum() > 0:
+        return float("nan")
+    apertures = lab_sieves(size)
+    passing = sieve_passing(size, mass, apertures)
+    j = int(np.argmax(passing >= 0.5)) - 1  # passing[0] = 0, passing[-1] = 1
+    if j < 0:  # half of the mass passes every sieve: sizes <= 0 (degenerate fragments)
+        return float("nan")
+    p0, p1 = passing[j], passing[j + 1]
     t = (0.5 - p0) / (p1 - p0)
-    return float(np.exp(np.log(sizes[k]) + t * (np.log(sizes[k + 1]) - np.log(sizes[k]))))
+    return float(np.exp(np.log(apertures[j]) + t * np.log(apertures[j + 1] / apertures[j])))
+
+
+#: The n of the JKMRC breakage index t_n (:func:`breakage_index`).
+BREAKAGE_N = (2, 4, 10, 25, 50, 75)
+
+
+def breakage_index(size, mass, initial_size, n=BREAKAGE_N):
+    """JKMRC breakage index t_n (%): the mass percentage of the fragments passing initial_size / n.
+
+    `size` and `mass` are the fragments' sizes and masses (the summary uses the
+    sieve-like size, docs/breakage.md), `initial_size` the size of the unbroken
+    particle (the sphere diameter) in the same unit as `size`; a fragment passes
+    when its size <= initial_size / n (the convention of :func:`grading_curve`).
+    Read directly from the fragments, no interpolation. Returns an array over `n`;
+    NaN for zero total mass or a non-positive `initial_size`.
+    """
+    n = np.asarray(n, dtype=float)
+    if not (np.isfinite(initial_size) and initial_size > 0):
+        return np.full(n.shape, np.nan)
+    return 100.0 * sieve_passing(size, mass, initial_size / n)
+
+
+#: 1 kWh/t in J/kg.
+J_PER_KG_PER_KWH_PER_T = 3600.0
+
+
+def specific_comminution_energy(velocity):
+    """Specific comminution energy E_cs (kWh/t) of an impact at `velocity` (m/s).
+
+    E_cs = v^2 / 2, the kinetic energy per unit mass (J/kg), converted with
+    1 kWh/t = 3.6e6 J / 1000 kg = 3600 J/kg: 100 m/s gives 1.389 kWh/t.
+    """
+    return 0.5 * np.asarray(velocity, dtype=float) ** 2 / J_PER_KG_PER_KWH_PER_T
 
 
 def mean_damage(tensile_damage, shear_damage, weights=None):
@@ -285,10 +388,44 @@ def _q(dims, data, name, **extra):
     return _var(dims, data, units, long_name, **extra)
 
 
+def _p(dims, data, name, **extra):
+    """A variable with the units and long_name of `name` in :data:`POST_QUANTITIES`."""
+    units, long_name = POST_QUANTITIES[name]
+    return _var(dims, data, units, long_name, **extra)
+
+
+#: (units, long_name) of the post-processing quantities added after cdem.variables.QUANTITIES
+#: was last changed. They live here, not in cdem.variables, because that module is a core
+#: file (in every code hash): adding names there would rerun every simulation of a
+#: finished study, adding them here reruns the post-processing only. Move them into
+#: QUANTITIES with the next change of the core files.
+POST_QUANTITIES = {
+    "d50_lab": ("m", "D50 of a sieve analysis: sqrt(2) sieve series on the sieve size, log-linear between sieves"),
+    "lab_sieve_aperture": ("m", "aperture of the sieve (sqrt(2) series)"),
+    "lab_sieve_passing": ("1", "mass fraction passing the sieve (sieve size <= aperture)"),
+    "breakage_n": ("1", "n of the breakage index t_n (passing size: initial size / n)"),
+    "breakage_index": ("%", "JKMRC breakage index t_n: mass percentage passing initial size / n"),
+    "t10": ("%", "JKMRC breakage index t10: mass percentage passing 1/10 of the initial size"),
+    "initial_size": ("m", "initial particle size for the breakage index (sphere diameter, scene.diameter)"),
+    "specific_comminution_energy": ("kW h t-1", "specific comminution energy E_cs = v^2 / 2"),
+    "t10_fit_A": ("%", "A of the fit t10 = A (1 - exp(-b E_cs))"),
+    "t10_fit_b": ("t kW-1 h-1", "b of the fit t10 = A (1 - exp(-b E_cs))"),
+    "t10_fit_A_standard_error": ("%", "standard error of A of the t10 fit (from the covariance)"),
+    "t10_fit_b_standard_error": ("t kW-1 h-1", "standard error of b of the t10 fit (from the covariance)"),
+    "t10_fit_points": ("1", "number of (E_cs, t10) points of the t10 fit"),
+}
+
 _D50_COMMENT = (
-    "mass-median of the empirical grading curve: each distinct size at the "
-    "middle of its own mass step, log(size) interpolated between these "
-    "plotting positions, clamped to the smallest/largest size (cdem.post.fragments.d50)"
+    "mass-median of the empirical grading curve, a step function of the size: the size of "
+    "the fragment whose mass step contains 50 % of the mass passing (no interpolation "
+    "between fragments; a step ending exactly at 50 % gives its own size) "
+    "(cdem.post.fragments.d50)"
+)
+_D50_LAB_COMMENT = (
+    "mass passing a sqrt(2) sieve series (0.125 mm * sqrt(2)^k, 0.125-16 mm, extended so that "
+    "the largest fragment passes the top sieve and the smallest stays on the bottom one; a "
+    "fragment passes when its sieve size <= the aperture), log(size) interpolated linearly "
+    "between the two sieves whose passing brackets 50 % (cdem.post.fragments.d50_lab)"
 )
 _DAMAGE_COMMENT = (
     "over the springs of the faces inside each fragment (both tets in it); "
@@ -300,16 +437,17 @@ def fragments_dataset(labels, props, impact_velocity=None, attrs=None, rule=DEFA
     """Build the fragments dataset (CF units and long_name on every variable).
 
     Dimensions: `fragment`, `xyz` (3), `tet`, `grading_point` (grading curve of the
-    equivalent diameter) and `grading_sieve_point` (grading curve of the sieve
-    size; its own dimension since the two curves have different numbers of
-    distinct sizes). `impact_velocity` (m/s) is stored as a scalar if given;
+    equivalent diameter), `grading_sieve_point` (grading curve of the sieve size;
+    its own dimension since the two curves have different numbers of distinct
+    sizes) and `lab_sieve` (the sieve series of the laboratory D50). `impact_velocity` (m/s) is stored as a scalar if given;
     `attrs` become the dataset attributes, plus ``fragment_rule`` = `rule` (the
     rule `labels` were made with).
     """
     mass = np.asarray(props["mass"], dtype=float)
     total = float(mass.sum())
-    g_size, g_pass, g_pos = grading_curve(props["equivalent_diameter"], mass)
-    s_size, s_pass, s_pos = grading_curve(props["sieve_size"], mass)
+    g_size, g_pass = grading_curve(props["equivalent_diameter"], mass)
+    s_size, s_pass = grading_curve(props["sieve_size"], mass)
+    apertures = lab_sieves(props["sieve_size"])
     tensile = np.asarray(props["tensile_damage"], dtype=float)
     shear = np.asarray(props["shear_damage"], dtype=float)
     f_at, f_ac = mean_damage(tensile, shear)
@@ -318,7 +456,7 @@ def fragments_dataset(labels, props, impact_velocity=None, attrs=None, rule=DEFA
     interior_area = props.get("interior_area")
     frag = ("fragment",)
     vec = ("fragment", "xyz")
-    gp, sp = ("grading_point",), ("grading_sieve_point",)
+    gp, sp, lp = ("grading_point",), ("grading_sieve_point",), ("lab_sieve",)
     v = {
         "fragment_n_tets": _var(frag, props["n_tets"], "1", "number of tetrahedra in fragment"),
         "fragment_volume": _var(frag, props["volume"], "m3", "fragment volume (reference tet volumes)"),
@@ -339,12 +477,13 @@ def fragments_dataset(labels, props, impact_velocity=None, attrs=None, rule=DEFA
         ),
         "grading_size": _var(gp, g_size, "m", "equivalent diameter of grading curve point"),
         "grading_passing": _var(gp, g_pass, "1", "mass fraction passing (equivalent diameter <= grading_size)"),
-        "grading_plotting_position": _q(gp, g_pos, "grading_plotting_position"),
         "grading_sieve_size": _var(sp, s_size, "m", "sieve size of grading curve point"),
         "grading_sieve_passing": _var(sp, s_pass, "1", "mass fraction passing (sieve size <= grading_sieve_size)"),
-        "grading_sieve_plotting_position": _q(sp, s_pos, "grading_sieve_plotting_position"),
+        "lab_sieve_aperture": _p(lp, apertures, "lab_sieve_aperture"),
+        "lab_sieve_passing": _p(lp, sieve_passing(props["sieve_size"], mass, apertures), "lab_sieve_passing"),
         "d50": _q((), d50(props["equivalent_diameter"], mass), "d50", comment=_D50_COMMENT),
         "d50_sieve": _q((), d50(props["sieve_size"], mass), "d50_sieve", comment=_D50_COMMENT),
+        "d50_lab": _p((), d50_lab(props["sieve_size"], mass), "d50_lab", comment=_D50_LAB_COMMENT),
         "fragment_count": _q((), np.int64(mass.size), "fragment_count"),
         "fragments_without_interior_interface": _q(
             (), np.int64(np.count_nonzero(~has_interior)), "fragments_without_interior_interface"
