@@ -74,21 +74,25 @@ def make_run(path, velocity, cfg=None, n_t=21, n_tets=8):
     return path
 
 
-def make_fragments(path, velocity, cfg=None, new=True, rule="any_spring_intact"):
+def make_fragments(path, velocity, cfg=None, new=True, rule="any_spring_intact", sieve=None):
     """A fragments dataset with the variables and attributes `cdem fragments` writes.
 
     new=False: as written before the interior-interface damage factors (without
-    the mass-weighted means, the counts and the plotting positions).
+    the mass-weighted means, the counts and the laboratory D50). `sieve`: (sizes,
+    masses), the four fragments' sieve sizes (m) and masses (kg) instead of 0.45 ...
+    3.6 mm and the masses of the grading curve (the breakage index is read from them).
     """
     cfg = cfg or _cfg(velocity)
     d = np.array([0.5e-3, 1e-3, 2e-3, 4e-3])
     mass = np.array([0.1, 0.2, 0.3, 0.4]) * 1.6755e-3
     passing = np.cumsum(mass) / mass.sum()
+    sieve_size, sieve_mass = (0.9 * d, mass) if sieve is None else (np.asarray(sieve[0]), np.asarray(sieve[1]))
+    frag = ("fragment",)
     v = {
-        "fragment_mass": _var(("fragment",), mass, "kg", "fragment mass"),
+        "fragment_mass": _var(frag, sieve_mass, "kg", "fragment mass"),
         "fragment_volume": _var(("fragment",), mass / 3200, "m3", "fragment volume"),
         "fragment_equivalent_diameter": _var(("fragment",), d, "m", "equivalent diameter"),
-        "fragment_sieve_size": _var(("fragment",), 0.9 * d, "m", "sieve size"),
+        "fragment_sieve_size": _var(frag, sieve_size, "m", "sieve size"),
         "fragment_tensile_damage": _var(("fragment",), np.full(4, 0.3), "1", "F_AT_i"),
         "fragment_shear_damage": _var(("fragment",), np.full(4, 0.2), "1", "F_AC_i"),
         "grading_size": _var(("grading_point",), d, "m", "grading size"),
@@ -104,9 +108,7 @@ def make_fragments(path, velocity, cfg=None, new=True, rule="any_spring_intact")
     }
     if new:
         v.update(
-            grading_plotting_position=_var(
-                ("grading_point",), passing - mass / mass.sum() / 2, "1", "plotting position"
-            ),
+            d50_lab=_var((), 2.1e-3 * 100.0 / velocity, "m", "D50 sieve analysis"),
             fragments_without_interior_interface=_var(
                 (), np.int64(int(velocity) // 25), "1", "without interior interface"
             ),
@@ -134,13 +136,21 @@ def study(tmp_path):
 def test_summary_values(study):
     runs, frags = study
     ds = build_summary(runs, frags)
-    assert list(ds.sizes) == ["impact_velocity"]
+    assert list(ds.sizes) == ["impact_velocity", "breakage_n"]
     np.testing.assert_array_equal(ds["impact_velocity"].values, [25.0, 100.0, 150.0])
     v = ds["impact_velocity"].values
     np.testing.assert_allclose(ds["fracture_degree"].values, 0.003 * v)
     np.testing.assert_allclose(ds["damage_degree"].values, 0.004 * v)
     np.testing.assert_allclose(ds["d50"].values, 2e-3 * 100.0 / v)
     np.testing.assert_allclose(ds["d50_sieve"].values, 1.8e-3 * 100.0 / v)
+    np.testing.assert_allclose(ds["d50_lab"].values, 2.1e-3 * 100.0 / v)
+    # breakage index of the sieve sizes 0.45, 0.9, 1.8, 3.6 mm (10, 20, 30, 40 % of the
+    # mass) against the 10 mm sphere: 5, 2.5, 1, 0.4, 0.2, 0.133 mm pass 100, 60, 30, 0, 0, 0 %
+    np.testing.assert_array_equal(ds["breakage_n"].values, [2, 4, 10, 25, 50, 75])
+    np.testing.assert_allclose(ds["breakage_index"].values, [[100, 60, 30, 0, 0, 0]] * 3, atol=1e-12)
+    np.testing.assert_allclose(ds["t10"].values, 30.0)
+    np.testing.assert_allclose(ds["specific_comminution_energy"].values, v**2 / 2 / 3600)
+    assert float(ds["initial_size"]) == 0.01
     np.testing.assert_allclose(ds["mean_tensile_damage"].values, 0.003 * v)
     np.testing.assert_allclose(ds["mean_shear_damage"].values, 0.002 * v)
     np.testing.assert_array_equal(ds["fragment_count"].values, 4 + v.astype(int))
@@ -283,7 +293,7 @@ def test_figures(study, tmp_path):
     written = make_figures(summary, runs, frags, outdir)
     expected = [outdir / f"{n}.{ext}" for n in FIGURE_NAMES for ext in ("png", "pdf")]
     assert written == expected
-    assert len(FIGURE_NAMES) == 7
+    assert len(FIGURE_NAMES) == 8 and FIGURE_NAMES[-1] == "t10_breakage_index"
     for path in expected:
         data = path.read_bytes()
         assert len(data) > 5000, path
@@ -291,34 +301,32 @@ def test_figures(study, tmp_path):
     assert sorted(p.name for p in outdir.iterdir()) == sorted(p.name for p in expected)
 
 
-def test_fig_grading_staircase(study, tmp_path):
-    from cdem.plot.figures import fig_grading
+def test_fig_grading_step_function(study, tmp_path):
+    from cdem.plot.figures import fig_grading, grading_step_xy
 
     runs, frags = study
     summary = build_summary(runs, frags)
-    # 150 m/s as written before the plotting positions: Fig. 6 derives them (mid-step)
+    # 150 m/s as written before the laboratory D50 (and with the old plotting positions)
     old = make_fragments(tmp_path / "old.nc", 150, new=False)
     datasets = [open_cdem_dataset(p, "fragments") for p in frags[1:]] + [open_cdem_dataset(old, "fragments")]
     fig = fig_grading(summary, datasets)
     ax = fig.axes[0]
     assert ax.get_xscale() == "log" and "Mass passing" in ax.get_ylabel()
-    # per velocity: a staircase (steps-post line from 0 to 100 %) and the mid-step markers
+    # per velocity one step function: 0 % left of the smallest size, a riser at each size
+    # as high as its mass share (10, 20, 30, 40 %), 100 % right of the largest size
     d = np.array([0.5, 1.0, 2.0, 4.0])
     passing = np.cumsum([10.0, 20.0, 30.0, 40.0])
-    mid = passing - np.array([10.0, 20.0, 30.0, 40.0]) / 2
     steps = [ln for ln in ax.get_lines() if ln.get_drawstyle() == "steps-post"]
     assert len(steps) == 3
     for ln in steps:
-        np.testing.assert_allclose(ln.get_xdata(), np.r_[d[0], d])
-        np.testing.assert_allclose(ln.get_ydata(), np.r_[0.0, passing])
-    markers = [
-        ln
-        for ln in ax.get_lines()
-        if ln.get_marker() == "." and ln.get_linestyle() == "None" and len(ln.get_xdata()) == 4
-    ]
-    assert len(markers) == 3
-    for ln in markers:
-        np.testing.assert_allclose(ln.get_ydata(), mid)
+        np.testing.assert_allclose(ln.get_xdata(), np.r_[d[0] / math.sqrt(2), d, d[-1] * math.sqrt(2)])
+        np.testing.assert_allclose(ln.get_ydata(), np.r_[0.0, passing, 100.0])
+    # no plotting-position markers any more; the D50 circles sit on the 50 % line
+    assert not [ln for ln in ax.get_lines() if ln.get_marker() == "."]
+    circles = [ln for ln in ax.get_lines() if ln.get_marker() == "o" and len(ln.get_xdata()) == 1]
+    assert len(circles) == 3 and all(ln.get_ydata()[0] == 50.0 for ln in circles)
+    x, y = grading_step_xy([], [])
+    assert x.size == 0 and y.size == 0
 
 
 def test_figures_refuse_wrong_kind(study, tmp_path):

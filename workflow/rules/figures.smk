@@ -2,7 +2,11 @@
 # section 7) from the summary, runs and fragments; Figs. 4-5 (fragments and a
 # damage section, rendered headless) per velocity and side by side.  Every PNG
 # is marked for `snakemake --report results/report.html` with its caption from
-# workflow/report/.
+# workflow/report/.  The figures the paper does not have (the JKMRC breakage
+# index, cdem.plot.figures.EXTRA_FIGURE_NAMES) come from the same rule, in their
+# own report category.
+
+EXTRA_CATEGORY = "Beyond the paper (JKMRC breakage index)"
 
 
 rule figures:
@@ -12,7 +16,11 @@ rule figures:
         fragments=ALL_FRAGMENTS,
     output:
         [
-            report_figure(f, os.path.basename(f)[: -len(".png")], figure=os.path.basename(f)[3:5])
+            (
+                report_figure(f, os.path.basename(f)[: -len(".png")], figure=os.path.basename(f)[3:5])
+                if os.path.basename(f)[: -len(".png")] in cdem.plot.figures.PAPER_FIGURE_NAMES
+                else report_figure(f, os.path.basename(f)[: -len(".png")], category=EXTRA_CATEGORY, figure="t10")
+            )
             if f.endswith(".png")
             else f
             for f in FIGURES

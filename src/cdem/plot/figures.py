@@ -1,4 +1,5 @@
-"""Figs. 6-12 of the study (MODEL.md section 7), drawn from the datasets alone.
+"""Figs. 6-12 of the study (MODEL.md section 7) and the breakage-index figure, drawn
+from the datasets alone.
 
 :func:`make_figures` reads the summary, run and fragments datasets written by
 ``cdem summary``, ``cdem run`` and ``cdem fragments`` and writes each figure as
@@ -23,8 +24,8 @@ import numpy as np
 
 from cdem.variables import ENERGY_LABELS, ENERGY_NAMES
 
-#: Output base names, in order (the workflow's targets are NAME.png and NAME.pdf).
-FIGURE_NAMES = (
+#: The paper's figures (Figs. 6-12), output base names in order.
+PAPER_FIGURE_NAMES = (
     "fig06_grading",
     "fig07_d50",
     "fig08_fracture_degree",
@@ -33,6 +34,10 @@ FIGURE_NAMES = (
     "fig11_damage_factors",
     "fig12_energy",
 )
+#: Figures the paper does not have: the JKMRC breakage index (docs/breakage.md).
+EXTRA_FIGURE_NAMES = ("t10_breakage_index",)
+#: Output base names, in order (the workflow's targets are NAME.png and NAME.pdf).
+FIGURE_NAMES = PAPER_FIGURE_NAMES + EXTRA_FIGURE_NAMES
 FORMATS = ("png", "pdf")
 DPI = 150
 PAPER_LABEL = "Liu et al. 2022"
@@ -137,39 +142,53 @@ def _finite(x, y):
 # The figures
 # ---------------------------------------------------------------------------
 def _grading_staircase(ds):
-    """(size mm, passing %, plotting-position %) of a fragments dataset's grading curve.
-
-    The plotting positions are read from ``grading_plotting_position`` or, for files
-    written before it, derived from the staircase: the middle of each step.
-    """
+    """(size mm, passing %) of a fragments dataset's grading curve (positive sizes, finite passing)."""
     size = np.asarray(ds["grading_size"].values, float) * 1e3
     passing = np.asarray(ds["grading_passing"].values, float) * 100
-    if "grading_plotting_position" in ds:
-        position = np.asarray(ds["grading_plotting_position"].values, float) * 100
-    else:
-        position = 0.5 * (passing + np.concatenate([[0.0], passing[:-1]]))
     keep = np.isfinite(size) & np.isfinite(passing) & (size > 0)
-    return size[keep], passing[keep], position[keep]
+    return size[keep], passing[keep]
+
+
+#: How far (a factor on the size) the grading curve's 0 % and 100 % levels are drawn
+#: beyond the smallest and the largest fragment.
+_GRADING_TAIL = math.sqrt(2.0)
+
+
+def grading_step_xy(size, passing):
+    """The vertices (x, y) of a grading curve drawn as the step function it is.
+
+    The cumulative mass passing is right-continuous: 0 below the smallest size,
+    passing[k] on [size[k], size[k+1]), 100 % from the largest size on. With
+    matplotlib's ``drawstyle="steps-post"`` the vertices are the sizes, preceded by
+    the smallest size / _GRADING_TAIL at 0 % and followed by the largest size *
+    _GRADING_TAIL at the last passing, so each fragment is a vertical riser at its
+    size whose height is its mass share.
+    """
+    size = np.asarray(size, float)
+    passing = np.asarray(passing, float)
+    if size.size == 0:
+        return size, passing
+    x = np.concatenate([[size[0] / _GRADING_TAIL], size, [size[-1] * _GRADING_TAIL]])
+    y = np.concatenate([[0.0], passing, [passing[-1]]])
+    return x, y
 
 
 def fig_grading(summary, fragments):
     """Fig. 6: grading curves, mass passing (%) vs equivalent diameter (mm, log).
 
-    Each curve is the empirical mass distribution: a staircase that rises, at each
-    fragment size, by that size's share of the mass; small dots mark the plotting
-    positions (the middle of each step) through which D50 is interpolated, and an
-    open circle on the 50 % line marks our D50 (cdem.post.fragments.d50).
+    Each curve is the empirical mass distribution drawn as the step function it is
+    (:func:`grading_step_xy`): flat between fragment sizes, a vertical riser at each
+    size as high as that size's share of the mass. An open circle on the 50 % line
+    marks our D50 (cdem.post.fragments.d50): the size whose riser crosses 50 %.
     """
     fig, ax = _new_figure()
     for ds in _by_velocity(fragments):
         v = float(ds["impact_velocity"].values)
         color = velocity_color(v)
-        size, passing, position = _grading_staircase(ds)
+        size, passing = _grading_staircase(ds)
         if size.size:
-            x = np.concatenate([[size[0]], size])
-            y = np.concatenate([[0.0], passing])
-            ax.step(x, y, where="post", color=color, linewidth=1.3, label=_vlabel(v))
-            ax.plot(size, position, color=color, marker=".", markersize=2.5, linestyle="none")
+            x, y = grading_step_xy(size, passing)
+            ax.plot(x, y, drawstyle="steps-post", color=color, linewidth=1.3, label=_vlabel(v))
         if "d50" in ds and np.isfinite(float(ds["d50"].values)) and float(ds["d50"].values) > 0:
             ax.plot(
                 [float(ds["d50"].values) * 1e3],
@@ -188,10 +207,15 @@ def fig_grading(summary, fragments):
     from matplotlib.lines import Line2D
 
     handles.append(
-        Line2D([], [], color="0.3", marker=".", markersize=4, linestyle="none", label="plotting positions (mid-step)")
-    )
-    handles.append(
-        Line2D([], [], marker="o", markerfacecolor="white", markeredgecolor="0.3", linestyle="none", label="D50 (ours)")
+        Line2D(
+            [],
+            [],
+            marker="o",
+            markerfacecolor="white",
+            markeredgecolor="0.3",
+            linestyle="none",
+            label="D50 (ours): the size whose step crosses 50 %",
+        )
     )
     if "paper_d50" in summary:
         for v, d in zip(summary["impact_velocity"].values, summary["paper_d50"].values):
@@ -239,6 +263,10 @@ def fig_d50(summary):
     handles = _vs_velocity(ax, summary, [("d50", "D50 (equivalent diameter)", "o", "-")], 1e3)
     if "d50_sieve" in summary:
         handles += _vs_velocity(ax, summary, [("d50_sieve", "D50 (sieve size)", "s", "--")], 1e3, paper=False)
+    if "d50_lab" in summary and np.isfinite(np.asarray(summary["d50_lab"].values, float)).any():
+        handles += _vs_velocity(
+            ax, summary, [("d50_lab", "D50, sieve analysis (√2 series, sieve size)", "^", ":")], 1e3, paper=False
+        )
     ax.set_ylim(bottom=0)
     ax.set_ylabel("D50 (mm)")
     ax.set_title("Fig. 7  Median fragment size D50")
@@ -399,8 +427,123 @@ def fig_energy(runs):
     return fig
 
 
+# markers of the t_n family (Fig. t10), one per n; their lines in shades of grey
+_T_FAMILY_MARKERS = {2: "o", 4: "s", 25: "^", 50: "v", 75: "D"}
+
+
+def _fit_label(summary):
+    """Legend label of the t10 fit, or None where the summary has no fit."""
+    if "t10_fit_status" not in summary or str(summary["t10_fit_status"].values) != "ok":
+        return None
+    a, b = float(summary["t10_fit_A"].values), float(summary["t10_fit_b"].values)
+    sa, sb = float(summary["t10_fit_A_standard_error"].values), float(summary["t10_fit_b_standard_error"].values)
+    return f"fit $t_{{10}} = A\\,(1 - e^{{-b E_{{cs}}}})$\nA = {a:.3g} ± {sa:.2g} %, b = {b:.3g} ± {sb:.2g} t/kWh"
+
+
+def fig_breakage_index(summary):
+    """JKMRC breakage index (not in the paper; docs/breakage.md), two panels.
+
+    Left: t10 (%) against the specific comminution energy E_cs (kWh/t), one marker
+    per velocity in its colour, and the fit t10 = A (1 - exp(-b E_cs)) with A, b and
+    their standard errors in the legend (or the reason there is no fit). Right: the
+    t-family, t_n against t10 for n = 2, 4, 25, 50, 75 (one marker shape per n,
+    marker faces in the velocity colours), with t10 itself as the diagonal.
+    """
+    import textwrap
+
+    from matplotlib.lines import Line2D
+
+    fig, (ax, bx) = _new_figure(width=11.0, height=4.8, ncols=2)
+    velocities = np.asarray(summary["impact_velocity"].values, float)
+    e_cs = np.asarray(summary["specific_comminution_energy"].values, float)
+    t10 = np.asarray(summary["t10"].values, float)
+    for v, e, t in zip(velocities, e_cs, t10):
+        if np.isfinite(e) and np.isfinite(t):
+            ax.plot(
+                [e],
+                [t],
+                marker="o",
+                markersize=8,
+                color=velocity_color(v),
+                markeredgecolor="0.2",
+                linestyle="none",
+                label=_vlabel(v),
+                zorder=3,
+            )
+    label = _fit_label(summary)
+    e_max = float(np.nanmax(e_cs)) if np.isfinite(e_cs).any() else 1.0
+    if label is not None:
+        from cdem.post.summary import t10_model
+
+        grid = np.linspace(0.0, 1.1 * e_max, 200)
+        a, b = float(summary["t10_fit_A"].values), float(summary["t10_fit_b"].values)
+        ax.plot(grid, t10_model(grid, a, b), color="0.2", linestyle="-", linewidth=1.2, label=label, zorder=2)
+    elif "t10_fit_status" in summary:
+        status = textwrap.fill(f"no fit: {summary['t10_fit_status'].values}", 48)
+        ax.text(
+            0.03,
+            0.97,
+            status,
+            transform=ax.transAxes,
+            va="top",
+            ha="left",
+            fontsize="x-small",
+            color="0.3",
+            bbox=dict(facecolor="white", edgecolor="0.7", alpha=0.9),
+        )
+    ax.set_xlim(0.0, 1.1 * e_max)
+    ax.set_ylim(bottom=0.0)
+    ax.set_xlabel("Specific comminution energy $E_{cs} = v^2/2$ (kWh/t)")
+    ax.set_ylabel("$t_{10}$: mass passing 1/10 of the initial size (%)")
+    ax.set_title("$t_{10}$ against specific energy", fontsize=11)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small", loc="lower right")
+
+    t_n = summary["breakage_index"]
+    ns = [int(n) for n in summary["breakage_n"].values]
+    order = np.argsort(np.where(np.isfinite(t10), t10, np.inf), kind="stable")
+    handles = []
+    greys = np.linspace(0.15, 0.6, max(len(ns) - 1, 1))
+    k = 0
+    for n in ns:
+        if n == 10:
+            continue
+        y = np.asarray(t_n.sel(breakage_n=n).values, float)
+        x_line, y_line = _finite(t10[order], y[order])
+        marker = _T_FAMILY_MARKERS.get(n, "o")
+        shade = str(greys[k])
+        k += 1
+        bx.plot(x_line, y_line, color=shade, linewidth=1.0, zorder=2)
+        for v, xv, yv in zip(velocities, t10, y):
+            if np.isfinite(xv) and np.isfinite(yv):
+                bx.plot(
+                    [xv],
+                    [yv],
+                    marker=marker,
+                    markersize=6,
+                    color=velocity_color(v),
+                    markeredgecolor=shade,
+                    linestyle="none",
+                    zorder=3,
+                )
+        handles.append(Line2D([], [], color=shade, marker=marker, markerfacecolor="white", label=f"$t_{{{n}}}$"))
+    top = float(np.nanmax(t10)) if np.isfinite(t10).any() else 1.0
+    bx.plot([0.0, max(top, 1e-9) * 1.1], [0.0, max(top, 1e-9) * 1.1], color="0.7", linestyle="--", linewidth=1.0)
+    handles.append(Line2D([], [], color="0.7", linestyle="--", label="$t_{10}$ (diagonal)"))
+    bx.set_xlim(left=0.0)
+    bx.set_ylim(0.0, 102.0)
+    bx.set_xlabel("$t_{10}$ (%)")
+    bx.set_ylabel("$t_n$: mass passing 1/n of the initial size (%)")
+    bx.set_title("$t$-family: $t_n$ against $t_{10}$ (marker colour: velocity)", fontsize=11)
+    bx.grid(True, alpha=0.3)
+    bx.legend(handles=handles, fontsize="small", loc="upper left")
+    fig.suptitle("JKMRC breakage index (sieve-like size, initial size = sphere diameter; not in the paper)")
+    return fig
+
+
 def make_figures(summary_path, run_paths, fragment_paths, outdir):
-    """Draw Figs. 6-12 from the datasets and write NAME.png and NAME.pdf to `outdir`.
+    """Draw Figs. 6-12 and the breakage-index figure from the datasets and write NAME.png
+    and NAME.pdf to `outdir`.
 
     Returns the list of paths written (in FIGURE_NAMES order, PNG before PDF).
     Raises cdem.io.CdemInputError naming a file that is missing or of the wrong kind.
@@ -425,6 +568,7 @@ def make_figures(summary_path, run_paths, fragment_paths, outdir):
         "fig10_degrees_vs_velocity": lambda: fig_degrees_vs_velocity(summary),
         "fig11_damage_factors": lambda: fig_damage_factors(summary),
         "fig12_energy": lambda: fig_energy(runs),
+        "t10_breakage_index": lambda: fig_breakage_index(summary),
     }
     written = []
     for name in FIGURE_NAMES:
