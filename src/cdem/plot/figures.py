@@ -492,7 +492,7 @@ def fig_breakage_index(summary):
             bbox=dict(facecolor="white", edgecolor="0.7", alpha=0.9),
         )
     ax.set_xlim(0.0, 1.1 * e_max)
-    ax.set_ylim(bottom=0.0)
+    ax.set_ylim(0.0, max(ax.get_ylim()[1], 1.0))  # at least 0-1 % where nothing breaks
     ax.set_xlabel("Specific comminution energy $E_{cs} = v^2/2$ (kWh/t)")
     ax.set_ylabel("$t_{10}$: mass passing 1/10 of the initial size (%)")
     ax.set_title("$t_{10}$ against specific energy", fontsize=11)
@@ -527,10 +527,10 @@ def fig_breakage_index(summary):
                     zorder=3,
                 )
         handles.append(Line2D([], [], color=shade, marker=marker, markerfacecolor="white", label=f"$t_{{{n}}}$"))
-    top = float(np.nanmax(t10)) if np.isfinite(t10).any() else 1.0
-    bx.plot([0.0, max(top, 1e-9) * 1.1], [0.0, max(top, 1e-9) * 1.1], color="0.7", linestyle="--", linewidth=1.0)
+    top = 1.1 * max(float(np.nanmax(t10)) if np.isfinite(t10).any() else 0.0, 1.0)  # at least 0-1.1 %
+    bx.plot([0.0, top], [0.0, top], color="0.7", linestyle="--", linewidth=1.0)
     handles.append(Line2D([], [], color="0.7", linestyle="--", label="$t_{10}$ (diagonal)"))
-    bx.set_xlim(left=0.0)
+    bx.set_xlim(0.0, top)
     bx.set_ylim(0.0, 102.0)
     bx.set_xlabel("$t_{10}$ (%)")
     bx.set_ylabel("$t_n$: mass passing 1/n of the initial size (%)")
