@@ -47,9 +47,7 @@ def test_node_pushed_into_non_neighbour_tet_depth():
     assert out["count_never_adjacent"] == 1
     assert out["max_depth"] == pytest.approx(0.1, rel=1e-12)
     assert out["mean_depth"] == pytest.approx(0.1, rel=1e-12)
-    total = 1 / 6 + abs(np.linalg.det(b[1:] - b[0])) / 6
     assert out["volume_fraction"] == pytest.approx(1.0)  # both blocks involved
-    assert total > 0
     # the depth is to the nearest face: near the slanted face x + y + z = 1
     b[0] = [0.3, 0.3, 0.3]
     out = interpenetrations(split_positions(UNIT_TET, b), [[0, 1, 2, 3], [4, 5, 6, 7]], np.empty((0, 2), int))

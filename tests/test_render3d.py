@@ -142,11 +142,11 @@ def test_plane_section_of_a_box_has_the_box_cross_section():
     assert np.all(np.abs(area) > 0), "no degenerate polygon"
     assert np.all(np.sign(area) == np.sign(area[0])), "points ordered around every polygon"
     np.testing.assert_allclose(np.abs(area).sum(), 6.0)
-    # the same cut mapped through a uniform stretch: area scales by the stretch of x and z
-    stretched = x * np.array([2.0, 1.0, 0.5])
+    # the same cut mapped through a uniform stretch: area scales by the stretch of x and z (2 x 3)
+    stretched = x * np.array([2.0, 1.0, 3.0])
     q = cut_points(stretched, n, tet, a, b, t)[:, :, [0, 2]]
     area2 = 0.5 * (q[:, :, 0] * np.roll(q[:, :, 1], -1, axis=1) - np.roll(q[:, :, 0], -1, axis=1) * q[:, :, 1])
-    np.testing.assert_allclose(np.abs(area2.sum(axis=1)).sum(), 6.0)
+    np.testing.assert_allclose(np.abs(area2.sum(axis=1)).sum(), 36.0)
     # interior faces crossed by the plane: segments in the plane
     from cdem.sim.topology import build_blocks
 
