@@ -46,6 +46,21 @@ def _threads(n):
     numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
 
 
+def _report_threads():
+    """Log the numba threads the run's parallel kernels used (checked by tests/test_slurm.py)."""
+    import numba
+
+    try:
+        layer = numba.threading_layer()
+    except ValueError:  # no parallel kernel has run
+        layer = "none"
+    print(
+        f"numba threads: {numba.get_num_threads()} (NUMBA_NUM_THREADS={numba.config.NUMBA_NUM_THREADS}, "
+        f"threading layer {layer})",
+        file=sys.stderr,
+    )
+
+
 def cmd_mesh(args):
     from .api import make_mesh
 
@@ -69,6 +84,7 @@ def cmd_run(args):
     _check_output(args.output)
     _threads(args.threads)
     ds = simulate_file(cfg, args.mesh, args.velocity, args.output, progress=not args.quiet)
+    _report_threads()
     e0 = float(ds.initial_kinetic_energy)
     print(
         f"wrote {args.output}: v = {args.velocity:g} m/s, {int(ds.n_steps)} steps of {float(ds.time_step):.3e} s "
