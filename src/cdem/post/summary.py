@@ -349,7 +349,7 @@ def fit_t10(e_cs, t10):
         return {
             **out,
             "status": f"failed: scipy.optimize.curve_fit: {exc} (no optimum with finite A and b; t10 may "
-            "still rise linearly with E_cs over these energies)",
+            "rise linearly or faster than linearly with E_cs over these energies)",
         }
     a, b = (float(x) for x in popt)
     err = np.sqrt(np.diag(pcov)) if np.all(np.isfinite(pcov)) else np.array([math.inf, math.inf])
@@ -357,8 +357,9 @@ def fit_t10(e_cs, t10):
     if not (0.0 < a <= 100.0 and b > 0.0):
         return {
             **out,
-            "status": f"not physical: {found} (needs 0 < A <= 100 % and b > 0; t10 may still be linear in E_cs "
-            "over these energies, where only the slope A b is determined)",
+            "status": f"not physical: {found} (needs 0 < A <= 100 % and b > 0; the model is concave in E_cs, "
+            "and t10 that rises linearly or faster than linearly over these energies drives A to infinity and "
+            "b to 0, where only the slope A b is determined)",
         }
     if not np.all(np.isfinite(err)):
         return {**out, "status": f"not determined: {found}, covariance not finite (A and b not separable)"}
