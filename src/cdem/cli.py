@@ -11,6 +11,7 @@ import logging
 import math
 import os
 import sys
+from pathlib import Path
 
 
 def _config(args):
@@ -366,6 +367,21 @@ def cmd_study_paper_match(args):
     print(table_markdown(table), file=sys.stderr)
 
 
+def cmd_study_numerics_check(args):
+    from .studies.numerics_check import load_numerics_check_config, verdict_markdown, write_outputs
+
+    cfg = load_numerics_check_config(args.config)
+    entries = []
+    for path in args.summaries:
+        # <...>/<model>/<numerics>/m<member>/<rule>.nc (workflow/rules/numerics_check.smk)
+        parts = Path(path).parts
+        if len(parts) < 4 or not parts[-2].startswith("m"):
+            raise SystemExit(f"cdem study numerics-check: {path}: not <model>/<numerics>/m<member>/<rule>.nc")
+        entries.append((parts[-4], parts[-3], int(parts[-2][1:]), Path(path).stem, path))
+    records, comparison = write_outputs(entries, cfg, args.output, args.comparison, args.markdown)
+    print(verdict_markdown(records, comparison, cfg), file=sys.stderr)
+
+
 def _add_study_parsers(sub):
     study = sub.add_parser("study", help="table and figure steps of the studies (called by the workflow)")
     ss = study.add_subparsers(dest="study", required=True)
@@ -456,6 +472,13 @@ def _add_study_parsers(sub):
     p.add_argument("--csv")
     p.add_argument("--markdown")
     p.set_defaults(func=cmd_study_paper_match)
+    p = ss.add_parser("numerics-check", help="records, comparisons and verdict of the numerics accuracy check")
+    p.add_argument("--config", required=True, help="config/numerics_check.yaml")
+    p.add_argument("--summaries", nargs="+", required=True, help="<model>/<numerics>/m<member>/<rule>.nc summaries")
+    p.add_argument("-o", "--output", required=True, help="records CSV (one row per run and fragment rule)")
+    p.add_argument("--comparison", required=True, help="comparison CSV")
+    p.add_argument("--markdown", required=True, help="verdict (markdown)")
+    p.set_defaults(func=cmd_study_numerics_check)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -160,8 +160,9 @@ def validate(cfg):
     """Check a full (merged) config; raise :class:`ConfigError` naming every bad key.
 
     Checks the JSON Schema (types, ranges, unknown keys with a suggestion),
-    finiteness of all numbers and the cross-key rule
-    ``scene.output_interval <= scene.duration``.  Does not modify ``cfg``.
+    finiteness of all numbers and the cross-key rules
+    ``scene.output_interval <= scene.duration``, snapshot times within the duration and
+    at most one mass-scaling target.  Does not modify ``cfg``.
     """
     if not isinstance(cfg, dict):
         raise ConfigError(f"the config must be a mapping of sections, not {type(cfg).__name__}")
@@ -178,6 +179,13 @@ def validate(cfg):
             msgs.append(
                 f"scene.output_interval = {_fmt(scene['output_interval'])}: must be <= "
                 f"scene.duration = {_fmt(scene['duration'])}"
+            )
+        numerics = cfg.get("numerics", {})
+        if numerics.get("mass_scaling_dt") is not None and numerics.get("mass_scaling_ratio") is not None:
+            msgs.append(
+                f"numerics.mass_scaling_ratio = {_fmt(numerics['mass_scaling_ratio'])}: give either it or "
+                f"numerics.mass_scaling_dt = {_fmt(numerics['mass_scaling_dt'])}, not both (two targets for one "
+                "mass scaling)"
             )
         late = [t for t in scene.get("snapshot_times", []) if t > scene.get("duration", math.inf)]
         if late:

@@ -344,7 +344,7 @@ def dissipated_work(fn_old, s_old2, fn_new, s_new, kn, ks, f_old, gx, gy, gz, du
 
 
 @nb.njit(**JIT)
-def elastic_springs(v, dt, normal, geom, st, law, active):
+def elastic_springs(v, dt, normal, geom, st, law, active, skip_until, travel):
     """Elastic trial update, eq. (2), of every spring; flags the ones the full law needs.
 
     Branch-free so that it vectorises.  A spring is ``active`` (handed to
@@ -352,7 +352,9 @@ def elastic_springs(v, dt, normal, geom, st, law, active):
     strengths σt A_c (tension) or Fn tan φ + c A_c (shear): σt0 and c0 while undamaged
     (the rate factor of eq. 5 is >= 1, so below them nothing can yield), the softened
     σt and c once damaged.  Inactive springs get their new forces here; active ones
-    keep their old state for :func:`spring_law`.
+    keep their old state for :func:`spring_law`.  Broken pairs whose ``skip_until`` is
+    beyond ``travel`` (certain to stay apart, see :func:`spring_law`) keep their state
+    but are not flagged (``travel`` = inf: none is skipped).
     """
     ns = geom.node_a.shape[0]
     fn, fs, force = st.fn, st.fs, st.force
@@ -365,8 +367,9 @@ def elastic_springs(v, dt, normal, geom, st, law, active):
         area = geom.area[s]
         limit = max(0.0, n_force * law.tan_phi + st.strength_c[s] * area)
         over = (-n_force > st.strength_t[s] * area) | (sx * sx + sy * sy + sz * sz > limit * limit)
-        act = (st.broken[s] != 0) | (law.fracture & over)
-        active[s] = act
+        broken = st.broken[s] != 0
+        act = broken | (law.fracture & over)
+        active[s] = act & ~(broken & (travel < skip_until[s]))
         keep = 1.0 if act else 0.0
         new = 1.0 - keep
         fn[s] = keep * fn[s] + new * n_force
@@ -397,6 +400,23 @@ def pair_apart(x, a, b, normal, f, area, length):
     dz = x[2, b] - x[2, a]
     gap = dx * normal[0, f] + dy * normal[1, f] + dz * normal[2, f]
     return gap >= 0.0 or -gap >= length or dx * dx + dy * dy + dz * dz - gap * gap >= area
+
+
+@nb.njit(inline="always", cache=True)
+def far_apart(x, a, b, area, length):
+    """How far the nodes of a broken pair may still move, each, before :func:`pair_apart`
+    could turn false: half of |d| − R(1 + 1e-6), with R² = L² + A_c, or 0.
+
+    Whatever the normal n, |d|² >= L² + A_c means gap = d·n >= 0, or −gap >= L, or a
+    tangential offset |d|² − gap² > A_c: apart.  The pair's distance changes by at most
+    the sum of the two nodes' displacements; the factor 1 + 1e-6 keeps round-off of the
+    tests far below the margin.
+    """
+    dx = x[0, b] - x[0, a]
+    dy = x[1, b] - x[1, a]
+    dz = x[2, b] - x[2, a]
+    excess = math.sqrt(dx * dx + dy * dy + dz * dz) - (1.0 + 1e-6) * math.sqrt(length * length + area)
+    return 0.5 * excess if excess > 0.0 else 0.0
 
 
 @nb.njit(inline="always", cache=True)
@@ -440,12 +460,59 @@ def velocity_gradient(x, v, grad, e, n):
     )
 
 
+@nb.njit(**JIT)
+def block_velocity_gradients(x, v, grad, block_faces, face_live, grad_v):
+    """L = Ḟ F⁻¹ (:func:`velocity_gradient`) of every block, once per step, into
+    ``grad_v`` (9, n_tets), for the interface pass to gather.  Blocks none of whose
+    interfaces is live (``face_live``: some spring of the face has not started softening,
+    :func:`interface_strain_rates`) are skipped: no rate of theirs is used any more."""
+    n = grad.shape[1]
+    for e in prange(n):
+        live = False
+        for k in range(4):
+            f = block_faces[k, e]
+            if f >= 0 and face_live[f] != 0:
+                live = True
+        if live:
+            l00, l01, l02, l10, l11, l12, l20, l21, l22 = velocity_gradient(x, v, grad, e, n)
+            grad_v[0, e] = l00
+            grad_v[1, e] = l01
+            grad_v[2, e] = l02
+            grad_v[3, e] = l10
+            grad_v[4, e] = l11
+            grad_v[5, e] = l12
+            grad_v[6, e] = l20
+            grad_v[7, e] = l21
+            grad_v[8, e] = l22
+
+
 @nb.njit(inline="always", cache=True)
-def mean_velocity_gradient(x, v, grad, ea, eb, n):
+def mean_block_gradient(grad_v, ea, eb):
     """D̄ = sym(L̄) (six components xx, yy, zz, xy, xz, yz) and the spin W̄ = skew(L̄)
-    (three components xy, xz, yz) of L̄ = (L_A + L_B) / 2 of blocks ``ea``, ``eb``."""
-    a00, a01, a02, a10, a11, a12, a20, a21, a22 = velocity_gradient(x, v, grad, ea, n)
-    b00, b01, b02, b10, b11, b12, b20, b21, b22 = velocity_gradient(x, v, grad, eb, n)
+    (three components xy, xz, yz) of L̄ = (L_A + L_B) / 2 of blocks ``ea``, ``eb``, from
+    their velocity gradients stored by :func:`block_velocity_gradients`."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = (
+        grad_v[0, ea],
+        grad_v[1, ea],
+        grad_v[2, ea],
+        grad_v[3, ea],
+        grad_v[4, ea],
+        grad_v[5, ea],
+        grad_v[6, ea],
+        grad_v[7, ea],
+        grad_v[8, ea],
+    )
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = (
+        grad_v[0, eb],
+        grad_v[1, eb],
+        grad_v[2, eb],
+        grad_v[3, eb],
+        grad_v[4, eb],
+        grad_v[5, eb],
+        grad_v[6, eb],
+        grad_v[7, eb],
+        grad_v[8, eb],
+    )
     return (
         0.5 * (a00 + b00),
         0.5 * (a11 + b11),
@@ -477,7 +544,7 @@ def extreme_eigenvalues(d00, d11, d22, d01, d02, d12):
 
 
 @nb.njit(**JIT)
-def interface_strain_rates(x, v, grad, normal, face_tets, geom, st, measure, running_max):
+def interface_strain_rates(x, v, grad, normal, face_tets, geom, st, measure, running_max, grad_v, face_live):
     """Tensile and shear strain rates ε̇, γ̇ (1/s) of eq. (5) at every interface, by ``measure``:
 
     * ``RATE_SPRING``: the spring's own opening and sliding rates over L,
@@ -494,13 +561,23 @@ def interface_strain_rates(x, v, grad, normal, face_tets, geom, st, measure, run
     so every measure is zero in a rigid motion.
 
     Only springs still undamaged (no softening started) are updated: ``running_max``
-    keeps the largest rate seen so far, otherwise the current rate is stored.
+    keeps the largest rate seen so far, otherwise the current rate is stored.  A face
+    none of whose springs can use a rate any more is skipped; ``face_live`` records which
+    faces are live, so that the next step's :func:`block_velocity_gradients` (``grad_v``,
+    the blocks' L of this step) skips the blocks that only border dead faces.
     """
     n = grad.shape[1]
     nf = face_tets.shape[0]
     # the state arrays by name, outside the loop (see spring_law)
     rate_t, rate_c, softening_t, softening_c = st.rate_t, st.rate_c, st.softening_t, st.softening_c
     for f in prange(nf):
+        live = 0
+        for i in range(3):
+            if softening_t[3 * f + i] == 0 or softening_c[3 * f + i] == 0:
+                live = 1
+        face_live[f] = live
+        if live == 0:
+            continue
         nx = normal[0, f]
         ny = normal[1, f]
         nz = normal[2, f]
@@ -509,7 +586,7 @@ def interface_strain_rates(x, v, grad, normal, face_tets, geom, st, measure, run
         et = 0.0
         gt = 0.0
         if measure == RATE_FACE or measure == RATE_PRINCIPAL:
-            d00, d11, d22, d01, d02, d12, w01, w02, w12 = mean_velocity_gradient(x, v, grad, ea, eb, n)
+            d00, d11, d22, d01, d02, d12, w01, w02, w12 = mean_block_gradient(grad_v, ea, eb)
             if measure == RATE_FACE:
                 tx = d00 * nx + d01 * ny + d02 * nz
                 ty = d01 * nx + d11 * ny + d12 * nz
@@ -541,7 +618,7 @@ def interface_strain_rates(x, v, grad, normal, face_tets, geom, st, measure, run
             d2 = cx * cx + cy * cy + cz * cz
             et = max(cx * wx + cy * wy + cz * wz, 0.0) / d2  # stretching of the centroid line
             # transverse part of Δv without the blocks' mean spin (objective): (I - nn)(Δv - W̄ d)
-            d00, d11, d22, d01, d02, d12, w01, w02, w12 = mean_velocity_gradient(x, v, grad, ea, eb, n)
+            d00, d11, d22, d01, d02, d12, w01, w02, w12 = mean_block_gradient(grad_v, ea, eb)
             rx = wx - (w01 * cy + w02 * cz)
             ry = wy - (-w01 * cx + w12 * cz)
             rz = wz - (-w02 * cx - w12 * cy)
@@ -582,7 +659,7 @@ def touching(x, geom, normal, s, nx, ny, nz):
 
 
 @nb.njit(**JIT)
-def spring_law(x, v, dt, normal, geom, st, law, active):
+def spring_law(x, v, dt, normal, geom, st, law, active, skip_until, travel):
     """Full interface law, eqs. (2)-(5), of the springs listed in ``active``.
 
     (A compact index list, not a mask: the active springs cluster near the contact, and
@@ -601,6 +678,13 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
     peak strength of eq. (5) takes the rate of ``st.rate_t`` / ``st.rate_c`` (the
     configured measure, :func:`interface_strain_rates`) or, with ``law.rate_from_state``
     off, the spring's own opening and slip rates over L in this step.
+
+    A broken pair found idle and farther apart than R = √(L² + A_c) is certain to stay
+    idle (:func:`far_apart`) until the nodes have moved by half the excess: its
+    ``skip_until`` is set to ``travel`` (the bound on any node's displacement since the
+    start of the run, from :func:`node_update`) plus that, and :func:`elastic_springs`
+    leaves it out of ``active`` until then.  Exact: a skipped spring is one that would
+    have done nothing.  ``travel`` = inf switches the skipping off.
     """
     tan_phi = law.tan_phi
     # the state arrays by name, outside the loop: numba's parallel loops do not write
@@ -627,7 +711,9 @@ def spring_law(x, v, dt, normal, geom, st, law, active):
             and fs[2, s] == 0.0
             and pair_apart(x, geom.node_a[s], geom.node_b[s], normal, f, geom.area[s], geom.length[s])
         )
-        if not idle:
+        if idle and travel < math.inf:
+            skip_until[s] = travel + far_apart(x, geom.node_a[s], geom.node_b[s], geom.area[s], geom.length[s])
+        else:
             kn = geom.k_normal[s]
             ks = law.shear_ratio * kn
             area = geom.area[s]
@@ -861,3 +947,18 @@ def node_update(
             v_mid[0, p] = 0.5 * (vx + vnx)
             v_mid[1, p] = 0.5 * (vy + vny)
             v_mid[2, p] = 0.5 * (vz + vnz)
+
+
+@nb.njit(**JIT)
+def chunk_max_speed2(v, chunk_speed2):
+    """The largest |v|² of each of a fixed set of node chunks (the same partition for
+    any thread count, so the maximum is too): the bound on a step's displacements
+    that :func:`spring_law`'s skipping needs."""
+    nn = v.shape[1]
+    nc = chunk_speed2.shape[0]
+    size = (nn + nc - 1) // nc
+    for c in prange(nc):
+        speed2 = 0.0
+        for p in range(c * size, min(nn, (c + 1) * size)):
+            speed2 = max(speed2, v[0, p] * v[0, p] + v[1, p] * v[1, p] + v[2, p] * v[2, p])
+        chunk_speed2[c] = speed2

@@ -151,7 +151,7 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
         float(sim.added_mass_fraction),
         {
             "units": "1",
-            "long_name": "mass added by selective mass scaling over the lumped mass (numerics.mass_scaling_dt)",
+            "long_name": "mass added by selective mass scaling over the lumped mass (numerics.mass_scaling_dt or _ratio)",
         },
     )
     info = getattr(sim, "stable_step_info", None)  # numerics.time_step_method = power

@@ -20,6 +20,9 @@ from cdem.variables import ENERGIES
 from . import kernels
 from .topology import Blocks, build_blocks
 
+#: fixed node chunks of the largest-speed reduction (kernels.chunk_max_speed2)
+CHUNKS = 256
+
 
 class SimulationDiverged(RuntimeError):
     """The explicit integration blew up (non-finite state or runaway energy)."""
@@ -49,6 +52,7 @@ _PARAMETER_KEYS = {
     "objective_stress": ("numerics", "objective_stress"),
     "time_step_method": ("numerics", "time_step_method"),
     "mass_scaling_dt": ("numerics", "mass_scaling_dt"),
+    "mass_scaling_ratio": ("numerics", "mass_scaling_ratio"),
     "strain_rate_measure": ("numerics", "strain_rate_measure"),
     "strain_rate_memory": ("numerics", "strain_rate_memory"),
     "damping": ("numerics", "damping"),
@@ -90,6 +94,7 @@ class Parameters:
     objective_stress: bool = _default("objective_stress")
     time_step_method: str = _default("time_step_method")
     mass_scaling_dt: float | None = _default("mass_scaling_dt")
+    mass_scaling_ratio: float | None = _default("mass_scaling_ratio")
     strain_rate_measure: str = _default("strain_rate_measure")
     strain_rate_memory: str = _default("strain_rate_memory")
     damping: str = _default("damping")
@@ -177,10 +182,18 @@ class Simulation:
         self.rate_measure = kernels.RATE_MEASURES[p.strain_rate_measure]
         self.lumped_mass = self.mass  # before mass scaling
         self.added_mass_fraction = 0.0
-        if p.mass_scaling_dt is not None:  # selective mass scaling of the nodes below the target step
+        if p.mass_scaling_dt is not None and p.mass_scaling_ratio is not None:
+            raise ValueError(
+                "numerics.mass_scaling_dt and numerics.mass_scaling_ratio are both set: give one target for "
+                "the selective mass scaling"
+            )
+        self.mass_scaling_target = p.mass_scaling_dt
+        if p.mass_scaling_ratio is not None:  # the target relative to this mesh's own bound step
+            self.mass_scaling_target = p.mass_scaling_ratio * self.critical_time_step("bound")
+        if self.mass_scaling_target is not None:  # selective mass scaling of the nodes below the target step
             from .stable_step import scaled_mass
 
-            self.mass = scaled_mass(self, p.mass_scaling_dt)
+            self.mass = scaled_mass(self, self.mass_scaling_target)
             self.added_mass_fraction = float((self.mass.sum() - self.lumped_mass.sum()) / self.lumped_mass.sum())
         self.dt_critical = self.critical_time_step()
         if not 0.0 < p.time_step_factor <= 1.0:
@@ -198,6 +211,15 @@ class Simulation:
         self.normal = np.zeros((3, b.n_faces))  # current unit normal of block A's face of every interface
         self.springs = kernels.undamaged_springs(ns, p.tensile_strength, p.cohesion)
         self.active = np.zeros(ns, np.bool_)  # scratch: springs handed to kernels.spring_law
+        # broken pairs certain to stay apart are skipped until the nodes have moved that far
+        # (kernels.spring_law); derived, not state: a restart checks every pair again
+        self.skip_until = np.zeros(ns)
+        self.travel = 0.0  # bound on any node's displacement since the start (sum of max |v| dt)
+        self.skip_idle_pairs = True  # False: every broken pair through the full law (same results, slower)
+        self.chunk_speed2 = np.zeros(CHUNKS)
+        # rate measures from the blocks' velocity gradients: L of each block once per step
+        self.grad_v = np.zeros((9, b.n_tets))
+        self.face_live = np.ones(b.n_faces, np.int8)
         # reference velocity of the local damping per block: 0 (classical) or the block's mean
         self.v_damping_ref = np.zeros((3, b.n_tets if p.damping == "local_relative" else 1))
         self.wall_fn = np.zeros(nn)
@@ -247,7 +269,7 @@ class Simulation:
         for i in range(n):
             record = record_last and i == n - 1
             block_kernel(self.x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, record)
-            self.update_springs(self.v, self.dt)
+            self.update_springs(self.v, self.dt, skip_idle=self.skip_idle_pairs)
             if p.damping == "local_relative":
                 kernels.block_mean_velocity(self.v, self.v_damping_ref)
             kernels.node_update(
@@ -270,15 +292,22 @@ class Simulation:
                 record,
                 self.v_damping_ref,
             )
+            kernels.chunk_max_speed2(self.v, self.chunk_speed2)
+            self.travel += math.sqrt(self.chunk_speed2.max()) * self.dt
         self.n_steps += n
         self.time = self.n_steps * self.dt
 
-    def update_springs(self, v: np.ndarray, dt: float) -> None:
+    def update_springs(self, v: np.ndarray, dt: float, skip_idle: bool = False) -> None:
         """Interface springs for the node velocities ``v`` over ``dt`` (eqs. 2-5):
-        face normals, the vectorised elastic trial, then the full law where needed."""
+        face normals, the vectorised elastic trial, then the full law where needed.
+
+        ``skip_idle`` (the time loop's own steps only, where ``travel`` bounds the
+        displacements): broken pairs certain to be apart are left out of the full law."""
         b = self.blocks
         kernels.face_normals(self.x, b.face_nodes, self.normal)
         if self.law.rate_from_state:  # eq. (5)'s rates by numerics.strain_rate_measure
+            if self.rate_measure != kernels.RATE_SPRING:
+                kernels.block_velocity_gradients(self.x, v, b.grad, b.block_faces, self.face_live, self.grad_v)
             kernels.interface_strain_rates(
                 self.x,
                 v,
@@ -289,10 +318,17 @@ class Simulation:
                 self.springs,
                 self.rate_measure,
                 self.params.strain_rate_memory == "max",
+                self.grad_v,
+                self.face_live,
             )
-        kernels.elastic_springs(v, dt, self.normal, self.geometry, self.springs, self.law, self.active)
+        travel = self.travel if skip_idle else math.inf  # inf: nothing skipped, no skip recorded
+        kernels.elastic_springs(
+            v, dt, self.normal, self.geometry, self.springs, self.law, self.active, self.skip_until, travel
+        )
         active = np.flatnonzero(self.active).astype(np.int32)
-        kernels.spring_law(self.x, v, dt, self.normal, self.geometry, self.springs, self.law, active)
+        kernels.spring_law(
+            self.x, v, dt, self.normal, self.geometry, self.springs, self.law, active, self.skip_until, travel
+        )
 
     def __getattr__(self, name):
         """The spring state's arrays by name (``sim.fn``, ``sim.broken``...; ``spring_force`` is

@@ -69,6 +69,7 @@ class StiffnessOperator:
         self.force = self.springs.force
         self.law = sim.law._replace(fracture=False)
         self.active = np.zeros(ns, np.bool_)
+        self._no_skip = np.zeros(ns)  # kernels.elastic_springs' skipping, off
         # displacement scale: small against the mesh (round-off of x0 + s u stays ~1e-9 relative)
         self.scale = 1e-4 * float(np.cbrt(b.volume).min())
         self.products = 0
@@ -86,7 +87,9 @@ class StiffnessOperator:
         ku = (self.f_ref - self.f) / s
         self.springs.fn[:] = 0.0
         self.springs.fs[:] = 0.0
-        kernels.elastic_springs(u, 1.0, self.normal, sim.geometry, self.springs, self.law, self.active)
+        kernels.elastic_springs(
+            u, 1.0, self.normal, sim.geometry, self.springs, self.law, self.active, self._no_skip, np.inf
+        )
         # gather as kernels.node_update does: +force on side B, -force on side A
         ku -= (self.force[:, b.node_spring] * b.node_sign).sum(axis=1)
         if self.wall:

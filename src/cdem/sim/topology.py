@@ -39,6 +39,7 @@ class Blocks:
     spring_length: np.ndarray  # (n_springs,) characteristic length L of the two blocks, m
     node_spring: np.ndarray  # (3, n_nodes) springs acting on each node; n_springs = none (a zero slot)
     node_sign: np.ndarray  # (3, n_nodes) +1 if the node is side B of that spring, -1 if A, 0 none
+    block_faces: np.ndarray  # (4, n_tets) interfaces of each block (face opposite corner k), -1 on the surface
 
     @property
     def n_nodes(self) -> int:
@@ -142,6 +143,11 @@ def build_blocks(points: np.ndarray, tets: np.ndarray) -> Blocks:
     node_spring[slot, node_ids] = springs
     node_sign[slot, node_ids] = signs
 
+    # block -> its interfaces (gathers of per-block data by the faces need the inverse map)
+    block_faces = np.full((4, n), -1, np.int32)
+    block_faces[ka, ta] = np.arange(nf)
+    block_faces[gb % 4, tb] = np.arange(nf)
+
     return Blocks(
         n_tets=n,
         x0=x0,
@@ -158,4 +164,5 @@ def build_blocks(points: np.ndarray, tets: np.ndarray) -> Blocks:
         spring_length=spring_length,
         node_spring=node_spring,
         node_sign=node_sign,
+        block_faces=block_faces,
     )

@@ -1,0 +1,73 @@
+# Accuracy check of the step-count options (`snakemake numerics_check --cores 2`,
+# workflow/rules/numerics_check.smk, cdem.studies.numerics_check; write-up in
+# docs/stable_step.md).  Decides whether the options become the numerics defaults.
+#
+# Pre-registered 2026-12-18, before any run of this check (written in the same commit
+# as this file; nothing of the check had been run; earlier measurements that informed
+# the candidates are the stable-step study's, docs/stable_step.md).
+#
+# Design: every (model, numerics) pair runs on the same five meshes of the default
+# resolution that differ in topology (mesh.gmsh_seed 0-4), at 25, 100 and 150 m/s,
+# the full 150.67 us.  The numerics change the mesh too (netgen), so members are
+# not paired: the comparison is between ensembles.
+#
+# Acceptance criterion, per candidate (all must hold for it to pass):
+#   1. for both models, every velocity and every quantity below, and both fragment
+#      rules where the quantity depends on the rule: |mean_candidate - mean_baseline|
+#      <= max(std_baseline, floor), mean and sample std (ddof 1) over the five
+#      members; the floor keeps quantities whose baseline spread is degenerate (a
+#      25 m/s run that never breaks has std 0) from failing on round-off;
+#   2. the energy residual of every run within 0.5 % of E0 (|residual| at every
+#      output time);
+#   3. no run diverges;
+#   4. the verification suite passes unchanged with the candidate as default.
+# A failure of (b) with (a) passing adopts (a) and says why (b) failed.
+
+members:                     # the five meshes (cdem settings on top of the study's)
+  - {mesh.gmsh_seed: 0}
+  - {mesh.gmsh_seed: 1}
+  - {mesh.gmsh_seed: 2}
+  - {mesh.gmsh_seed: 3}
+  - {mesh.gmsh_seed: 4}
+velocities: [25, 100, 150]   # m/s
+models:
+  today: {}                  # the package defaults (spring measure, current rate, classical local damping 0.05)
+  leader:                    # the identification study's S1a leader (docs/paper_match/s1a.md)
+    numerics.strain_rate_measure: centroid
+    numerics.strain_rate_memory: max
+    numerics.damping: local_relative
+    numerics.local_damping: 0.05
+numerics:
+  baseline: {}               # today's numerics: bound step x 0.8 (config/config.yaml), default gmsh mesh
+  a:                         # docs/stable_step.md's recommendation
+    numerics.time_step_method: power
+    numerics.time_step_factor: 0.9
+    mesh.optimize: netgen
+  b:                         # (a) plus selective mass scaling.  The stable-step study used
+                             # mass_scaling_dt 6e-9 s at the paper mesh (1.51 x its bound step
+                             # 3.974e-9 s, +0.15 % mass); at this resolution the unscaled step is
+                             # already above 6e-9 s (a no-op), so the same target relative to the
+                             # mesh's own bound step is tested
+    numerics.time_step_method: power
+    numerics.time_step_factor: 0.9
+    mesh.optimize: netgen
+    numerics.mass_scaling_ratio: 1.5
+# Quantities compared (summary variables at 150.67 us) and their floors (same units).
+quantities:
+  largest_fragment_mass_fraction: 0.01
+  d50: 0.1e-3                        # m (mass-median, equivalent diameter)
+  d50_sieve: 0.1e-3                  # m
+  fracture_degree: 0.005
+  damage_degree: 0.005
+  mean_tensile_damage: 0.005         # F_AT
+  mean_shear_damage: 0.005           # F_AC
+  kinetic_energy_fraction: 0.005     # the six energies of Fig. 12, over E0
+  spring_strain_energy_fraction: 0.005
+  element_strain_energy_fraction: 0.005
+  spring_fracture_energy_fraction: 0.005
+  friction_energy_fraction: 0.005
+  damping_energy_fraction: 0.005
+  energy_residual_fraction: 0.001
+fragment_rules: [any_spring_intact, two_of_three_broken]
+max_energy_residual: 0.005           # criterion 2, fraction of E0
+threads_per_run: 1

@@ -1,0 +1,153 @@
+# Accuracy check of the step-count options (config/numerics_check.yaml, pre-registered;
+# cdem.studies.numerics_check; docs/stable_step.md).  Not part of `rule all`:
+#   snakemake numerics_check --cores 2
+# Every (model, numerics) pair on the same topology-different meshes at the check's
+# velocities, the full duration; fragments under both rules, one summary per
+# (model, numerics, member, rule), then the records, the comparisons and the verdict
+# under <results>/numerics_check/.  The records CSV is what docs/numerics_check/ keeps.
+
+include: "numerics_check_common.smk"
+
+
+wildcard_constraints:
+    model="|".join(NC["models"]),
+    numerics="|".join(NC["numerics"]),
+    meshing="default|netgen",
+    member=r"[0-9]+",
+    rule=r"any_spring_intact|two_of_three_broken",
+
+
+rule numerics_check:
+    input:
+        NC_RECORDS,
+        NC_COMPARISON,
+        NC_VERDICT,
+
+
+rule numerics_check_warmup:
+    # compiles what only the check's settings reach (the rate-measure kernels, the block
+    # mean velocity, the Lanczos step's kernels) once, before the runs read the numba
+    # cache side by side (see mesh.smk, warm_numba)
+    input:
+        mesh=WARM_MESH,
+        numba_cache=WARM_RUN,
+    output:
+        run=NC_WARM,
+    params:
+        duration=WORKFLOW["warmup_duration"],
+        code=code_version("sim"),
+    threads: 1
+    log:
+        logfile("numerics_check", "warmup.log"),
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "NUMBA_NUM_THREADS={threads} cdem run --mesh {input.mesh} --velocity 50"
+        " --set numerics.strain_rate_measure=centroid --set numerics.strain_rate_memory=max"
+        " --set numerics.damping=local_relative --set numerics.time_step_method=power"
+        " --set numerics.mass_scaling_ratio=1.5"
+        " --set scene.duration={params.duration} --set scene.output_interval={params.duration}"
+        " --threads {threads} --quiet -o {output.run} > {log} 2>&1"
+
+
+rule numerics_check_mesh:
+    input:
+        cfg=MESH_CONFIG,
+    output:
+        mesh=NC_MESH,
+    params:
+        sets=lambda wildcards: nc_sets(
+            {**NC["members"][int(wildcards.member)], **({"mesh.optimize": "netgen"} if wildcards.meshing == "netgen" else {})}
+        ),
+        code=code_version("mesh"),
+    threads: 1
+    log:
+        logfile("numerics_check", "meshes", "{meshing}", "m{member}.log"),
+    benchmark:
+        benchfile("numerics_check", "meshes", "{meshing}", "m{member}.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem mesh --config {input.cfg} {params.sets} -o {output.mesh} > {log} 2>&1"
+
+
+rule numerics_check_run:
+    input:
+        cfg=RUN_CONFIG,
+        mesh=nc_mesh_of,
+        numba_cache=NC_WARM,
+    output:
+        run=NC_RUN,
+    params:
+        velocity=lambda wildcards: NC_VELOCITIES[wildcards.velocity],
+        sets=lambda wildcards: nc_sets(_nc.run_sets(NC, wildcards.model, wildcards.numerics, int(wildcards.member))),
+        code=code_version("sim"),
+    threads: NC["threads_per_run"]
+    log:
+        logfile("numerics_check", "{model}", "{numerics}", "m{member}", "v{velocity}.log"),
+    benchmark:
+        benchfile("numerics_check", "{model}", "{numerics}", "m{member}", "v{velocity}.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "NUMBA_NUM_THREADS={threads} cdem run --config {input.cfg} {params.sets} --mesh {input.mesh}"
+        " --velocity {params.velocity} --threads {threads} --quiet -o {output.run} > {log} 2>&1"
+
+
+rule numerics_check_fragments:
+    input:
+        run=NC_RUN,
+    output:
+        fragments=NC_FRAGMENTS,
+    params:
+        code=code_version("post"),
+    threads: 1
+    log:
+        logfile("numerics_check", "{model}", "{numerics}", "m{member}", "fragments", "{rule}", "v{velocity}.log"),
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem fragments {input.run} --rule {wildcards.rule} -o {output.fragments} > {log} 2>&1"
+
+
+rule numerics_check_summary:
+    input:
+        runs=expand(NC_RUN, velocity=list(NC_VELOCITIES), allow_missing=True),
+        fragments=expand(NC_FRAGMENTS, velocity=list(NC_VELOCITIES), allow_missing=True),
+    output:
+        summary=NC_SUMMARY,
+    params:
+        code=code_version("post"),
+    threads: 1
+    log:
+        logfile("numerics_check", "{model}", "{numerics}", "m{member}", "summary_{rule}.log"),
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem summary --runs {input.runs} --fragments {input.fragments} -o {output.summary} > {log} 2>&1"
+
+
+rule numerics_check_table:
+    input:
+        config=NC_CONFIG_FILE,
+        summaries=expand(
+            NC_SUMMARY,
+            model=list(NC["models"]),
+            numerics=list(NC["numerics"]),
+            member=NC_MEMBERS,
+            rule=NC["fragment_rules"],
+        ),
+    output:
+        records=NC_RECORDS,
+        comparison=NC_COMPARISON,
+        verdict=NC_VERDICT,
+    params:
+        code=code_version("studies"),
+    threads: 1
+    log:
+        logfile("numerics_check", "table.log"),
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem study numerics-check --config {input.config} --summaries {input.summaries}"
+        " -o {output.records} --comparison {output.comparison} --markdown {output.verdict} > {log} 2>&1"

@@ -1,0 +1,28 @@
+# Helpers of workflow/rules/numerics_check.smk (the numerics accuracy check): its config,
+# paths and input functions.  No rules in this file (lint: helpers and rules live apart).
+
+import cdem.studies.numerics_check as _nc
+
+NC_CONFIG_FILE = "config/numerics_check.yaml"
+NC = _nc.load_numerics_check_config(NC_CONFIG_FILE)
+NC_VELOCITIES = {velocity_label(v): v for v in NC["velocities"]}
+NC_MEMBERS = [str(i) for i in range(len(NC["members"]))]
+# one mesh per (mesh options, member): the numerics that share mesh keys share the mesh
+NC_MESHINGS = {n: "netgen" if s.get("mesh.optimize") == "netgen" else "default" for n, s in NC["numerics"].items()}
+
+NC_WARM = res("numerics_check", "warmup", "run.nc")
+NC_MESH = res("numerics_check", "meshes", "{meshing}", "m{member}.nc")
+NC_RUN = res("numerics_check", "{model}", "{numerics}", "m{member}", "runs", "v{velocity}.nc")
+NC_FRAGMENTS = res("numerics_check", "{model}", "{numerics}", "m{member}", "fragments", "{rule}", "v{velocity}.nc")
+NC_SUMMARY = res("numerics_check", "{model}", "{numerics}", "m{member}", "{rule}.nc")
+NC_RECORDS = res("numerics_check", "records.csv")
+NC_COMPARISON = res("numerics_check", "comparison.csv")
+NC_VERDICT = res("numerics_check", "verdict.md")
+
+
+def nc_sets(overrides):
+    return _nc.set_args([f"{k}={v}" for k, v in overrides.items()])
+
+
+def nc_mesh_of(wildcards):
+    return NC_MESH.format(meshing=NC_MESHINGS[wildcards.numerics], member=wildcards.member)
