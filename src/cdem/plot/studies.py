@@ -459,3 +459,113 @@ def make_model_study_figures(model_study_path, outdir):
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     return _save(fig_model_study(ms), outdir, MODEL_STUDY_FIGURE_NAMES[0])
+
+
+#: Figures of each oblique-impact angle against the normal case (``snakemake oblique``).
+OBLIQUE_FIGURE_NAMES = ("fig07_d50", "fig12_energy")
+
+_OBLIQUE_COLORS = ("tab:blue", "tab:red")
+
+
+def _angle_of(ds):
+    return float(ds["impact_angle"].values) if "impact_angle" in ds else 0.0
+
+
+def fig_d50_oblique(normal, oblique):
+    """Fig. 7 of an oblique series: D50 (mm) vs impact velocity (the speed), normal
+    impact and the oblique angle side by side (summary datasets), paper markers."""
+    fig, ax = _new_figure()
+    handles = []
+    for color, ds in zip(_OBLIQUE_COLORS, (normal, oblique)):
+        label = f"{_angle_of(ds):g}° from the normal"
+        for name, marker, style, what in (("d50", "o", "-", "D50"), ("d50_sieve", "s", "--", "D50 sieve size")):
+            if name not in ds:
+                continue
+            x, y = _finite(ds["impact_velocity"].values, np.asarray(ds[name].values, float) * 1e3)
+            (line,) = ax.plot(x, y, color=color, marker=marker, linestyle=style, markeredgecolor="0.2")
+            line.set_label(f"{what}, {label}")
+            handles.append(line)
+    pv = np.asarray(normal["paper_d50"].values, float) * 1e3 if "paper_d50" in normal else np.array([])
+    keep = np.isfinite(pv)
+    if keep.any():
+        (paper,) = ax.plot(normal["impact_velocity"].values[keep], pv[keep], color="white", **_paper("*"))
+        paper.set_label(f"{PAPER_LABEL} (normal impact)")
+        handles.append(paper)
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("Impact speed (m/s)")
+    ax.set_ylabel("D50 (mm)")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(f"Fig. 7  D50: impact {_angle_of(oblique):g}° from the normal against normal impact")
+    ax.legend(handles=handles, fontsize="small", loc="best")
+    return fig
+
+
+def fig_energy_oblique(normal_runs, oblique_runs):
+    """Fig. 12 of an oblique series: energies / E0 vs time, one panel per impact speed;
+    the oblique runs solid, the normal runs at the same speed dashed (run datasets)."""
+    from .figures import _ENERGY_STYLES, _by_velocity
+
+    normal = {round(float(ds["impact_velocity"].values), 6): ds for ds in normal_runs}
+    runs = _by_velocity(oblique_runs)
+    ncols = min(3, max(len(runs), 1))
+    nrows = math.ceil(max(len(runs), 1) / ncols)
+    fig, axes = _new_figure(
+        width=4.0 * ncols, height=3.1 * nrows + 1.2, nrows=nrows, ncols=ncols, sharex=True, sharey=True, squeeze=False
+    )
+    flat = axes.ravel()
+    angle = _angle_of(runs[0]) if runs else 0.0
+    for ax, ds in zip(flat, runs):
+        v = float(ds["impact_velocity"].values)
+        for run, style, width in ((ds, "-", 1.4), (normal.get(round(v, 6)), "--", 0.9)):
+            if run is None:
+                continue
+            e0 = float(run["initial_kinetic_energy"].values)
+            t = run["time"].values * 1e6
+            for name, label, color, _ in _ENERGY_STYLES:
+                if name in run and name != "kinetic_energy_block":
+                    ax.plot(t, run[name].values / e0, color=color, linestyle=style, linewidth=width, label=label)
+        ax.set_title(f"{v:g} m/s")
+        ax.axhline(0.0, color="0.7", linewidth=0.6)
+        ax.grid(True, alpha=0.3)
+    for k, ax in enumerate(flat):  # empty panels hidden; time on the bottom row, energy on the left column
+        ax.set_visible(k < len(runs))
+        ax.set_xlabel("Time (µs)" if k >= len(flat) - ncols else "")
+        ax.set_ylabel("Energy / $E_0$ (1)" if k % ncols == 0 else "")
+    if runs:
+        from matplotlib.lines import Line2D
+
+        handles, labels = flat[0].get_legend_handles_labels()
+        seen = {}
+        for h, lab in zip(handles, labels):
+            seen.setdefault(lab, h)
+        extra = [
+            Line2D([], [], color="0.3", linestyle="-", label=f"{angle:g}° from the normal"),
+            Line2D([], [], color="0.3", linestyle="--", linewidth=0.9, label="normal impact (0°)"),
+        ]
+        fig.legend(
+            [*seen.values(), *extra],
+            [*seen, *(h.get_label() for h in extra)],
+            loc="outside lower center",
+            ncol=5,
+            fontsize="small",
+        )
+    fig.suptitle(
+        f"Fig. 12  Energy histories / $E_0$: impact {angle:g}° from the normal (solid) against normal impact (dashed)"
+    )
+    return fig
+
+
+def make_oblique_figures(normal_summary, oblique_summary, normal_runs, oblique_runs, outdir):
+    """Figs. 7 and 12 of one oblique angle against the normal case (OBLIQUE_FIGURE_NAMES,
+    PNG and PDF in ``outdir``), from the two summaries and the two sets of run files."""
+    from cdem.io import open_cdem_dataset
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    normal = open_cdem_dataset(normal_summary, "summary")
+    oblique = open_cdem_dataset(oblique_summary, "summary")
+    n_runs = [open_cdem_dataset(p, "run") for p in normal_runs]
+    o_runs = [open_cdem_dataset(p, "run") for p in oblique_runs]
+    written = _save(fig_d50_oblique(normal, oblique), outdir, "fig07_d50")
+    written += _save(fig_energy_oblique(n_runs, o_runs), outdir, "fig12_energy")
+    return written

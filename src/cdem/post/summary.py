@@ -13,6 +13,10 @@ Beyond the paper it adds the JKMRC breakage index t_n (``breakage_index`` over
 ``breakage_n``, from the fragments' sieve sizes and the sphere diameter), the
 specific comminution energy E_cs and the fit t10 = A (1 - exp(-b E_cs)) over the
 velocities (:func:`fit_t10`, docs/breakage.md).
+For oblique impact (``scene.impact_angle``, docs/oblique.md) it carries the angle
+(one per summary: runs at different angles are refused) and the final rigid-body
+motion of each run (:func:`rigid_body_motion`: centre-of-mass velocity and the
+angular velocity about the centre of mass, from the final node state).
 Beside them it stores the numbers the paper reports (MODEL.md section 6) as
 ``paper_<name>`` variables (NaN where the paper gives none), so that a figure or
 a user compares like with like from one file.
@@ -127,6 +131,16 @@ _META = {
 }
 _META.update(
     {
+        "center_of_mass_velocity_x": (
+            "m s-1",
+            "final centre-of-mass velocity along x (the tangential direction of an oblique impact)",
+        ),
+        "center_of_mass_velocity_z": ("m s-1", "final centre-of-mass velocity along z (the plane's normal)"),
+        "angular_velocity_y": (
+            "rad s-1",
+            "final angular velocity about y through the centre of mass (I^-1 L of the nodes; "
+            "positive = rolling along +x)",
+        ),
         "energy_residual_fraction": ("1", "final energy residual / initial kinetic energy"),
         "max_abs_energy_residual_fraction": ("1", "maximum over time of |energy residual| / initial kinetic energy"),
         "max_wall_force": ("N", "maximum over time of the wall contact force"),
@@ -237,6 +251,46 @@ def _final(ds, name):
     return float(var.isel(time=-1).values) if "time" in var.dims else float(var.values)
 
 
+def rigid_body_motion(ds):
+    """Final rigid-body motion of a run dataset from its node state (lumped masses).
+
+    Returns ``(mass, v_c, omega)``: the total mass (kg), the centre-of-mass velocity
+    (3,) in m/s and the angular velocity about the centre of mass (3,) in rad/s,
+    omega = I^-1 L with L = sum m (x - x_c) x (v - v_c) and I the nodes' inertia tensor
+    about x_c.  The node masses are density * tet_volume / 4 (node k*n_tets+e is
+    corner k of tet e); with selective mass scaling (``added_mass_fraction`` > 0) the
+    scaled masses are not stored and these are the physical ones.  For a body broken
+    into pieces omega is the rigid-body fit of their angular momentum; it is NaN where
+    the nodes' inertia tensor is singular (nodes on a line or at one point).
+    """
+    cfg = json.loads(ds.attrs["config"])
+    density = float(cfg["material"]["density"])
+    mass = np.tile(density * np.asarray(ds["tet_volume"].values, float) / 4.0, 4)
+    x = np.asarray(ds["node_position"].values, float)
+    v = np.asarray(ds["node_velocity"].values, float)
+    total = mass.sum()
+    x_c = mass @ x / total
+    v_c = mass @ v / total
+    r, u = x - x_c, v - v_c
+    ang = (mass[:, None] * np.cross(r, u)).sum(axis=0)
+    inertia = (mass * (r * r).sum(axis=1)).sum() * np.eye(3) - np.einsum("n,ni,nj->ij", mass, r, r)
+    scale = np.abs(inertia).max()
+    if not scale > 0 or np.linalg.cond(inertia) > 1e12:
+        return float(total), v_c, np.full(3, np.nan)
+    return float(total), v_c, np.linalg.solve(inertia, ang)
+
+
+def _rigid_body_row(ds):
+    if not all(name in ds.variables for name in ("node_position", "node_velocity", "tet_volume")):
+        return dict.fromkeys(("center_of_mass_velocity_x", "center_of_mass_velocity_z", "angular_velocity_y"), math.nan)
+    _, v_c, omega = rigid_body_motion(ds)
+    return {
+        "center_of_mass_velocity_x": float(v_c[0]),
+        "center_of_mass_velocity_z": float(v_c[2]),
+        "angular_velocity_y": float(omega[1]),
+    }
+
+
 def _run_row(ds, path):
     e0 = float(_scalar(ds, "initial_kinetic_energy"))
     if not (math.isfinite(e0) and e0 > 0):
@@ -257,6 +311,7 @@ def _run_row(ds, path):
     }
     for name in ENERGY_NAMES:
         row[f"{name}_fraction"] = _final(ds, name) / e0
+    row.update(_rigid_body_row(ds))
     return row
 
 
@@ -453,6 +508,13 @@ def build_summary(run_paths, fragment_paths):
             first_cfg, first_path = cfg, run_path
         else:
             diff = _config_differences(_without_velocities(first_cfg), _without_velocities(cfg))
+            angles = (first_cfg["scene"].get("impact_angle", 0.0), cfg["scene"].get("impact_angle", 0.0))
+            if angles[0] != angles[1]:
+                raise SummaryInputError(
+                    f"{run_path}: impact angle {angles[1]:g} deg, but {first_path} is at {angles[0]:g} deg "
+                    "(scene.impact_angle): a summary is over impact velocity at one angle; summarise each "
+                    "angle on its own (snakemake oblique writes one summary per angle)"
+                )
             if diff:
                 raise SummaryInputError(
                     f"{run_path}: config differs from {first_path} in more than the velocity: " + "; ".join(diff)
@@ -525,6 +587,16 @@ def build_summary(run_paths, fragment_paths):
             "references": PAPER_CITATION,
         },
     )
+    angle = float(first_cfg["scene"].get("impact_angle", 0.0))
+    data_vars["impact_angle"] = xr.Variable(
+        (),
+        angle,
+        {
+            "units": "degree",
+            "long_name": "angle of the impact velocity from the plane's normal, scene.impact_angle "
+            "(tangential part along +x; impact_velocity is the speed)",
+        },
+    )
     data_vars["run_file"] = xr.Variable(
         dim, np.array([r["run"] for r in rows], dtype=object), {"long_name": "run file name"}
     )
@@ -542,7 +614,8 @@ def build_summary(run_paths, fragment_paths):
         study_cfg["scene"]["velocities"] = [float(v) for v in velocities]
     attrs = provenance_attrs(study_cfg, kind="summary")
     attrs.update(
-        title="CDEM impact crushing of a brittle sphere: study summary",
+        title="CDEM impact crushing of a brittle sphere: study summary"
+        + (f", impact {angle:g} deg from the plane's normal" if angle != 0.0 else ""),
         references=PAPER_CITATION,
         comment=(
             "Final values at the end of each run; energies normalised by the initial "
@@ -596,6 +669,8 @@ def summary_table(ds):
     import pandas as pd
 
     table = {"impact velocity (m/s)": ds["impact_velocity"].values}
+    if "impact_angle" in ds and float(ds["impact_angle"]) != 0.0:  # oblique: say so in every row
+        table["impact angle (deg)"] = np.full(ds.sizes["impact_velocity"], float(ds["impact_angle"]))
     for name, scale, unit in TABLE_COLUMNS:
         if name in ds:
             table[f"{name} ({unit})"] = ds[name].values * scale

@@ -40,8 +40,8 @@ def run_impact(
     if not (velocity > 0 and math.isfinite(velocity)):
         raise ValueError(f"impact velocity {velocity!r}: must be a finite number > 0 (m/s)")
     params = Parameters.from_config(cfg)
-    sim = impact_simulation(points, tets, params, velocity)
     scene = cfg["scene"]
+    sim = impact_simulation(points, tets, params, velocity, angle=scene.get("impact_angle", 0.0))
     hist = sim.run(
         scene["duration"],
         scene["output_interval"],
@@ -87,6 +87,15 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
     }
     for name, val in scalars.items():
         v[name] = ((), val, attrs(name))
+    v["impact_angle"] = (
+        (),
+        float(cfg["scene"].get("impact_angle", 0.0)),
+        {
+            "units": "degree",
+            "long_name": "angle of the impact velocity from the plane's normal (tangential part along +x; "
+            "impact_velocity is the speed)",
+        },
+    )
     for name, (val, units, long_name) in cohesive_zone(sim).items():
         v[name] = ((), val, {"units": units, "long_name": long_name})
     # final state
@@ -146,6 +155,8 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
     ds["time"].attrs.update(units="s", long_name="simulated time")
     ds.attrs.update(provenance_attrs(cfg, kind="run"))
     ds.attrs["title"] = f"CDEM impact of a brittle sphere at {velocity:g} m/s"
+    if float(ds["impact_angle"]) != 0.0:
+        ds.attrs["title"] += f", {float(ds['impact_angle']):g} deg from the plane's normal"
     ds["added_mass_fraction"] = (
         (),
         float(sim.added_mass_fraction),

@@ -545,12 +545,23 @@ class Simulation:
             )
 
 
-def impact_simulation(points: np.ndarray, tets: np.ndarray, params: Parameters, velocity: float) -> Simulation:
-    """A sphere mesh moving at ``-velocity`` along z toward the plane z = 0."""
+def impact_simulation(
+    points: np.ndarray, tets: np.ndarray, params: Parameters, velocity: float, angle: float = 0.0
+) -> Simulation:
+    """A sphere mesh moving toward the plane z = 0 at speed ``velocity``, ``angle`` degrees
+    from the plane's normal (``scene.impact_angle``): velocity v (sin a, 0, -cos a), the
+    tangential part along +x; at 0 exactly (0, 0, -v)."""
+    angle = float(angle)
+    if not 0.0 <= angle < 90.0:
+        raise ValueError(f"scene.impact_angle = {angle!r}: must be in [0, 90) degrees from the plane's normal")
     blocks = build_blocks(points, tets)
     z_min = blocks.x0[2].min()
     if z_min < -1e-12:
         raise ValueError(f"the mesh reaches below the plane z = 0 (z_min = {z_min:.3e} m)")
     sim = Simulation(blocks, params)
     sim.v[2, :] = -float(velocity)
+    if angle != 0.0:  # normal impact keeps the exact (0, 0, -v)
+        a = math.radians(angle)
+        sim.v[0, :] = float(velocity) * math.sin(a)
+        sim.v[2, :] = -float(velocity) * math.cos(a)
     return sim
