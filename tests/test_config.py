@@ -46,6 +46,7 @@ EXTRA_NUMERICS = {
     "objective_stress": True,
     "time_step_method": "bound",
     "mass_scaling_dt": None,
+    "mass_scaling_ratio": None,
     "fragment_rule": "any_spring_intact",
     "strain_rate_measure": "spring",
     "strain_rate_memory": "current",
@@ -63,6 +64,7 @@ def test_defaults_match_model_and_validate():
     expected = copy.deepcopy(MODEL_SECTION_8)
     expected["numerics"].update(EXTRA_NUMERICS)
     expected["scene"]["snapshot_times"] = []  # extra key: state snapshots
+    expected["scene"]["impact_angle"] = 0.0  # extra key: oblique impact (docs/oblique.md)
     expected["mesh"]["optimize"] = "default"  # extra key: gmsh optimiser (docs/stable_step.md)
     expected["mesh"]["algorithm"] = "delaunay"  # extra keys: gmsh volume algorithm and topology seed
     expected["mesh"]["gmsh_seed"] = 0

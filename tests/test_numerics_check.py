@@ -100,3 +100,43 @@ def test_config_errors_name_the_key(tmp_path):
         nc.load_numerics_check_config(path)
     cfg = nc.load_numerics_check_config("config/numerics_check.yaml")
     assert set(cfg["numerics"]) == {"baseline", "a", "b"} and len(cfg["members"]) == 5
+
+
+def test_a_clone_schedules_only_the_runs_not_yet_recorded(tmp_path):
+    """Committed records stand for their runs: in a copy of the repository (no results,
+    no .snakemake, as a fresh clone) with every record but two present, a dry run of
+    the check schedules exactly two runs, their fragments and records, and the table."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from test_triggers import _copy_repository  # the copy the rerun-trigger tests use
+    from test_workflow import job_counts
+
+    repo = tmp_path / "clone"
+    repo.mkdir()
+    _copy_repository(repo)
+    shutil.rmtree(repo / "docs" / "numerics_check" / "records", ignore_errors=True)
+    cfg = nc.load_numerics_check_config(repo / "config" / "numerics_check.yaml")
+    missing = {("leader", "b", 4, "150"), ("today", "baseline", 0, "25")}
+    for model in cfg["models"]:
+        for numerics in cfg["numerics"]:
+            for member in range(len(cfg["members"])):
+                for v in ("25", "100", "150"):
+                    if (model, numerics, member, v) in missing:
+                        continue
+                    path = repo / "docs" / "numerics_check" / "records" / model / numerics / f"m{member}" / f"v{v}.csv"
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    path.write_text("model\n" + model + "\n")
+    snakemake = Path(sys.executable).with_name("snakemake")
+    proc = subprocess.run(
+        [str(snakemake), "-n", "numerics_check", "--cores", "2"], cwd=repo, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    counts = job_counts(proc.stdout)
+    assert counts["numerics_check_run"] == 2
+    assert counts["numerics_check_record"] == 2
+    assert counts["numerics_check_fragments"] == 4  # two rules each
+    assert counts["numerics_check_table"] == 1
+    assert "leader/b/m4/runs/v150.nc" in proc.stdout and "today/baseline/m0/runs/v25.nc" in proc.stdout

@@ -11,7 +11,6 @@ import logging
 import math
 import os
 import sys
-from pathlib import Path
 
 
 def _config(args):
@@ -367,18 +366,24 @@ def cmd_study_paper_match(args):
     print(table_markdown(table), file=sys.stderr)
 
 
+def cmd_study_numerics_check_record(args):
+    from .io import write_text_atomic
+    from .studies.numerics_check import load_numerics_check_config, record
+
+    cfg = load_numerics_check_config(args.config)
+    if len(args.rules) != len(args.fragments):
+        raise SystemExit("cdem study numerics-check-record: give one --rules entry per --fragments file")
+    rec = record(
+        args.run, dict(zip(args.rules, args.fragments)), args.model, args.numerics, args.member, cfg["quantities"]
+    )
+    write_text_atomic(rec.to_csv(index=False, float_format="%.9g"), args.output)
+
+
 def cmd_study_numerics_check(args):
     from .studies.numerics_check import load_numerics_check_config, verdict_markdown, write_outputs
 
     cfg = load_numerics_check_config(args.config)
-    entries = []
-    for path in args.summaries:
-        # <...>/<model>/<numerics>/m<member>/<rule>.nc (workflow/rules/numerics_check.smk)
-        parts = Path(path).parts
-        if len(parts) < 4 or not parts[-2].startswith("m"):
-            raise SystemExit(f"cdem study numerics-check: {path}: not <model>/<numerics>/m<member>/<rule>.nc")
-        entries.append((parts[-4], parts[-3], int(parts[-2][1:]), Path(path).stem, path))
-    records, comparison = write_outputs(entries, cfg, args.output, args.comparison, args.markdown)
+    records, comparison = write_outputs(args.records, cfg, args.output, args.comparison, args.markdown)
     print(verdict_markdown(records, comparison, cfg), file=sys.stderr)
 
 
@@ -472,10 +477,20 @@ def _add_study_parsers(sub):
     p.add_argument("--csv")
     p.add_argument("--markdown")
     p.set_defaults(func=cmd_study_paper_match)
+    p = ss.add_parser("numerics-check-record", help="the compact record (CSV) of one numerics-check run")
+    p.add_argument("--config", required=True, help="config/numerics_check.yaml")
+    p.add_argument("--run", required=True)
+    p.add_argument("--fragments", nargs="+", required=True, help="fragments files, one per rule")
+    p.add_argument("--rules", nargs="+", required=True, help="the fragment rule of each fragments file")
+    p.add_argument("--model", required=True)
+    p.add_argument("--numerics", required=True)
+    p.add_argument("--member", type=int, required=True)
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_study_numerics_check_record)
     p = ss.add_parser("numerics-check", help="records, comparisons and verdict of the numerics accuracy check")
     p.add_argument("--config", required=True, help="config/numerics_check.yaml")
-    p.add_argument("--summaries", nargs="+", required=True, help="<model>/<numerics>/m<member>/<rule>.nc summaries")
-    p.add_argument("-o", "--output", required=True, help="records CSV (one row per run and fragment rule)")
+    p.add_argument("--records", nargs="+", required=True, help="record CSVs (cdem study numerics-check-record)")
+    p.add_argument("-o", "--output", required=True, help="all records in one CSV")
     p.add_argument("--comparison", required=True, help="comparison CSV")
     p.add_argument("--markdown", required=True, help="verdict (markdown)")
     p.set_defaults(func=cmd_study_numerics_check)

@@ -2,9 +2,10 @@
 # cdem.studies.numerics_check; docs/stable_step.md).  Not part of `rule all`:
 #   snakemake numerics_check --cores 2
 # Every (model, numerics) pair on the same topology-different meshes at the check's
-# velocities, the full duration; fragments under both rules, one summary per
-# (model, numerics, member, rule), then the records, the comparisons and the verdict
-# under <results>/numerics_check/.  The records CSV is what docs/numerics_check/ keeps.
+# velocities, the full duration; fragments under both rules, the compact record of each
+# run (kept under docs/numerics_check/records/ and committed as batches finish: a fresh
+# clone runs only what is not recorded), then all records, the comparisons and the verdict under
+# <results>/numerics_check/ (docs/stable_step.md reports them).
 
 include: "numerics_check_common.smk"
 
@@ -110,33 +111,33 @@ rule numerics_check_fragments:
         "cdem fragments {input.run} --rule {wildcards.rule} -o {output.fragments} > {log} 2>&1"
 
 
-rule numerics_check_summary:
+rule numerics_check_record:
     input:
-        runs=expand(NC_RUN, velocity=list(NC_VELOCITIES), allow_missing=True),
-        fragments=expand(NC_FRAGMENTS, velocity=list(NC_VELOCITIES), allow_missing=True),
+        config=NC_CONFIG_FILE,
+        run=NC_RUN,
+        fragments=expand(NC_FRAGMENTS, rule=NC["fragment_rules"], allow_missing=True),
     output:
-        summary=NC_SUMMARY,
+        record=NC_RECORD,
     params:
-        code=code_version("post"),
+        rules=" ".join(NC["fragment_rules"]),
+        kept=lambda wildcards: NC_KEPT.format(**wildcards),
+        code=code_version("post", "studies"),
     threads: 1
     log:
-        logfile("numerics_check", "{model}", "{numerics}", "m{member}", "summary_{rule}.log"),
+        logfile("numerics_check", "{model}", "{numerics}", "m{member}", "record_v{velocity}.log"),
     conda:
         "../envs/cdem.yaml"
     shell:
-        "cdem summary --runs {input.runs} --fragments {input.fragments} -o {output.summary} > {log} 2>&1"
+        "cdem study numerics-check-record --config {input.config} --run {input.run}"
+        " --fragments {input.fragments} --rules {params.rules} --model {wildcards.model}"
+        " --numerics {wildcards.numerics} --member {wildcards.member} -o {output.record} > {log} 2>&1"
+        " && mkdir -p $(dirname {params.kept}) && cp {output.record} {params.kept}"
 
 
 rule numerics_check_table:
     input:
         config=NC_CONFIG_FILE,
-        summaries=expand(
-            NC_SUMMARY,
-            model=list(NC["models"]),
-            numerics=list(NC["numerics"]),
-            member=NC_MEMBERS,
-            rule=NC["fragment_rules"],
-        ),
+        records=nc_records,
     output:
         records=NC_RECORDS,
         comparison=NC_COMPARISON,
@@ -149,5 +150,5 @@ rule numerics_check_table:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "cdem study numerics-check --config {input.config} --summaries {input.summaries}"
+        "cdem study numerics-check --config {input.config} --records {input.records}"
         " -o {output.records} --comparison {output.comparison} --markdown {output.verdict} > {log} 2>&1"

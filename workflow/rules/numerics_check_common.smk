@@ -14,7 +14,11 @@ NC_WARM = res("numerics_check", "warmup", "run.nc")
 NC_MESH = res("numerics_check", "meshes", "{meshing}", "m{member}.nc")
 NC_RUN = res("numerics_check", "{model}", "{numerics}", "m{member}", "runs", "v{velocity}.nc")
 NC_FRAGMENTS = res("numerics_check", "{model}", "{numerics}", "m{member}", "fragments", "{rule}", "v{velocity}.nc")
-NC_SUMMARY = res("numerics_check", "{model}", "{numerics}", "m{member}", "{rule}.nc")
+# the compact record of each run, written under results/ and kept as a copy under
+# docs/numerics_check/records/ (committed as batches finish); a kept copy stands for its
+# run, so a fresh clone schedules only the runs not yet recorded (nc_records)
+NC_RECORD = res("numerics_check", "records", "{model}", "{numerics}", "m{member}", "v{velocity}.csv")
+NC_KEPT = os.path.join("docs", "numerics_check", "records", "{model}", "{numerics}", "m{member}", "v{velocity}.csv")
 NC_RECORDS = res("numerics_check", "records.csv")
 NC_COMPARISON = res("numerics_check", "comparison.csv")
 NC_VERDICT = res("numerics_check", "verdict.md")
@@ -26,3 +30,17 @@ def nc_sets(overrides):
 
 def nc_mesh_of(wildcards):
     return NC_MESH.format(meshing=NC_MESHINGS[wildcards.numerics], member=wildcards.member)
+
+
+def nc_records(wildcards):
+    """Every record of the check: the kept copy where there is one (a source file, no job),
+    else the record a job writes."""
+    paths = []
+    for model in NC["models"]:
+        for numerics in NC["numerics"]:
+            for member in NC_MEMBERS:
+                for velocity in NC_VELOCITIES:
+                    keys = dict(model=model, numerics=numerics, member=member, velocity=velocity)
+                    kept = NC_KEPT.format(**keys)
+                    paths.append(kept if os.path.exists(kept) else NC_RECORD.format(**keys))
+    return paths

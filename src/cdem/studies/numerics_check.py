@@ -3,12 +3,12 @@
 Does a cheaper time integration (fewer steps: the ``power`` critical step, a larger
 factor, a netgen-optimised mesh, selective mass scaling) change the answers by more
 than the mesh does?  Every (model, numerics) pair runs on the same set of
-topology-different meshes; :func:`collect` stacks the per-member summaries (``cdem
-summary``) into one long table, :func:`compare` tests the pre-registered criterion of
+topology-different meshes; :func:`record` keeps the compact record of each run (a few
+rows of CSV, committed under ``docs/numerics_check/records/`` as runs finish, so that a
+fresh clone schedules only the runs not yet recorded), :func:`collect` stacks them, :func:`compare` tests the pre-registered criterion of
 ``config/numerics_check.yaml`` (the difference of ensemble means within the baseline
 ensemble's standard deviation, or a floor) and :func:`verdict_markdown` writes the
-result.  The records (the long table) are small and committed under
-``docs/numerics_check/``.
+result.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import math
 
 import numpy as np
 import pandas as pd
-import xarray as xr
 
 from .ensemble import EnsembleInputError, read_yaml, set_args  # noqa: F401 (set_args: the workflow's)
 
@@ -80,20 +79,40 @@ def run_sets(cfg, model: str, numerics: str, member: int) -> dict:
     return sets
 
 
-def collect(entries, quantities) -> pd.DataFrame:
-    """One row per (model, numerics, member, rule, velocity) from summary files.
+def record(run_path, fragment_paths: dict, model: str, numerics: str, member: int, quantities) -> pd.DataFrame:
+    """The compact record of one run: one row per fragment rule with the compared
+    quantities and the run's cost (``fragment_paths``: rule -> fragments file).
 
-    ``entries``: iterable of (model, numerics, member, rule, path of a ``cdem summary``).
+    Built with :func:`cdem.post.summary.build_summary` of the one run, so each value is
+    the summary's own; the run's code version goes into every row.
     """
+    from cdem.post.summary import build_summary
+
     rows = []
-    for model, numerics, member, rule, path in entries:
-        with xr.open_dataset(path) as ds:
-            for i, v in enumerate(ds["impact_velocity"].values):
-                row = dict(model=model, numerics=numerics, member=int(member), fragment_rule=rule, velocity=float(v))
-                for name in (*quantities, *RUN_COLUMNS):
-                    row[name] = float(ds[name].values[i]) if name in ds.variables else math.nan
-                rows.append(row)
-    return pd.DataFrame(rows).sort_values(["model", "numerics", "fragment_rule", "velocity", "member"])
+    for rule, frag in fragment_paths.items():
+        ds = build_summary([run_path], [frag])
+        row = dict(
+            model=model,
+            numerics=numerics,
+            member=int(member),
+            fragment_rule=rule,
+            velocity=float(ds["impact_velocity"].values[0]),
+        )
+        for name in (*quantities, *RUN_COLUMNS):
+            row[name] = float(ds[name].values[0]) if name in ds.variables else math.nan
+        row["code_version"] = ds.attrs.get("cdem_version", "") + "+" + ds.attrs.get("git_commit", "")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def collect(paths) -> pd.DataFrame:
+    """The records (CSV files written by :func:`record`) stacked and sorted."""
+    frames = [pd.read_csv(p) for p in paths]
+    if not frames:
+        raise EnsembleInputError("no numerics-check records given")
+    return pd.concat(frames, ignore_index=True).sort_values(
+        ["model", "numerics", "fragment_rule", "velocity", "member"]
+    )
 
 
 def compare(records: pd.DataFrame, cfg) -> pd.DataFrame:
@@ -224,11 +243,11 @@ def verdict_markdown(records: pd.DataFrame, comparison: pd.DataFrame, cfg) -> st
     return "\n".join(lines) + "\n"
 
 
-def write_outputs(entries, cfg, records_csv, comparison_csv, markdown):
-    """Collect, compare and write the three outputs (atomically)."""
+def write_outputs(paths, cfg, records_csv, comparison_csv, markdown):
+    """Collect the records, compare and write the three outputs (atomically)."""
     from cdem.io import write_text_atomic
 
-    records = collect(entries, cfg["quantities"])
+    records = collect(paths)
     comparison = compare(records, cfg)
     write_text_atomic(records.to_csv(index=False, float_format="%.6g"), records_csv)
     write_text_atomic(comparison.to_csv(index=False, float_format="%.6g"), comparison_csv)
