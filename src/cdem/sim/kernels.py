@@ -420,6 +420,54 @@ def far_apart(x, a, b, area, length):
 
 
 @nb.njit(inline="always", cache=True)
+def open_apart(x, a, b, normal, f, p0, p1, p2):
+    """How far the nodes may still move, each, before the gap g = d·n > 0 of an open
+    broken pair could close (:func:`pair_apart` is true while g >= 0), or 0.
+
+    With every node moved by at most δ, d changes by at most 2δ and the edges u, w of
+    A's face (p0, p1, p2) by 2δ, so c = u × w by at most 2δ(|u| + |w|) + 4δ², and the
+    unit normal by at most 2|Δc|/|c|; the gap then changes by at most
+    2δ + |d| |Δn| = k1 δ + k2 δ² (k1 = 2 + 4|d|(|u| + |w|)/|c|, k2 = 8|d|/|c|).  Returns
+    0.999 of the root of k1 δ + k2 δ² = g; gaps below 1e-6 of the face size give 0 (the
+    margin then stays far above round-off).
+    """
+    dx = x[0, b] - x[0, a]
+    dy = x[1, b] - x[1, a]
+    dz = x[2, b] - x[2, a]
+    gap = dx * normal[0, f] + dy * normal[1, f] + dz * normal[2, f]
+    ux = x[0, p1] - x[0, p0]
+    uy = x[1, p1] - x[1, p0]
+    uz = x[2, p1] - x[2, p0]
+    wx = x[0, p2] - x[0, p0]
+    wy = x[1, p2] - x[1, p0]
+    wz = x[2, p2] - x[2, p0]
+    cx, cy, cz = face_cross(x, p0, p1, p2)
+    lu = math.sqrt(ux * ux + uy * uy + uz * uz)
+    lw = math.sqrt(wx * wx + wy * wy + wz * wz)
+    lc = math.sqrt(cx * cx + cy * cy + cz * cz)
+    if not (gap > 1e-6 * (lu + lw)) or lc <= 0.0:
+        return 0.0
+    ld = math.sqrt(dx * dx + dy * dy + dz * dz)
+    k1 = 2.0 + 4.0 * ld * (lu + lw) / lc
+    k2 = 8.0 * ld / lc
+    return 0.999 * 2.0 * gap / (k1 + math.sqrt(k1 * k1 + 4.0 * k2 * gap))
+
+
+@nb.njit(inline="always", cache=True)
+def idle_margin(x, geom, normal, s):
+    """How far every node may move before the idle broken pair ``s`` could stop being
+    apart: the larger of :func:`far_apart` and :func:`open_apart`."""
+    a = geom.node_a[s]
+    b = geom.node_b[s]
+    f = s // 3
+    far = far_apart(x, a, b, geom.area[s], geom.length[s])
+    a0 = geom.node_a[3 * f]
+    a1 = geom.node_a[3 * f + 1]
+    a2 = geom.node_a[3 * f + 2]
+    return max(far, open_apart(x, a, b, normal, f, a0, a1, a2))
+
+
+@nb.njit(inline="always", cache=True)
 def faces_aligned(x, b0, b1, b2, nx, ny, nz):
     """Block B's face (nodes b0, b1, b2) within ~25° of parallel to block A's (normal n)."""
     mx, my, mz = face_cross(x, b0, b1, b2)
@@ -679,8 +727,8 @@ def spring_law(x, v, dt, normal, geom, st, law, active, skip_until, travel):
     configured measure, :func:`interface_strain_rates`) or, with ``law.rate_from_state``
     off, the spring's own opening and slip rates over L in this step.
 
-    A broken pair found idle and farther apart than R = √(L² + A_c) is certain to stay
-    idle (:func:`far_apart`) until the nodes have moved by half the excess: its
+    A broken pair found idle is certain to stay idle until the nodes have moved by
+    :func:`idle_margin` (farther apart than R = √(L² + A_c), or an open gap): its
     ``skip_until`` is set to ``travel`` (the bound on any node's displacement since the
     start of the run, from :func:`node_update`) plus that, and :func:`elastic_springs`
     leaves it out of ``active`` until then.  Exact: a skipped spring is one that would
@@ -711,8 +759,9 @@ def spring_law(x, v, dt, normal, geom, st, law, active, skip_until, travel):
             and fs[2, s] == 0.0
             and pair_apart(x, geom.node_a[s], geom.node_b[s], normal, f, geom.area[s], geom.length[s])
         )
-        if idle and travel < math.inf:
-            skip_until[s] = travel + far_apart(x, geom.node_a[s], geom.node_b[s], geom.area[s], geom.length[s])
+        if idle:
+            if travel < math.inf:
+                skip_until[s] = travel + idle_margin(x, geom, normal, s)
         else:
             kn = geom.k_normal[s]
             ks = law.shear_ratio * kn
