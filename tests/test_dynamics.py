@@ -10,12 +10,14 @@ from cdem.sim import kernels
 from cdem.sim.solver import Parameters, Simulation, SimulationDiverged, impact_simulation
 from cdem.sim.topology import build_blocks
 
-ELASTIC = dict(fracture=False, local_damping=0.0)
+# the numerics the physics below depends on, pinned (the defaults may change)
+NUMERICS = dict(time_step_method="bound", time_step_factor=0.5)
+ELASTIC = dict(fracture=False, local_damping=0.0, **NUMERICS)
 
 
 @pytest.fixture(scope="module")
 def coarse_sphere():
-    points, tets, _ = sphere_mesh(0.01, element_size=1.5e-3)
+    points, tets, _ = sphere_mesh(0.01, element_size=1.5e-3, optimize="default")  # 808 tets, pinned
     return points, tets
 
 
@@ -29,7 +31,7 @@ def test_prescribed_rigid_rotation_carries_no_stress():
     """Blocks moved by an exact finite rotation: zero strain energy and zero force (objectivity)."""
     points, tets = box_mesh(2, 2, 2, 1e-3, 1e-3, 1e-3)
     blocks = build_blocks(points, tets)
-    p = Parameters()
+    p = Parameters(**NUMERICS)
     sim = Simulation(blocks, p, wall=False)
     x = rotation([1, 2, 3], 1.0) @ blocks.x0 + np.array([[1e-3], [2e-3], [-5e-4]])
     kernels.block_forces(x, blocks.grad, blocks.volume, p.lame_lambda, p.shear_modulus, sim.f_block, sim.w_block, True)
@@ -49,13 +51,16 @@ def test_free_rigid_motion_gains_no_strain_energy():
     hist = sim.run(100e-6, 5e-6)
     e0 = sim.initial_kinetic_energy
     strain = hist["element_strain_energy"] + hist["spring_strain_energy"]
-    assert strain.max() < 1e-6 * e0
+    assert strain.max() < 1e-6 * e0  # measured 6.5e-7
     # the springs carry only the centripetal forces that hold the split nodes together
     # (of order m ω² r per node), far below their strength σt A_c
     centripetal = (sim.mass * np.linalg.norm(omega) ** 2 * np.linalg.norm(blocks.x0 - centre, axis=0)).max()
-    assert np.abs(sim.spring_force[:, :-1]).max() < 3 * centripetal
-    assert np.abs(sim.spring_force[:, :-1]).max() < 1e-2 * Parameters().tensile_strength * blocks.spring_area.min()
-    assert hist["kinetic_energy"][-1] == pytest.approx(e0, rel=1e-6)
+    assert np.abs(sim.spring_force[:, :-1]).max() < 1.0 * centripetal  # measured 0.91 of the largest
+    assert (
+        np.abs(sim.spring_force[:, :-1]).max()
+        < 5.5e-3 * Parameters(**NUMERICS).tensile_strength * blocks.spring_area.min()  # measured 3.7e-3
+    )
+    assert hist["kinetic_energy"][-1] == pytest.approx(e0, rel=3.5e-7)  # measured -2.3e-7
 
 
 def pulse_speed(alpha):
@@ -104,14 +109,23 @@ def series_bar_modulus(blocks, p, alpha):
     return 1.0 / (1.0 / p.youngs_modulus + compliance)
 
 
-@pytest.mark.parametrize("alpha", [10.0, 100.0])
+#: α -> (tolerance, measured error) of the pulse speed against sqrt(E_eff/ρ)
+BAR_TOLERANCE = {1.0: (1.7e-3, +1.13e-3), 10.0: (0.024, -0.0160)}
+
+
+@pytest.mark.parametrize("alpha", sorted(BAR_TOLERANCE))
 def test_bar_wave_speed(alpha):
-    """Bar wave speed sqrt(E_eff/ρ), E_eff from E and the spring factor (series springs)."""
-    p = Parameters()
+    """Bar wave speed sqrt(E_eff/ρ), E_eff from E and the spring factor (series springs).
+
+    At α = 1 the springs slow the bar by 46 %, at α = 10 by 10.5 %: several times the
+    tolerance, so a bar whose springs soften nothing fails."""
+    p = Parameters(**NUMERICS)
     points, tets = box_mesh(80, 1, 1, 80e-3, 1e-3, 1e-3)
     e_eff = series_bar_modulus(build_blocks(points, tets), p, alpha)
-    assert e_eff < p.youngs_modulus * (1 - 0.5 / alpha)  # the springs do soften the bar
-    assert pulse_speed(alpha) == pytest.approx(math.sqrt(e_eff / p.density), rel=0.03)
+    tolerance, _measured = BAR_TOLERANCE[alpha]
+    c_ref, c_bulk = math.sqrt(e_eff / p.density), math.sqrt(p.youngs_modulus / p.density)
+    assert 1.0 - c_ref / c_bulk > 4 * tolerance  # the springs shift the speed by more than the tolerance
+    assert pulse_speed(alpha) == pytest.approx(c_ref, rel=tolerance)
 
 
 def hertz(v, d=0.01, rho=3200.0, e=60e9, nu=0.25):
@@ -136,38 +150,40 @@ def test_hertz_impact(coarse_sphere):
     on = np.flatnonzero(force > 0)
     contact = t[on[-1] + 1] - t[max(on[0] - 1, 0)]
     e0 = sim.initial_kinetic_energy
-    assert contact == pytest.approx(tc, rel=0.10)
-    assert force.max() == pytest.approx(fmax, rel=0.15)
-    assert hist["kinetic_energy"][-1] == pytest.approx(e0, rel=0.01)  # elastic rebound
-    assert sim.v[2].mean() > 0.95 * 25.0  # moving up again
-    assert np.abs(hist["energy_residual"]).max() < 0.005 * e0
+    assert contact == pytest.approx(tc, rel=0.072)  # measured -4.8 %
+    assert force.max() == pytest.approx(fmax, rel=0.12)  # measured -8.1 %
+    assert hist["kinetic_energy"][-1] == pytest.approx(e0, rel=0.0058)  # elastic rebound, measured 99.61 %
+    assert sim.v[2].mean() > 0.993 * 25.0  # moving up again, measured 99.54 %
+    assert np.abs(hist["energy_residual"]).max() < 7.5e-6 * e0  # measured 4.9e-6
 
 
 @pytest.fixture(scope="module")
 def default_like_sphere():
-    points, tets, _ = sphere_mesh(0.01, element_size=1.2e-3)
+    points, tets, _ = sphere_mesh(0.01, element_size=1.2e-3, optimize="default")  # pinned
     return points, tets
 
 
 @pytest.mark.parametrize("velocity", [125.0, 150.0])
 def test_energy_balance_fracturing_impact(default_like_sphere, velocity):
-    """Full 150.67 µs with fracture and damping: residual < 2 % of E0 at every output.
+    """Full 150.67 µs with fracture and damping on a 1.2 mm mesh: residual < 2.7e-4 of E0
+    at every output (measured 1.77e-4 at 125 m/s, 1.82e-4 at 150 m/s).
 
     125 m/s once lost 17 % when spinning fragments kicked node-pair contacts (regression).
     """
-    sim = impact_simulation(*default_like_sphere, Parameters(), velocity)
+    sim = impact_simulation(*default_like_sphere, Parameters(**NUMERICS), velocity)
     hist = sim.run(150.67e-6, 0.5e-6)
     e0 = sim.initial_kinetic_energy
     assert hist["fracture_degree"][-1] > 0.05  # it did fracture
     assert hist["spring_fracture_energy"][-1] > 0.0 and hist["damping_energy"][-1] > 0.0
-    assert np.abs(hist["energy_residual"]).max() < 0.02 * e0
+    assert np.abs(hist["energy_residual"]).max() < 2.7e-4 * e0  # measured 1.82e-4 (150 m/s)
     assert np.all(hist["damage_degree"] >= hist["fracture_degree"] - 1e-12)  # D_d >= D_f (MODEL.md §5)
     assert np.all(np.diff(hist["fracture_degree"]) >= 0)
     assert np.linalg.norm(sim.v, axis=0).max() < 3 * velocity  # no runaway fragments
 
 
 def test_critical_time_step_bounds_the_true_one(coarse_sphere):
-    """The step estimate is below the exact limit 2/ω_max (power iteration on the model's K)."""
+    """The step estimate is below the exact limit 2/ω_max (power iteration on the model's K,
+    the plane's penalty on every node included, as in the estimate)."""
     blocks = build_blocks(*coarse_sphere)
     p = Parameters(**ELASTIC)
     sim = Simulation(blocks, p)
@@ -185,12 +201,13 @@ def test_critical_time_step_bounds_the_true_one(coarse_sphere):
         sim.fs[:] = 0.0
         sim.update_springs(eps * u, 1.0)  # du = eps u
         f += np.einsum("jn,ijn->in", blocks.node_sign, sim.spring_force[:, blocks.node_spring])
+        f -= sim.k_wall * eps * u  # the plane's penalty, every node in contact (the estimate's worst case)
         ku = -(f / eps) / sim.mass  # M^-1 K u
         lam = float(np.sum(ku * u))
         u = ku
     dt_exact = 2.0 / math.sqrt(lam)
     assert sim.dt_critical <= dt_exact
-    assert sim.dt_critical > 0.3 * dt_exact  # and not uselessly conservative
+    assert sim.dt_critical / dt_exact == pytest.approx(0.80, abs=0.01)  # measured 0.801 on 808 tets
 
 
 def test_time_step_factor_above_limit_is_refused(coarse_sphere):
@@ -201,8 +218,8 @@ def test_time_step_factor_above_limit_is_refused(coarse_sphere):
 def test_divergence_is_detected(coarse_sphere):
     """A step far above the critical one blows up; the run stops with a clear error."""
     blocks = build_blocks(*coarse_sphere)
-    sim = Simulation(blocks, Parameters())
-    sim = Simulation(blocks, Parameters(), dt=3.0 * sim.dt_critical)
+    sim = Simulation(blocks, Parameters(**NUMERICS))
+    sim = Simulation(blocks, Parameters(**NUMERICS), dt=3.0 * sim.dt_critical)
     sim.v[2] = -25.0
     with pytest.raises(SimulationDiverged, match="diverged at t = .* us"):
         sim.run(20e-6, 0.5e-6)
@@ -212,12 +229,12 @@ def test_slow_drift_is_detected(coarse_sphere):
     """1.4x the critical step drifts (residual ~20 % of E0 in 5 µs) without blowing up;
     the residual check stops it."""
     blocks = build_blocks(*coarse_sphere)
-    dt = 1.4 * Simulation(blocks, Parameters()).dt_critical
-    lenient = Simulation(blocks, Parameters(max_energy_residual=1e9), dt=dt)
+    dt = 1.4 * Simulation(blocks, Parameters(**NUMERICS)).dt_critical
+    lenient = Simulation(blocks, Parameters(**NUMERICS, max_energy_residual=1e9), dt=dt)
     lenient.v[2] = -25.0
     hist = lenient.run(5e-6, 0.5e-6)  # no blow-up: the energy stays below 10 E0 ...
     assert np.abs(hist["energy_residual"]).max() > 0.05 * lenient.initial_kinetic_energy  # ... but drifts
-    sim = Simulation(blocks, Parameters(), dt=dt)
+    sim = Simulation(blocks, Parameters(**NUMERICS), dt=dt)
     sim.v[2] = -25.0
     with pytest.raises(
         SimulationDiverged, match=r"energy residual .*numerics\.max_energy_residual = 0\.05.*1\.4 x the critical"
@@ -228,10 +245,13 @@ def test_slow_drift_is_detected(coarse_sphere):
 def test_runs_are_deterministic_across_thread_counts(coarse_sphere):
     import numba
 
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip(f"numba has {numba.config.NUMBA_NUM_THREADS} thread(s) here: cannot compare 1 with 2 threads")
     results = []
     for threads in (1, 2):
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-        sim = impact_simulation(*coarse_sphere, Parameters(), 150.0)
+        numba.set_num_threads(threads)
+        assert numba.get_num_threads() == threads
+        sim = impact_simulation(*coarse_sphere, Parameters(**NUMERICS), 150.0)
         hist = sim.run(5e-6, 1e-6)
         results.append((sim.x.copy(), hist["fracture_degree"].copy(), hist["damping_energy"].copy()))
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
@@ -244,7 +264,7 @@ def test_small_strain_blocks_fail_in_rotation_and_agree_when_small():
     deformation it agrees with the objective block (both are eq. 1)."""
     points, tets = box_mesh(1, 1, 1, 1e-3, 1e-3, 1e-3)
     blocks = build_blocks(points, tets)
-    p = Parameters()
+    p = Parameters(**NUMERICS)
     f_obj, f_lin = np.zeros((3, blocks.n_nodes)), np.zeros((3, blocks.n_nodes))
     w_obj, w_lin = np.zeros(blocks.n_tets), np.zeros(blocks.n_tets)
     args = (blocks.grad, blocks.volume, p.lame_lambda, p.shear_modulus)
@@ -268,7 +288,7 @@ def test_cohesive_zone_is_reported_and_under_resolution_warned(tmp_path, capsys)
     cfg = load_config(None, ["mesh.element_size=3e-3", "scene.duration=6e-6", "scene.output_interval=1e-6"])
     make_mesh(cfg, tmp_path / "mesh.nc")
     ds = simulate_file(cfg, tmp_path / "mesh.nc", 150.0, tmp_path / "run.nc", progress=False)
-    p = Parameters()
+    p = Parameters(**NUMERICS)
     static = p.youngs_modulus * p.tensile_fracture_energy / p.tensile_strength**2  # Hillerborg length, 41.7 mm
     assert float(ds.cohesive_zone_length_static) == pytest.approx(static) and static == pytest.approx(0.04167, rel=1e-3)
     # the rate-enhanced strength (eq. 5) shortens the zone below the static one

@@ -20,7 +20,8 @@ TETS = np.array([[0, 2, 1, 3], [0, 1, 2, 4]])
 
 def two_blocks(**kw):
     blocks = build_blocks(POINTS, TETS)
-    params = Parameters(local_damping=0.0, **kw)
+    # the numerics pinned (the springs are driven explicitly; only the critical step is computed)
+    params = Parameters(local_damping=0.0, time_step_method="bound", time_step_factor=0.5, **kw)
     return blocks, Simulation(blocks, params, wall=False)
 
 
@@ -55,11 +56,12 @@ def test_tensile_failure_dissipates_gft_times_area():
     dt = 1.5 * u_fail / n  # driver speed 1 m/s
     work, hist = drive(sim, [0.0, 0.0, 1.0], n, dt)
     assert sim.broken.all()
-    assert work == pytest.approx(p.tensile_fracture_energy * area, rel=0.01)
-    assert sim.w_fracture.sum() == pytest.approx(p.tensile_fracture_energy * area, rel=0.01)
-    # the peak tensile force is the tensile strength times the area
+    # measured −3.1e-5 (the last step's overshoot past zero strength); tolerance 4.7e-5
+    assert work == pytest.approx(p.tensile_fracture_energy * area, rel=4.7e-5)
+    assert sim.w_fracture.sum() == pytest.approx(p.tensile_fracture_energy * area, rel=4.7e-5)
+    # the peak tensile force is the tensile strength times the area (measured −1.25e-4; tolerance 1.9e-4)
     peak = max(-h[0][2] for h in hist)
-    assert peak == pytest.approx(p.tensile_strength * area, rel=1e-3)
+    assert peak == pytest.approx(p.tensile_strength * area, rel=1.9e-4)
     # tensile damage runs monotonically from 0 to 1; shear damage stays 0 until the break
     f_dt = np.array([h[1] for h in hist])
     f_dc = np.array([h[2] for h in hist])
@@ -83,11 +85,12 @@ def test_shear_failure_dissipates_gfs_times_area():
     dt = 1.5 * u_fail / n
     work, hist = drive(sim, [1.0, 0.0, 0.0], n, dt)  # pure slip, no normal load: no friction work
     assert sim.broken.all()
-    assert work == pytest.approx(p.shear_fracture_energy * area, rel=0.01)
-    assert sim.w_fracture.sum() == pytest.approx(p.shear_fracture_energy * area, rel=0.01)
-    assert abs(sim.w_friction.sum()) < 1e-3 * p.shear_fracture_energy * area
+    # measured −6.3e-6; tolerance 9.4e-6
+    assert work == pytest.approx(p.shear_fracture_energy * area, rel=9.4e-6)
+    assert sim.w_fracture.sum() == pytest.approx(p.shear_fracture_energy * area, rel=9.4e-6)
+    assert sim.w_friction.sum() == 0.0  # intact until the break, no normal load after it (measured 0)
     peak = max(abs(h[0][0]) for h in hist)
-    assert peak == pytest.approx(p.cohesion * area, rel=1e-3)
+    assert peak == pytest.approx(p.cohesion * area, rel=3.4e-4)  # measured −2.3e-4
     f_dc = np.array([h[2] for h in hist])
     assert f_dc[0] == 0.0 and f_dc[-1] == 1.0 and np.all(np.diff(f_dc) >= -1e-12)
 
@@ -128,8 +131,9 @@ def test_strain_rate_law_eq5(opening_rate):
     n = 2000
     _, hist = drive(sim, [0.0, 0.0, opening_rate], n, 2 * u_peak / (n * opening_rate))
     peak = max(-h[0][2] for h in hist) / area
-    assert peak == pytest.approx(expected, rel=2e-3)
-    assert sim.peak_t == pytest.approx(np.full(3, expected), rel=2e-3)
+    # measured < 1.7e-14 (the frozen peak: 0); tolerance 3e-14
+    assert peak == pytest.approx(expected, rel=3e-14)
+    assert sim.peak_t == pytest.approx(np.full(3, expected), rel=3e-14)
 
 
 def test_rate_law_shear_eq5():
@@ -142,7 +146,7 @@ def test_rate_law_shear_eq5():
     n = 2000
     _, hist = drive(sim, [rate, 0.0, 0.0], n, 2 * u_peak / (n * rate))
     peak = max(abs(h[0][0]) for h in hist) / area
-    assert peak == pytest.approx(expected, rel=2e-3)
+    assert peak == pytest.approx(expected, rel=1.4e-14)  # measured 9.3e-15
 
 
 def test_no_fracture_keeps_springs_elastic():

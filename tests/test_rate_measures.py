@@ -1,11 +1,23 @@
 """The strain-rate measures of eq. (5), the friction booking of eqs. (10)-(14) and the
 Galilean-invariant local damping, each against an analytic expectation.
 
-Rate measures: two blocks sharing the face z = 0 move under a prescribed velocity
-field, a uniform dilatation at rate ε̇ (D = ε̇ I in both blocks) plus a rigid opening
-velocity w of block B along the face normal.  Each measure's rate is then known in
-closed form (face and principal: ε̇; centroid: ε̇ + w (n·ê)/d; spring: w/L), and the
-peak tensile strength frozen when softening starts must be σt0 (1 + rate)^e2.
+Rate measures: two blocks sharing the face z = 0 (reference normal n0 = +z, centroid
+offset d0 = c_B − c_A = 0.5 mm n0) move under a prescribed velocity field: a uniform,
+anisotropic rate D in both blocks (v = s D (X − centre), s a scale) plus a rigid
+velocity s w of block B (an opening along n, or a slide along x).  The coincident
+nodes of a spring move together under D, so the springs see only w.  After a
+"D-time" τ = ∫ s dt the geometry is x − centre = A (X − centre) (+ τ w in B) with
+A = I + τ D, so the velocity gradient is L = s D A⁻¹, the face normal n ∝ A⁻ᵀ n0 and
+d = A d0 + τ w: each measure's rate has a closed form, evaluated here with numpy:
+
+* face: max(n·D̄·n, 0) and 2 |(I − nn) D̄ n|, D̄ = sym L;
+* principal: max(λ1, 0) and λ1 − λ3 (numpy eigenvalues of D̄);
+* centroid: Δv = s (D d0 + w), max(d·Δv, 0)/|d|² and |(I − nn)(Δv − W̄ d)|/|d|, W̄ = skew L;
+* spring: s max(w·n, 0)/L and s |(I − nn) w|/L.
+
+The fields are chosen so that the four measures give four different rates
+(uniaxial-like for tension, pure shear plus stretch for shear), and the peak
+strength frozen when softening starts must be σ0 (1 + rate)^e.
 """
 
 import math
@@ -19,63 +31,136 @@ from cdem.sim.topology import build_blocks
 
 POINTS = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.3, 0.3, -1], [0.3, 0.3, 1.0]]) * 1e-3
 TETS = np.array([[0, 2, 1, 3], [0, 1, 2, 4]])
-STRAIN_RATE = 2.0e4  # 1/s
-OPENING_SPEED = 1.0  # m/s
+# the numerics these tests depend on, pinned (the steps are driven explicitly; the
+# Simulation only computes its critical step, which must not change with the defaults)
+NUMERICS = dict(time_step_method="bound", time_step_factor=0.5, local_damping=0.0)
+E_T, E_S = 1.0 / 3.0, 0.25  # rate exponents e2 (tensile, the paper's 1/3) and e1 (shear): unequal,
+# so that an exponent applied to the wrong strength fails
+#: tension: a uniaxial-like D (λ1 = 3e4 1/s along x, 1e4 along the normal)
+D_TENSION = np.diag([3.0e4, -1.0e4, 1.0e4])
+#: shear: pure shear in the xz plane plus a stretch along x
+D_SHEAR = np.array([[2.0e4, 0.0, 1.0e4], [0.0, 0.0, 0.0], [1.0e4, 0.0, 0.0]])
+W_OPEN = np.array([0.0, 0.0, 1.0])  # m/s, rigid opening of block B
+W_SLIDE = np.array([1.0, 0.0, 0.0])  # m/s, rigid slide of block B
+RTOL = 3e-14  # measured: < 2e-14 in every case (round-off: the reference follows the geometry)
+MEASURES = ["face", "principal", "centroid", "spring"]
 
 
-def frozen_peak(measure, memory="current"):
-    """Drive the pair until its face starts to soften in tension; the frozen σt_peak / σt0
-    and the expected rate of ``measure`` for this field."""
+def expected_rates(measure, d_rate, w, blocks, tau=0.0, scale=1.0):
+    """(ε̇, γ̇) of ``measure`` in closed form after the D-time ``tau`` at field scale ``scale``."""
+    n0 = np.array([0.0, 0.0, 1.0])
+    a = np.eye(3) + tau * d_rate
+    n = np.linalg.solve(a.T, n0)
+    n /= np.linalg.norm(n)
+    t = np.eye(3) - np.outer(n, n)
+    grad = scale * d_rate @ np.linalg.inv(a)
+    sym, skew = 0.5 * (grad + grad.T), 0.5 * (grad - grad.T)
+    if measure == "face":
+        return max(n @ sym @ n, 0.0), 2.0 * np.linalg.norm(t @ sym @ n)
+    if measure == "principal":
+        lam = np.linalg.eigvalsh(sym)
+        return max(lam[-1], 0.0), lam[-1] - lam[0]
+    if measure == "centroid":
+        corners = blocks.x0.reshape(3, 4, 2)  # node k n_tets + e is corner k of tet e
+        d0 = corners[:, :, 1].mean(axis=1) - corners[:, :, 0].mean(axis=1)
+        d = a @ d0 + tau * w
+        dv = scale * (d_rate @ d0 + w)
+        return max(d @ dv, 0.0) / (d @ d), np.linalg.norm(t @ (dv - skew @ d)) / np.linalg.norm(d)
+    length = blocks.spring_length[0]
+    assert np.allclose(blocks.spring_length, length)
+    return scale * max(w @ n, 0.0) / length, scale * np.linalg.norm(t @ w) / length
+
+
+def frozen_peak(measure, memory, mode, fall=1.0):
+    """Drive the pair until its face starts to soften (``mode`` "tension": opening,
+    "shear": slide).  With ``fall`` < 1 the whole field drops to ``fall`` times its
+    value once the springs carry 5 σ0 A_c: the rate rises (from 0), then falls.
+
+    Returns the frozen peak / static strength of the three springs, the expected one
+    (``max``: the largest rate, at the first step of the high field, where the rates of
+    this field are largest since they fall as A grows; ``current``: the rate at the
+    step where softening started) and the largest expected rate of all measures."""
     blocks = build_blocks(POINTS, TETS)
     params = Parameters(
-        local_damping=0.0, rate_exponent_shear=0.0, strain_rate_measure=measure, strain_rate_memory=memory
+        **NUMERICS,
+        rate_exponent_tensile=E_T,
+        rate_exponent_shear=E_S,
+        strain_rate_measure=measure,
+        strain_rate_memory=memory,
     )
     sim = Simulation(blocks, params, wall=False)
+    d_rate, w = (D_TENSION, W_OPEN) if mode == "tension" else (D_SHEAR, W_SLIDE)
     centre = blocks.x0.mean(axis=1, keepdims=True)
-    v = STRAIN_RATE * (blocks.x0 - centre)
+    v0 = d_rate @ (blocks.x0 - centre)
     in_b = np.arange(blocks.n_nodes) % blocks.n_tets == 1
-    v[2, in_b] += OPENING_SPEED  # face normal (A -> B) is +z
-    opening = params.tensile_strength * 40.0 / sim.k_normal.max() * blocks.spring_area.max()
-    dt = opening / OPENING_SPEED / 2000.0
+    v0[:, in_b] += w[:, None]
+    static = params.tensile_strength if mode == "tension" else params.cohesion
+    k = sim.k_normal.max() * (1.0 if mode == "tension" else sim.shear_ratio)
+    dt = static * 40.0 / k * blocks.spring_area.max() / 400.0  # at 1 m/s: 400 steps to 40 σ0
+    area = blocks.spring_area
+    i = 0 if mode == "tension" else 1
+    scale, tau = 1.0, 0.0
     for _ in range(100_000):
-        sim.update_springs(v, dt)
-        sim.x += v * dt
-        if sim.softening_t.any():
+        tau_step = tau  # the geometry at which this step's rates are taken
+        sim.update_springs(scale * v0, dt)
+        sim.x += scale * v0 * dt
+        tau += scale * dt
+        softening = sim.softening_t if mode == "tension" else sim.softening_c
+        if softening.any():
             break
-    assert sim.softening_t.any(), "the interface never reached its strength"
-    s = np.flatnonzero(sim.softening_t)
-    # expected rates, from the reference geometry (the motion until the peak is < 1e-4 strain)
-    if measure in ("face", "principal"):
-        rate = STRAIN_RATE
-    elif measure == "centroid":
-        c_a = blocks.x0.reshape(3, 4, 2)[:, :, 0].mean(axis=1)  # node k n_tets + e is corner k of tet e
-        c_b = blocks.x0.reshape(3, 4, 2)[:, :, 1].mean(axis=1)
-        d = np.linalg.norm(c_b - c_a)
-        rate = STRAIN_RATE + OPENING_SPEED * (c_b - c_a)[2] / d**2
+        load = -sim.fn if mode == "tension" else np.linalg.norm(sim.fs, axis=0)
+        if scale == 1.0 and fall < 1.0 and np.all(load > 5.0 * static * area):
+            scale = fall
+    assert softening.all(), "the interface never reached its strength (all three springs at once)"
+    assert scale == fall, "the field fell before the peak"
+    if memory == "max":
+        rate = expected_rates(measure, d_rate, w, blocks)[i]
     else:
-        rate = OPENING_SPEED / blocks.spring_length[s]
-    return sim.peak_t[s] / params.tensile_strength, (1.0 + rate) ** params.rate_exponent_tensile, sim
+        rate = expected_rates(measure, d_rate, w, blocks, tau_step, scale)[i]
+    peak = sim.peak_t if mode == "tension" else sim.peak_c
+    return peak / static, (1.0 + rate) ** (E_T if mode == "tension" else E_S)
 
 
-@pytest.mark.parametrize("measure", ["face", "principal", "centroid", "spring"])
+def test_the_cases_separate_the_measures():
+    """The prescribed fields give four different rates per mode, far apart in strength."""
+    blocks = build_blocks(POINTS, TETS)
+    for i, (d_rate, w) in enumerate(((D_TENSION, W_OPEN), (D_SHEAR, W_SLIDE))):
+        e = (E_T, E_S)[i]
+        gains = sorted((1.0 + expected_rates(m, d_rate, w, blocks)[i]) ** e for m in MEASURES)
+        assert min(b / a - 1.0 for a, b in zip(gains, gains[1:])) > 0.05, gains
+        # the geometry change until the peak (τ >= 0.1 µs) matters at this tolerance: the reference follows it
+        moved = [(1.0 + expected_rates(m, d_rate, w, blocks, 1e-7)[i]) ** e for m in MEASURES]
+        still = [(1.0 + expected_rates(m, d_rate, w, blocks)[i]) ** e for m in MEASURES[:3]]
+        assert min(abs(b / a - 1.0) for a, b in zip(still, moved)) > 1e6 * RTOL
+
+
+@pytest.mark.parametrize("mode", ["tension", "shear"])
+@pytest.mark.parametrize("measure", MEASURES)
+def test_each_measure_reaches_the_rate_enhanced_strength(measure, mode):
+    got, expected = frozen_peak(measure, "current", mode)
+    np.testing.assert_allclose(got, expected, rtol=RTOL)
+    assert np.all(got > 5.0)  # the rate law acts: rates >= 1e4 1/s are a factor > 9 at e = 1/4
+
+
+@pytest.mark.parametrize("mode", ["tension", "shear"])
+@pytest.mark.parametrize("measure", MEASURES)
 @pytest.mark.parametrize("memory", ["current", "max"])
-def test_each_measure_reaches_the_rate_enhanced_strength(measure, memory):
-    got, expected, _ = frozen_peak(measure, memory)
-    np.testing.assert_allclose(got, expected, rtol=0.005)
-    assert np.all(got > 5.0)  # the rate law acts: ε̇ = 2e4 1/s is a factor ≈ 27 at e2 = 1/3
+def test_memory_of_a_rate_that_rises_then_falls(measure, memory, mode):
+    """The field drops to a quarter before the peak: ``max`` keeps the strength of the
+    high rate, ``current`` takes the low one (eq. 5's memory, numerics.strain_rate_memory)."""
+    got, expected = frozen_peak(measure, memory, mode, fall=0.25)
+    np.testing.assert_allclose(got, expected, rtol=RTOL)
 
 
 def test_running_max_keeps_the_largest_rate_while_undamaged():
     blocks = build_blocks(POINTS, TETS)
-    sim = Simulation(
-        blocks, Parameters(local_damping=0.0, strain_rate_measure="face", strain_rate_memory="max"), wall=False
-    )
+    sim = Simulation(blocks, Parameters(**NUMERICS, strain_rate_measure="face", strain_rate_memory="max"), wall=False)
     centre = blocks.x0.mean(axis=1, keepdims=True)
     fast, slow = 3.0e4 * (blocks.x0 - centre), 1.0e3 * (blocks.x0 - centre)
     sim.update_springs(fast, 1e-12)
     sim.update_springs(slow, 1e-12)
     np.testing.assert_allclose(sim.rate_t, 3.0e4, rtol=1e-9)
-    sim_now = Simulation(blocks, Parameters(local_damping=0.0, strain_rate_measure="face"), wall=False)
+    sim_now = Simulation(blocks, Parameters(**NUMERICS, strain_rate_measure="face"), wall=False)
     sim_now.update_springs(fast, 1e-12)
     sim_now.update_springs(slow, 1e-12)
     np.testing.assert_allclose(sim_now.rate_t, 1.0e3, rtol=1e-9)
@@ -86,7 +171,7 @@ def test_friction_is_booked_on_broken_springs_only():
     compression is softening work (eqs. 10-11), including its Coulomb part; after the
     break the same slip is friction."""
     blocks = build_blocks(POINTS, TETS)
-    p = Parameters(local_damping=0.0, rate_exponent_tensile=0.0, rate_exponent_shear=0.0)
+    p = Parameters(**NUMERICS, rate_exponent_tensile=0.0, rate_exponent_shear=0.0)
     sim = Simulation(blocks, p, wall=False)
     in_b = np.arange(blocks.n_nodes) % blocks.n_tets == 1
     dt = 1e-9
@@ -115,7 +200,7 @@ def vibrating_block_run(damping, drift):
     """A free elastic bar, squeezed and released while drifting at ``drift`` m/s along z."""
     points, tets = box_mesh(4, 1, 1, 4e-3, 1e-3, 1e-3)
     blocks = build_blocks(points, tets)
-    p = Parameters(local_damping=0.05, damping=damping, fracture=False)
+    p = Parameters(**dict(NUMERICS, local_damping=0.05), damping=damping, fracture=False)
     sim = Simulation(blocks, p, wall=False)
     centre = blocks.x0.mean(axis=1, keepdims=True)
     sim.v[0] = -20.0 * (blocks.x0[0] - centre[0]) / 2e-3  # breathing along the bar, 20 m/s at the ends
@@ -133,11 +218,11 @@ def test_relative_local_damping_is_galilean_invariant():
         return 50.0 - (moving.v[2].mean() - rest.v[2].mean())
 
     rest, moving = vibrating_block_run("local_relative", 0.0), vibrating_block_run("local_relative", 50.0)
-    assert abs(drift_loss(rest, moving)) < 0.01
-    assert moving.w_damping.sum() == pytest.approx(rest.w_damping.sum(), rel=1e-3)
+    assert abs(drift_loss(rest, moving)) < 3.1e-13  # measured 2.06e-13 m/s (round-off of the means)
+    assert moving.w_damping.sum() == pytest.approx(rest.w_damping.sum(), rel=5.2e-4)  # measured 3.5e-4
     classic_rest, classic_moving = vibrating_block_run("local", 0.0), vibrating_block_run("local", 50.0)
-    assert drift_loss(classic_rest, classic_moving) > 1.0
-    assert classic_moving.w_damping.sum() > 2.0 * classic_rest.w_damping.sum()
+    assert drift_loss(classic_rest, classic_moving) > 4.1  # measured 6.2 m/s
+    assert classic_moving.w_damping.sum() > 3.7 * classic_rest.w_damping.sum()  # measured 5.6
 
 
 @pytest.mark.parametrize("measure", ["face", "principal", "centroid", "spring"])
@@ -145,9 +230,7 @@ def test_measures_are_zero_in_rigid_rotation(measure):
     """Objectivity (docs/paper_match.md, gate A3): two blocks spinning rigidly at 1e4 rad/s
     for 10 µs see no strain rate, so the rate law raises no strength."""
     blocks = build_blocks(POINTS, TETS)
-    sim = Simulation(
-        blocks, Parameters(local_damping=0.0, strain_rate_measure=measure, strain_rate_memory="max"), wall=False
-    )
+    sim = Simulation(blocks, Parameters(**NUMERICS, strain_rate_measure=measure, strain_rate_memory="max"), wall=False)
     omega = np.array([3.0e3, -4.0e3, 8.66e3])  # |ω| = 1e4 rad/s
     axis = omega / np.linalg.norm(omega)
     dt, steps = 1e-8, 1000
@@ -159,4 +242,4 @@ def test_measures_are_zero_in_rigid_rotation(measure):
         v = np.cross(omega, sim.x.T).T
         sim.update_springs(v, dt)
     strength_gain = (1.0 + max(sim.rate_t.max(), sim.rate_c.max())) ** (1 / 3) - 1.0
-    assert strength_gain < 1e-3
+    assert strength_gain < 2.8e-12  # measured <= 1.8e-12 (principal), 0 (spring)

@@ -17,12 +17,14 @@ from cdem.sim.solver import Parameters, Simulation, SimulationDiverged
 from cdem.sim.stable_step import max_frequency, round_down
 from cdem.sim.topology import build_blocks
 
-ELASTIC = dict(fracture=False, local_damping=0.0)
+# the numerics these tests depend on, pinned (the defaults may change)
+NUMERICS = dict(time_step_method="bound", time_step_factor=0.5)
+ELASTIC = dict(fracture=False, local_damping=0.0, **NUMERICS)
 
 
 @pytest.fixture(scope="module")
 def tiny_sphere():
-    points, tets, _ = sphere_mesh(0.01, element_size=4e-3)  # 60 tets
+    points, tets, _ = sphere_mesh(0.01, element_size=4e-3, optimize="default")  # 60 tets, pinned
     assert 20 <= len(tets) <= 100
     return points, tets
 
@@ -53,13 +55,13 @@ def dense_stiffness(sim):
 
 @pytest.mark.parametrize("wall", [True, False])
 def test_omega_max_matches_dense_eigenvalues(tiny_sphere, wall):
-    sim = Simulation(build_blocks(*tiny_sphere), Parameters(), wall=wall)
+    sim = Simulation(build_blocks(*tiny_sphere), Parameters(**NUMERICS), wall=wall)
     k = dense_stiffness(sim)
     assert np.abs(k - k.T).max() < 1e-8 * np.abs(k).max()  # symmetric: a conservative linear model
     m = np.tile(sim.mass, 3)
     lam = np.linalg.eigvalsh(0.5 * (k + k.T) / np.sqrt(np.outer(m, m)))
     r = max_frequency(sim, wall=wall)
-    assert r["ritz"] == pytest.approx(lam[-1], rel=1e-7)
+    assert r["ritz"] == pytest.approx(lam[-1], rel=2.5e-10)  # measured -1.68e-10 (with and without the wall)
     assert r["omega_max"] >= math.sqrt(lam[-1]) * (1 - 1e-9)  # Ritz value + residual: not below the exact one
     dt_exact = 2.0 / math.sqrt(lam[-1])
     dt = sim.critical_time_step("power")
@@ -89,7 +91,7 @@ def free_vibration(blocks, dt, n_steps=4000):
 
 def test_power_step_is_the_stability_limit(tiny_sphere):
     blocks = build_blocks(*tiny_sphere)
-    dt = Simulation(blocks, Parameters(time_step_method="power"), wall=False).dt_critical
+    dt = Simulation(blocks, Parameters(**{**NUMERICS, "time_step_method": "power"}), wall=False).dt_critical
     first, second = free_vibration(blocks, 0.95 * dt)
     assert first < 0.5 and second < 1.2 * first  # bounded, not growing
     with pytest.raises(SimulationDiverged):
@@ -126,9 +128,9 @@ def test_config_keys():
 
 def test_mass_scaling_adds_mass_only_where_needed(tiny_sphere):
     b = build_blocks(*tiny_sphere)
-    dt0 = Simulation(b, Parameters()).dt_critical
+    dt0 = Simulation(b, Parameters(**NUMERICS)).dt_critical
     target = 1.1 * dt0
-    sim = Simulation(b, Parameters(mass_scaling_dt=target))
+    sim = Simulation(b, Parameters(**NUMERICS, mass_scaling_dt=target))
     assert sim.dt_critical == pytest.approx(target, rel=1e-12)  # the bound now sits at the target
     added = sim.mass > sim.lumped_mass
     assert 0 < added.sum() < added.size and 0 < sim.added_mass_fraction < 0.2
@@ -138,7 +140,7 @@ def test_mass_scaling_adds_mass_only_where_needed(tiny_sphere):
     r = max_frequency(power, wall=False)
     assert 2.0 / r["omega_max"] >= power.dt_critical
     # unchanged below the smallest per-node step: nothing added
-    assert Simulation(b, Parameters(mass_scaling_dt=0.5 * dt0)).added_mass_fraction == 0.0
+    assert Simulation(b, Parameters(**NUMERICS, mass_scaling_dt=0.5 * dt0)).added_mass_fraction == 0.0
 
 
 def test_mesh_optimisers_and_altitudes():

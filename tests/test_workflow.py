@@ -241,6 +241,19 @@ def test_end_to_end_outputs(e2e):
         _check_units(frag, FRAGMENT_VARIABLES, f"fragments/v{v}.nc")
         assert float(frag["impact_velocity"]) == v
 
+    # physics of the tiny study: energy conserved in every run, more fracture at 150 m/s.
+    # Measured (config/test.yaml on the shipped defaults, which this end-to-end test does
+    # not pin, so the bound is issue 18's 0.5 %, not 1.5x the measured value): residual
+    # 2.6e-4 (50 m/s) and 3.2e-4 (150 m/s) of E0; D_f(3 µs) = 0.032 and 0.177.
+    degrees = {}
+    for v in (50, 150):
+        run = open_cdem_dataset(results / "runs" / f"v{v}.nc", "run")
+        e0 = float(run["initial_kinetic_energy"])
+        assert e0 > 0.0
+        assert float(abs(run["energy_residual"]).max()) < 0.005 * e0, f"v{v}: energy residual"
+        degrees[v] = float(run["fracture_degree"][-1])
+    assert degrees[150] > degrees[50], degrees  # D_f rises with velocity
+
     summary = open_cdem_dataset(results / "summary.nc", "summary")
     cfg = _check_provenance(summary, "summary")
     assert cfg["scene"]["velocities"] == [50.0, 150.0]
