@@ -387,6 +387,28 @@ def cmd_study_numerics_check(args):
     print(verdict_markdown(records, comparison, cfg), file=sys.stderr)
 
 
+def cmd_study_breakage_record(args):
+    from .io import write_text_atomic
+    from .studies.breakage import load_breakage_config, record
+
+    cfg = load_breakage_config(args.config)
+    rec = record(args.run, args.fragments, cfg, args.resolution, args.diameter, args.member)
+    write_text_atomic(rec.to_csv(index=False, float_format="%.9g"), args.output)
+
+
+def cmd_study_breakage(args):
+    from .plot.breakage import FIGURE_NAMES, make_breakage_figures
+    from .studies.breakage import load_breakage_config, result_markdown, write_outputs
+
+    cfg = load_breakage_config(args.config)
+    table, prob, fit_table, check = write_outputs(
+        args.records, cfg, args.output, args.probability, args.fit, args.markdown
+    )
+    outputs = {name: [f for f in args.figures if os.path.basename(f).startswith(name + ".")] for name in FIGURE_NAMES}
+    make_breakage_figures(prob, fit_table, cfg["fit"]["impacts"], outputs)
+    print(result_markdown(table, prob, fit_table, check, cfg), file=sys.stderr)
+
+
 def _add_study_parsers(sub):
     study = sub.add_parser("study", help="table and figure steps of the studies (called by the workflow)")
     ss = study.add_subparsers(dest="study", required=True)
@@ -494,6 +516,24 @@ def _add_study_parsers(sub):
     p.add_argument("--comparison", required=True, help="comparison CSV")
     p.add_argument("--markdown", required=True, help="verdict (markdown)")
     p.set_defaults(func=cmd_study_numerics_check)
+    p = ss.add_parser("breakage-record", help="the compact record (CSV) of one breakage-probability run")
+    p.add_argument("--config", required=True, help="config/breakage.yaml")
+    p.add_argument("--run", required=True)
+    p.add_argument("--fragments", required=True, help="fragments file under the criterion's rule")
+    p.add_argument("--resolution", required=True, choices=["coarse", "fine"])
+    p.add_argument("--diameter", type=float, required=True, help="sphere diameter, m")
+    p.add_argument("--member", type=int, required=True, help="mesh.gmsh_seed of the member")
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_study_breakage_record)
+    p = ss.add_parser("breakage", help="records, P_B, Vogel-Peukert fits, mesh check and figures of the breakage study")
+    p.add_argument("--config", required=True, help="config/breakage.yaml")
+    p.add_argument("--records", nargs="+", required=True, help="record CSVs (cdem study breakage-record)")
+    p.add_argument("-o", "--output", required=True, help="all records in one CSV")
+    p.add_argument("--probability", required=True, help="P_B per point (CSV)")
+    p.add_argument("--fit", required=True, help="fit per (resolution, diameter) (CSV)")
+    p.add_argument("--markdown", required=True, help="result (markdown)")
+    p.add_argument("--figures", nargs="+", required=True, help="figure paths (master_curve.*, probability.*)")
+    p.set_defaults(func=cmd_study_breakage)
 
 
 def build_parser() -> argparse.ArgumentParser:
