@@ -403,6 +403,15 @@ def pair_apart(x, a, b, normal, f, area, length):
 
 
 @nb.njit(inline="always", cache=True)
+def node_distance(x, i, j):
+    """|x_j − x_i| of two nodes."""
+    dx = x[0, j] - x[0, i]
+    dy = x[1, j] - x[1, i]
+    dz = x[2, j] - x[2, i]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@nb.njit(inline="always", cache=True)
 def far_apart(x, a, b, area, length):
     """How far the nodes of a broken pair may still move, each, before :func:`pair_apart`
     could turn false: half of |d| − R(1 + 1e-6), with R² = L² + A_c, or 0.
@@ -412,10 +421,7 @@ def far_apart(x, a, b, area, length):
     the sum of the two nodes' displacements; the factor 1 + 1e-6 keeps round-off of the
     tests far below the margin.
     """
-    dx = x[0, b] - x[0, a]
-    dy = x[1, b] - x[1, a]
-    dz = x[2, b] - x[2, a]
-    excess = math.sqrt(dx * dx + dy * dy + dz * dz) - (1.0 + 1e-6) * math.sqrt(length * length + area)
+    excess = node_distance(x, a, b) - (1.0 + 1e-6) * math.sqrt(length * length + area)
     return 0.5 * excess if excess > 0.0 else 0.0
 
 
@@ -435,19 +441,13 @@ def open_apart(x, a, b, normal, f, p0, p1, p2):
     dy = x[1, b] - x[1, a]
     dz = x[2, b] - x[2, a]
     gap = dx * normal[0, f] + dy * normal[1, f] + dz * normal[2, f]
-    ux = x[0, p1] - x[0, p0]
-    uy = x[1, p1] - x[1, p0]
-    uz = x[2, p1] - x[2, p0]
-    wx = x[0, p2] - x[0, p0]
-    wy = x[1, p2] - x[1, p0]
-    wz = x[2, p2] - x[2, p0]
     cx, cy, cz = face_cross(x, p0, p1, p2)
-    lu = math.sqrt(ux * ux + uy * uy + uz * uz)
-    lw = math.sqrt(wx * wx + wy * wy + wz * wz)
+    lu = node_distance(x, p0, p1)
+    lw = node_distance(x, p0, p2)
     lc = math.sqrt(cx * cx + cy * cy + cz * cz)
     if not (gap > 1e-6 * (lu + lw)) or lc <= 0.0:
         return 0.0
-    ld = math.sqrt(dx * dx + dy * dy + dz * dz)
+    ld = node_distance(x, a, b)
     k1 = 2.0 + 4.0 * ld * (lu + lw) / lc
     k2 = 8.0 * ld / lc
     return 0.999 * 2.0 * gap / (k1 + math.sqrt(k1 * k1 + 4.0 * k2 * gap))
