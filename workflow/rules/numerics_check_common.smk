@@ -1,6 +1,7 @@
 # Helpers of workflow/rules/numerics_check.smk (the numerics accuracy check): its config,
 # paths and input functions.  No rules in this file (lint: helpers and rules live apart).
 
+import cdem.studies.ensemble
 import cdem.studies.numerics_check as _nc
 
 NC_CONFIG_FILE = "config/numerics_check.yaml"
@@ -25,7 +26,7 @@ NC_VERDICT = res("numerics_check", "verdict.md")
 
 
 def nc_sets(overrides):
-    return _nc.set_args([f"{k}={v}" for k, v in overrides.items()])
+    return cdem.studies.ensemble.set_args([f"{k}={v}" for k, v in overrides.items()])
 
 
 def nc_mesh_of(wildcards):

@@ -18,7 +18,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from .ensemble import EnsembleInputError, read_yaml, set_args  # noqa: F401 (set_args: the workflow's)
+from .ensemble import EnsembleInputError, read_yaml
 
 #: Config keys of config/numerics_check.yaml.
 KEYS = (
