@@ -110,14 +110,27 @@ def test_bad_config_file_names_the_key(tmp_path):
 
 def test_numbers_from_the_command_line_and_yaml12_floats(tmp_path):
     # --config nests values as strings and YAML 1.1 reads 60.0e9 as a string;
-    # the workflow reads both as numbers, like cdem does.
+    # the workflow reads both as numbers, like cdem does: the run config it
+    # writes (the only job asked for) carries them as numbers of the right type.
+    import yaml
+
+    results = tmp_path / "results"
     snakemake(
-        "-n",
+        str(results / "config" / "v100.yaml"),
+        "--cores",
+        "1",
         "--config",
         "material={youngs_modulus: 60.0e9, density: 2700}",
         "numerics={time_step_factor: 0.7, fracture: false}",
-        results_config(tmp_path / "results"),
+        results_config(results),
     )
+    cfg = yaml.safe_load((results / "config" / "v100.yaml").read_text())
+    assert isinstance(cfg["material"]["youngs_modulus"], float)
+    assert cfg["material"]["youngs_modulus"] == 60.0e9
+    assert cfg["material"]["density"] == 2700
+    assert cfg["numerics"]["time_step_factor"] == 0.7
+    assert cfg["numerics"]["fracture"] is False
+    assert cfg["scene"]["velocities"] == [100.0]
 
 
 def test_velocity_labels(tmp_path):
