@@ -366,6 +366,43 @@ def cmd_study_paper_match(args):
     print(table_markdown(table), file=sys.stderr)
 
 
+def cmd_study_record(args):
+    import json
+    from pathlib import Path
+
+    from .studies import records
+
+    _check_output(args.output)
+    if len(args.rules) != len(args.fragments):
+        raise SystemExit("cdem study record: give one --rules entry per --fragments file")
+    keys = {}
+    for item in args.key or ():
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise SystemExit(f"cdem study record: --key {item!r} is not name=value")
+        keys[name] = value
+    status = json.loads(Path(args.status).read_text()) if args.status else None
+    if status and status.get("diverged"):
+        ds = records.diverged_record(keys, status["velocity"], status)
+    else:
+        ds = records.run_record(args.run, dict(zip(args.rules, args.fragments)), keys, status)
+    records.write_record(ds, args.output)
+
+
+def cmd_study_records_summary(args):
+    from .io import write_netcdf_atomic, write_text_atomic
+    from .studies import records
+
+    _check_output(args.output)
+    recs = [records.read_record(p) for p in args.records]
+    summary = records.summary_from_records(recs, args.rule, args.records)
+    if summary is None:  # a run diverged: the empty file the stage tables read as such
+        write_text_atomic("", args.output)
+        print(f"a run diverged: empty summary {args.output}", file=sys.stderr)
+    else:
+        write_netcdf_atomic(summary, args.output)
+
+
 def cmd_study_numerics_check_record(args):
     from .io import write_text_atomic
     from .studies.numerics_check import load_numerics_check_config, record
@@ -494,11 +531,24 @@ def _add_study_parsers(sub):
     p.add_argument("--gates", nargs="+", required=True, help="A4 gate JSON files, one per damping level")
     p.add_argument("--a3", help="JUnit XML of the rigid-rotation test (gate A3)")
     p.add_argument("--today", help="today's config file (A5)")
-    p.add_argument("--status", nargs="*", help="run status JSON files (which runs diverged)")
+    p.add_argument("--status", nargs="*", help="run status JSON files or run records (which runs diverged)")
     p.add_argument("-o", "--output", required=True, help="netCDF table")
     p.add_argument("--csv")
     p.add_argument("--markdown")
     p.set_defaults(func=cmd_study_paper_match)
+    p = ss.add_parser("record", help="the compact record (netCDF) of one study run (cdem.studies.records)")
+    p.add_argument("--run", required=True, help="run file (empty, with a diverged --status: the run diverged)")
+    p.add_argument("--fragments", nargs="+", required=True, help="fragments files, one per rule")
+    p.add_argument("--rules", nargs="+", required=True, help="the fragment rule of each fragments file")
+    p.add_argument("--key", action="append", help="name=value identifying the run in its study (repeatable)")
+    p.add_argument("--status", help="status JSON of the run (cdem study paper-match-status)")
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_study_record)
+    p = ss.add_parser("records-summary", help="the summary over velocity rebuilt from run records (one rule)")
+    p.add_argument("--records", nargs="+", required=True, help="record files of one setting")
+    p.add_argument("--rule", required=True, help="fragment rule")
+    p.add_argument("-o", "--output", required=True, help="summary netCDF (empty when a run diverged)")
+    p.set_defaults(func=cmd_study_records_summary)
     p = ss.add_parser("numerics-check-record", help="the compact record (CSV) of one numerics-check run")
     p.add_argument("--config", required=True, help="config/numerics_check.yaml")
     p.add_argument("--run", required=True)

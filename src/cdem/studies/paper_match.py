@@ -641,6 +641,15 @@ def run_status(setting, velocity, run_path, log_path):
     return dict(setting=str(setting), velocity=float(velocity), diverged=bool(diverged), message=message)
 
 
+def _status(path):
+    """A run's status from its status JSON or from its run record (``.nc``)."""
+    if str(path).endswith(".nc"):
+        from .records import read_record, status_of
+
+        return status_of(read_record(path))
+    return json.loads(Path(path).read_text())
+
+
 def read_gates(paths):
     """{damping level: gate dict} of gate JSON files."""
     out = {}
@@ -1076,7 +1085,7 @@ def write_table(
     """Read the inputs, build the table (:func:`build_table`), write netCDF (+ CSV, markdown).
 
     An empty summary file stands for a candidate one of whose runs diverged (the workflow
-    writes it so; its status JSONs say which)."""
+    writes it so; its status JSONs or run records, given as ``status_paths``, say which)."""
     from cdem.config import load_config
     from cdem.io import open_cdem_dataset, write_netcdf_atomic
 
@@ -1097,7 +1106,7 @@ def write_table(
             raise EnsembleInputError(f"{name}: no gate result for damping level {c.damping_level}")
     a3 = a3_from_junit(a3_path) if a3_path else None
     today = load_config(today_path, ()) if today_path else None
-    statuses = [json.loads(Path(p).read_text()) for p in status_paths]
+    statuses = [_status(p) for p in status_paths]
     table = build_table(study, summaries, gates, a3, today, statuses=statuses)
     write_netcdf_atomic(table, out_path)
     if csv_path:

@@ -1,0 +1,224 @@
+"""Compact run records: what a study keeps of each run, so that nothing is lost between sessions.
+
+A study run (a ``cdem run`` file of tens to hundreds of MB) is reduced, once its fragments
+are labelled, to a record of a few tens of kB (``cdem_kind`` ``run_record``):
+
+* per fragment rule (dimension ``fragment_rule``): every per-velocity variable of the
+  study summary of that one run (:func:`cdem.post.summary.build_summary`, so each value is
+  the summary's own): D50 under both definitions (mass-median ``d50`` / ``d50_sieve``
+  and the sieve analysis ``d50_lab``), the largest fragment, D_f, D_d, F_AT, F_AC, the
+  fragment counts, the final energies over E0, the worst energy residual, the breakage
+  index, the cost (steps, dt, wall time);
+* the histories of the run at its output times (dimension ``time``): the six energies
+  and the block kinetic energy, the energy residual, D_f and D_d;
+* the run's resolved config, the code version, the record's keys (stage, setting,
+  velocity, ...) and, for a run that diverged, ``diverged = 1`` and the message.
+
+The records are committed as batches finish (``docs/<study>/records/``); a workflow
+reads the committed copy where there is one instead of scheduling the run again.
+:func:`summary_from_records` rebuilds, from the records of one setting, the summary
+dataset over impact velocity that the scoring code reads.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from cdem.variables import ENERGY_NAMES
+
+KIND = "run_record"
+#: Run histories kept at the output times.
+HISTORIES = (*ENERGY_NAMES, "energy_residual", "fracture_degree", "damage_degree")
+#: Summary variables not kept per record: the paper's own numbers (constants of the
+#: summary) and the file names of a study directory.
+_NOT_KEPT = ("run_file", "fragments_file", "paper_behaviour")
+
+
+class RecordError(ValueError):
+    """A record file that cannot be used (names the file)."""
+
+
+def _keys_attrs(keys):
+    return {f"record_{k}": (float(v) if isinstance(v, int | float) and not isinstance(v, bool) else str(v))
+            for k, v in keys.items()}
+
+
+def run_record(run_path, fragment_paths: dict, keys: dict, status: dict | None = None) -> xr.Dataset:
+    """The record of one finished run.
+
+    ``fragment_paths``: {fragment rule: fragments file of the run}; ``keys``: what
+    identifies the run in its study (stored as ``record_<key>`` attributes);
+    ``status``: the run's status dict (``diverged`` False here).
+    """
+    from cdem.io import open_cdem_dataset, provenance_attrs
+    from cdem.post.summary import build_summary
+
+    if not fragment_paths:
+        raise RecordError(f"{run_path}: no fragments files given for the record")
+    rules = list(fragment_paths)
+    summaries = [build_summary([run_path], [fragment_paths[r]]) for r in rules]
+    for rule, s in zip(rules, summaries):
+        if s.attrs.get("fragment_rule", rule) != rule:
+            raise RecordError(
+                f"{fragment_paths[rule]}: fragments made with rule {s.attrs.get('fragment_rule')!r}, given as {rule!r}"
+            )
+    first = summaries[0]
+    data = {}
+    for name, var in first.data_vars.items():
+        if not var.dims or var.dims[0] != "impact_velocity" or name.startswith("paper_") or name in _NOT_KEPT:
+            continue
+        stacked = np.stack([np.asarray(s[name].values)[0] for s in summaries])
+        data[name] = xr.Variable(("fragment_rule", *var.dims[1:]), stacked, dict(var.attrs))
+    run = open_cdem_dataset(run_path, "run")
+    for name in HISTORIES:
+        var = run[name]
+        data[f"{name}_history"] = xr.Variable(
+            ("time",), np.asarray(var.values, np.float32),  # 7 digits are plenty for a history
+            dict(units=var.attrs.get("units", "1"), long_name=f"{var.attrs.get('long_name', name)} (history)"),
+        )
+    coords = {
+        "fragment_rule": xr.Variable(("fragment_rule",), np.array(rules, object), {"long_name": "fragment rule"}),
+        "time": xr.Variable(("time",), np.asarray(run["time"].values, float),
+                            {"units": "s", "long_name": "time since first contact (output times)"}),
+    }
+    for dim in first.dims:
+        if dim != "impact_velocity" and dim in first.coords:
+            coords[dim] = first.coords[dim].variable
+    cfg = json.loads(run.attrs["config"])  # the run's own (its summary's adds the rule)
+    attrs = provenance_attrs(cfg, KIND)
+    attrs.update(
+        title="Compact record of one study run (cdem.studies.records)",
+        impact_velocity=float(first["impact_velocity"].values[0]),
+        diverged=0,
+        message="",
+        run_git_commit=str(run.attrs.get("git_commit", "")),
+        run_cdem_version=str(run.attrs.get("cdem_version", "")),
+        **_keys_attrs(keys),
+    )
+    if status and status.get("diverged"):
+        raise RecordError(f"{run_path}: the status says the run diverged, but the run file is complete")
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def diverged_record(keys: dict, velocity: float, status: dict, cfg=None) -> xr.Dataset:
+    """The record of a run that diverged: no values, ``diverged = 1`` and the message."""
+    from cdem.io import provenance_attrs
+
+    attrs = provenance_attrs(cfg, KIND)
+    attrs.update(
+        title="Compact record of one study run that diverged (cdem.studies.records)",
+        impact_velocity=float(velocity),
+        diverged=1,
+        message=str(status.get("message", "")),
+        **_keys_attrs(keys),
+    )
+    return xr.Dataset(attrs=attrs)
+
+
+def write_record(ds, path):
+    """Write a record atomically as netCDF (the 64-bit-data classic format: a record of a
+    few dozen variables is ~20 kB there, ~160 kB in netCDF-4/HDF5)."""
+    from cdem.io import atomic_output
+
+    with atomic_output(path) as tmp:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF3_64BIT_DATA")
+    return Path(path)
+
+
+def read_record(path) -> xr.Dataset:
+    from cdem.io import open_cdem_dataset
+
+    return open_cdem_dataset(path, KIND)
+
+
+def is_diverged(record) -> bool:
+    return bool(int(record.attrs.get("diverged", 0)))
+
+
+def status_of(record) -> dict:
+    """The status dict of the record's run (the form of ``paper_match.run_status``)."""
+    return dict(
+        setting=str(record.attrs.get("record_setting", "")),
+        velocity=float(record.attrs["impact_velocity"]),
+        diverged=is_diverged(record),
+        message=str(record.attrs.get("message", "")),
+    )
+
+
+def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
+    """The summary dataset over impact velocity (sorted) of one setting's records under
+    one fragment rule; None when a run diverged.  Raises :class:`RecordError` when two
+    records share a velocity, a record lacks the rule, or the records' configs differ in
+    more than the velocity."""
+    from cdem.io import provenance_attrs
+    from cdem.post.summary import _config_differences, _without_velocities
+
+    paths = list(paths) if paths is not None else [f"record {i}" for i in range(len(records))]
+    if not records:
+        raise RecordError("no records given")
+    if any(is_diverged(r) for r in records):
+        return None
+    velocities = [float(r.attrs["impact_velocity"]) for r in records]
+    for i, v in enumerate(velocities):
+        if any(abs(v - w) < 1e-6 for w in velocities[:i]):
+            raise RecordError(f"{paths[i]}: a second record at {v:g} m/s")
+    rows = []
+    cfg0 = json.loads(records[0].attrs["config"])
+    for path, r in zip(paths, records):
+        if rule not in list(r["fragment_rule"].values):
+            raise RecordError(f"{path}: no values for fragment rule {rule!r} (has {list(r['fragment_rule'].values)})")
+        diff = _config_differences(_without_velocities(cfg0), _without_velocities(json.loads(r.attrs["config"])))
+        if diff:
+            raise RecordError(f"{path}: config differs from {paths[0]} in more than the velocity: " + "; ".join(diff))
+        one = r.sel(fragment_rule=rule).drop_vars("fragment_rule")
+        rows.append(one[[n for n in one.data_vars if "time" not in one[n].dims]])
+    order = np.argsort(velocities)
+    summary = xr.concat([rows[k] for k in order], dim="impact_velocity", data_vars="all", coords="minimal")
+    summary = summary.assign_coords(
+        impact_velocity=xr.Variable(
+            ("impact_velocity",), np.array([velocities[k] for k in order]), {"units": "m s-1", "long_name": "impact velocity"}
+        )
+    )
+    study_cfg = json.loads(json.dumps(cfg0))
+    study_cfg.setdefault("numerics", {})["fragment_rule"] = rule
+    if isinstance(study_cfg.get("scene"), dict):
+        study_cfg["scene"]["velocities"] = [velocities[k] for k in order]
+    summary.attrs = provenance_attrs(study_cfg, "summary")
+    summary.attrs.update(title="Study summary rebuilt from run records (cdem.studies.records)", fragment_rule=rule)
+    return summary
+
+
+def histories(records) -> dict:
+    """{impact velocity: dataset with ``time``, ``fracture_degree``, ``damage_degree``} of the
+    records (diverged ones left out), the form the held-out check H12 reads."""
+    out = {}
+    for r in records:
+        if is_diverged(r):
+            continue
+        out[float(r.attrs["impact_velocity"])] = xr.Dataset(
+            {q: ("time", np.asarray(r[f"{q}_history"].values)) for q in ("fracture_degree", "damage_degree")},
+            coords={"time": r["time"].values},
+        )
+    return out
+
+
+def max_residual(record) -> float:
+    """Worst |energy residual| / E0 of a record's run (NaN for a diverged run)."""
+    if is_diverged(record):
+        return math.nan
+    return float(np.nanmax(np.asarray(record["max_abs_energy_residual_fraction"].values, float)))
+
+
+def record_paths(kept_pattern: str, result_pattern: str, keys_list) -> list[str]:
+    """For each keys dict: the kept (committed) record if it exists, else the record a job
+    writes (the pattern of a workflow's input function)."""
+    out = []
+    for keys in keys_list:
+        kept = kept_pattern.format(**keys)
+        out.append(kept if Path(kept).exists() else result_pattern.format(**keys))
+    return out

@@ -1,0 +1,132 @@
+"""Run records (cdem.studies.records): a record keeps what the study scores, so the summary
+rebuilt from records equals the summary built from the runs themselves."""
+
+import json
+
+import numpy as np
+import pytest
+from test_summary_figures import make_fragments, make_run
+
+from cdem.post.summary import build_summary
+from cdem.studies import records as rec
+
+RULES = ("any_spring_intact", "two_of_three_broken")
+VELOCITIES = (150.0, 25.0, 100.0)  # deliberately unsorted
+
+
+def _frag(tmp_path, v, rule, scale):
+    # the two rules give different fragments: masses scaled so D50 and the largest differ
+    sizes = np.array([0.45e-3, 0.9e-3, 1.8e-3, 3.6e-3]) * scale
+    masses = np.array([0.1, 0.2, 0.3, 0.4]) * 1.6755e-3
+    return make_fragments(tmp_path / f"frag_{rule}_v{v:g}.nc", v, rule=rule, sieve=(sizes, masses))
+
+
+@pytest.fixture
+def study(tmp_path):
+    runs, frags, records = {}, {}, []
+    for v in VELOCITIES:
+        runs[v] = make_run(tmp_path / f"run_v{v:g}.nc", v)
+        frags[v] = {rule: _frag(tmp_path, v, rule, scale) for rule, scale in zip(RULES, (1.0, 0.5))}
+        r = rec.run_record(runs[v], frags[v], dict(stage="s1a", setting="face-max-cd0", velocity=v))
+        records.append(rec.read_record(rec.write_record(r, tmp_path / f"record_v{v:g}.nc")))
+    return runs, frags, records
+
+
+def test_summary_from_records_equals_the_summary_of_the_runs(study):
+    runs, frags, records = study
+    for rule in RULES:
+        direct = build_summary([runs[v] for v in VELOCITIES], [frags[v][rule] for v in VELOCITIES])
+        rebuilt = rec.summary_from_records(records, rule)
+        np.testing.assert_array_equal(rebuilt["impact_velocity"].values, [25.0, 100.0, 150.0])
+        assert rebuilt.attrs["fragment_rule"] == rule and rebuilt.attrs["cdem_kind"] == "summary"
+        assert json.loads(rebuilt.attrs["config"]) == json.loads(direct.attrs["config"])
+        compared = 0
+        for name, var in direct.data_vars.items():
+            if var.dims[:1] != ("impact_velocity",) or name.startswith("paper_") or var.dtype.kind not in "fiu":
+                continue
+            np.testing.assert_array_equal(rebuilt[name].values, var.values, err_msg=name)
+            compared += 1
+        assert compared >= 25  # the scores' quantities and the energies among them
+    # the rules really differ in what is kept (the breakage index of the halved sizes)
+    a, b = (rec.summary_from_records(records, r) for r in RULES)
+    assert not np.array_equal(a["breakage_index"].values, b["breakage_index"].values)
+
+
+def test_record_is_self_describing_and_keeps_the_histories(study, tmp_path):
+    runs, _, records = study
+    r = records[0]
+    assert r.attrs["record_setting"] == "face-max-cd0" and r.attrs["record_stage"] == "s1a"
+    assert r.attrs["impact_velocity"] == 150.0 and r.attrs["diverged"] == 0
+    assert "config" in r.attrs and "git_commit" in r.attrs
+    for name, var in r.variables.items():
+        assert "long_name" in var.attrs, name
+        if var.dtype.kind in "fiu":
+            assert "units" in var.attrs, name
+    import xarray as xr
+
+    run = xr.load_dataset(runs[150.0])
+    np.testing.assert_allclose(r["fracture_degree_history"].values, run["fracture_degree"].values, rtol=1e-7)
+    np.testing.assert_array_equal(r["time"].values, run["time"].values)
+    h = rec.histories(records)
+    assert set(h) == set(VELOCITIES)
+    np.testing.assert_allclose(h[150.0]["damage_degree"].values, run["damage_degree"].values, rtol=1e-7)
+    assert (tmp_path / "record_v150.nc").stat().st_size < 30_000
+
+
+def test_a_diverged_run_leaves_a_record_and_no_summary(study, tmp_path):
+    _, _, records = study
+    status = dict(setting="face-max-cd0", velocity=100.0, diverged=True, message="run diverged at t = 9 us")
+    d = rec.read_record(
+        rec.write_record(rec.diverged_record(dict(setting="face-max-cd0"), 100.0, status), tmp_path / "d.nc")
+    )
+    assert rec.is_diverged(d) and rec.status_of(d)["message"] == "run diverged at t = 9 us"
+    assert rec.summary_from_records([records[0], records[1], d], RULES[0]) is None
+    assert set(rec.histories([records[0], d])) == {150.0}
+
+
+def test_records_that_cannot_make_one_summary_are_refused(study, tmp_path):
+    runs, frags, records = study
+    with pytest.raises(rec.RecordError, match="second record at 150"):
+        rec.summary_from_records([records[0], records[0]], RULES[0], paths=["a.nc", "b.nc"])
+    with pytest.raises(rec.RecordError, match="no values for fragment rule"):
+        rec.summary_from_records(records, "no_such_rule")
+    from test_summary_figures import _cfg
+
+    other = make_run(tmp_path / "other.nc", 50.0, cfg=_cfg(50.0, local_damping=0.01))
+    odd = rec.run_record(other, {RULES[0]: make_fragments(tmp_path / "of.nc", 50.0, cfg=_cfg(50.0, local_damping=0.01))},
+                         dict(setting="x"))
+    with pytest.raises(rec.RecordError, match="odd.nc: config differs.*local_damping"):
+        rec.summary_from_records([records[0], odd], RULES[0], paths=["first.nc", "odd.nc"])
+    with pytest.raises(rec.RecordError, match="fragments made with rule"):
+        rec.run_record(runs[25.0], {RULES[1]: frags[25.0][RULES[0]]}, dict(setting="x"))
+
+
+def test_cli_record_and_summary(study, tmp_path):
+    """``cdem study record`` / ``records-summary`` from files, and a diverged run through both."""
+    from cdem.cli import main
+    from cdem.io import open_cdem_dataset
+
+    runs, frags, _ = study
+    paths = []
+    for v in VELOCITIES:
+        out = tmp_path / "cli" / f"v{v:g}.nc"
+        args = ["study", "record", "--run", str(runs[v]), "--fragments", *map(str, frags[v].values())]
+        assert main([*args, "--rules", *RULES, "--key", "setting=face-max-cd0", "-o", str(out)]) == 0
+        paths.append(str(out))
+    out = tmp_path / "cli" / "summary.nc"
+    assert main(["study", "records-summary", "--records", *paths, "--rule", RULES[1], "-o", str(out)]) == 0
+    s = open_cdem_dataset(out, "summary")
+    direct = build_summary([runs[v] for v in VELOCITIES], [frags[v][RULES[1]] for v in VELOCITIES])
+    np.testing.assert_array_equal(s["d50"].values, direct["d50"].values)
+    status = tmp_path / "status.json"
+    status.write_text(json.dumps(dict(setting="s", velocity=50.0, diverged=True, message="run diverged at 3 us")))
+    empty = tmp_path / "empty.nc"
+    empty.write_bytes(b"")
+    d = tmp_path / "cli" / "v50.nc"
+    args = ["study", "record", "--run", str(empty), "--fragments", str(empty), str(empty), "--rules", *RULES]
+    assert main([*args, "--status", str(status), "-o", str(d)]) == 0
+    assert main(["study", "records-summary", "--records", *paths, str(d), "--rule", RULES[0], "-o", str(out)]) == 0
+    assert out.stat().st_size == 0
+    from cdem.studies.paper_match import _status
+
+    assert _status(d) == dict(setting="", velocity=50.0, diverged=True, message="run diverged at 3 us")
