@@ -10,9 +10,13 @@ top_s1a: 8                # S1a keeps the 8 best admissible candidates for S1b (
 threads_per_run: 1        # numba threads per run (2 runs side by side on 2 cores)
 velocities: [25, 50, 75, 100, 125, 150]   # m/s, all six at every stage
 
-# Mesh of each stage (section.key: value, given to `cdem mesh` and every run)
+# Mesh and time integration of each stage (section.key: value, given to `cdem mesh` and
+# every run).  S1a: ~2.6k tets (Amendment 1.1); its numerics are pinned to those it ran
+# with on 2026-12-15 (the package defaults then), so that its rescoring (Amendment 2.1)
+# runs them whatever the defaults become.
 mesh:
-  s1a: {mesh.element_size: 1.0e-3, mesh.seed: 0}   # ~2.6k tets (Amendment 1.1)
+  s1a: {mesh.element_size: 1.0e-3, mesh.seed: 0, mesh.optimize: default,
+        numerics.time_step_method: bound, numerics.time_step_factor: 0.8}
 
 # Candidate factors of section 1: full factorial 4 x 2 x 7 x 2 = 112 candidates,
 # 56 run settings (the fragment rule is post-processing).

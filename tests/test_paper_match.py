@@ -475,3 +475,52 @@ def test_dry_run_gates(tmp_path):
     out = proc.stdout + proc.stderr
     assert "paper_match_gate" in out and "paper_match_a3" in out
     assert "paper_match_s1a_run" not in out
+
+
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+def test_a_clone_schedules_only_the_s1a_runs_not_yet_recorded(tmp_path):
+    """Kept gates and run records stand for their jobs (Amendment 2.4): in a copy of the
+    repository (no results, no .snakemake, as a fresh clone) with the gates and every run
+    record but two kept, a dry run of S1a schedules no gate, exactly the two runs, their
+    fragments (both rules) and records, the summaries and the table."""
+    import sys
+
+    from test_triggers import _copy_repository  # the copy the rerun-trigger tests use
+    from test_workflow import job_counts
+
+    repo = tmp_path / "clone"
+    repo.mkdir()
+    _copy_repository(repo)
+    kept = repo / "docs" / "paper_match" / "records" / "s1a"
+    shutil.rmtree(kept, ignore_errors=True)
+    (kept / "gates").mkdir(parents=True)
+    for lv in STUDY["factors"]["damping"]:  # the classical damping fails A4, as in S1a
+        gate = {"damping_level": lv.name, "pass": not lv.name.startswith("cl")}
+        (kept / "gates" / f"{lv.name}.json").write_text(json.dumps(gate))
+    (kept / "a3.xml").write_text(
+        "<testsuite>"
+        + "".join(f'<testcase name="test_measures_are_zero_in_rigid_rotation[{m}]"/>' for m in pm.RATE_MEASURES)
+        + "</testsuite>"
+    )
+    settings = sorted({c.dynamic for c in pm.candidates(STUDY["factors"]) if not c.damping_level.startswith("cl")})
+    assert len(settings) == 32
+    missing = {("centroid-max-rel0.05", "100"), ("spring-current-cd0", "25")}
+    for s in settings:
+        for v in ("25", "50", "75", "100", "125", "150"):
+            if (s, v) not in missing:
+                (kept / s).mkdir(exist_ok=True)
+                (kept / s / f"v{v}.nc").write_bytes(b"kept record")
+    snakemake = Path(sys.executable).with_name("snakemake")
+    proc = subprocess.run(
+        [str(snakemake), "-n", "paper_match_s1a", "--cores", "2"], cwd=repo, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    counts = job_counts(proc.stdout)
+    assert "paper_match_gate" not in counts and "paper_match_a3" not in counts
+    assert counts["paper_match_s1a_run"] == 2
+    assert counts["paper_match_s1a_fragments"] == 4
+    assert counts["paper_match_s1a_record"] == 2
+    assert counts["paper_match_s1a_summary"] == 64  # 32 settings x 2 rules, from the records
+    assert counts["paper_match_s1a_table"] == 1
+    out = proc.stdout
+    assert "s1a/runs/centroid-max-rel0.05/v100.nc" in out and "s1a/runs/spring-current-cd0/v25.nc" in out

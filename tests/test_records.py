@@ -93,8 +93,11 @@ def test_records_that_cannot_make_one_summary_are_refused(study, tmp_path):
     from test_summary_figures import _cfg
 
     other = make_run(tmp_path / "other.nc", 50.0, cfg=_cfg(50.0, local_damping=0.01))
-    odd = rec.run_record(other, {RULES[0]: make_fragments(tmp_path / "of.nc", 50.0, cfg=_cfg(50.0, local_damping=0.01))},
-                         dict(setting="x"))
+    odd = rec.run_record(
+        other,
+        {RULES[0]: make_fragments(tmp_path / "of.nc", 50.0, cfg=_cfg(50.0, local_damping=0.01))},
+        dict(setting="x"),
+    )
     with pytest.raises(rec.RecordError, match="odd.nc: config differs.*local_damping"):
         rec.summary_from_records([records[0], odd], RULES[0], paths=["first.nc", "odd.nc"])
     with pytest.raises(rec.RecordError, match="fragments made with rule"):

@@ -21,7 +21,15 @@
 #
 # Outputs under <results>/paper_match/: s1a/mesh.nc, s1a/a3.xml, s1a/gates/<level>.json,
 # s1a/runs/<setting>/v<velocity>.{nc,status.json}, s1a/fragments/<setting>/<rule>/
-# v<velocity>.nc, s1a/summaries/<setting>/<rule>.nc, s1a.{nc,csv,md}.  Every setting but
+# v<velocity>.nc, records/s1a/<setting>/v<velocity>.nc, s1a/summaries/<setting>/<rule>.nc,
+# s1a.{nc,csv,md}.
+#
+# Nothing is lost between sessions (Amendment 2.4): each run is reduced to a compact record
+# (cdem study record: both fragment rules' summary values, the histories, config, code
+# version; ~20 kB) and the gates' results, and each is copied to docs/paper_match/records/
+# as it is made.  Commit those copies as batches finish: a kept copy stands for its job,
+# so a fresh clone schedules only the gates and runs not yet recorded, and the summaries
+# and the table are rebuilt from the records.  Every setting but
 # the four factors is today's (config/config.yaml: A5 compares against it, so run the
 # study without --config/--configfile overrides of the cdem sections).
 
@@ -105,6 +113,7 @@ checkpoint paper_match_a3:
         xml=PM_S1A_A3,
     params:
         case="test_measures_are_zero_in_rigid_rotation",
+        kept=PM_S1A_A3_KEPT,
         code=code_version("sim"),
     threads: 1
     log:
@@ -114,8 +123,8 @@ checkpoint paper_match_a3:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "python -m pytest -q -p no:cacheprovider '{input.test}::{params.case}' --junitxml={output.xml}"
-        " > {log} 2>&1 || test -s {output.xml}"
+        "( python -m pytest -q -p no:cacheprovider '{input.test}::{params.case}' --junitxml={output.xml}"
+        " > {log} 2>&1 || test -s {output.xml} ) && mkdir -p $(dirname {params.kept}) && cp {output.xml} {params.kept}"
 
 
 checkpoint paper_match_gate:
@@ -131,6 +140,7 @@ checkpoint paper_match_gate:
         damping=lambda wildcards: PM_LEVELS[wildcards.level].damping,
         local_damping=lambda wildcards: repr(PM_LEVELS[wildcards.level].local_damping),
         gate=" ".join(f"--{k.replace('_', '-')} {v!r}" for k, v in PM_GATE.items()),
+        kept=lambda wildcards: PM_S1A_GATE_KEPT.format(level=wildcards.level),
         code=code_version("sim", "studies"),
     threads: PM["threads_per_run"]
     log:
@@ -143,6 +153,7 @@ checkpoint paper_match_gate:
         "NUMBA_NUM_THREADS={threads} cdem study paper-match-gate --config {input.cfg} {params.sets}"
         " --mesh {input.mesh} --damping {params.damping} --local-damping {params.local_damping}"
         " {params.gate} --threads {threads} -o {output.gate} > {log} 2>&1"
+        " && mkdir -p $(dirname {params.kept}) && cp {output.gate} {params.kept}"
 
 
 rule paper_match_s1a_run:
@@ -195,15 +206,41 @@ rule paper_match_s1a_fragments:
         " else : > {output.fragments}; echo 'run diverged: empty placeholder' > {log}; fi"
 
 
-rule paper_match_s1a_summary:
+rule paper_match_s1a_record:
+    # the compact record of one run (Amendment 2.4), kept as a copy under docs/ (commit it)
     input:
-        runs=expand(PM_S1A_RUN, velocity=list(PM_VELOCITIES), allow_missing=True),
-        fragments=expand(PM_S1A_FRAGMENTS, velocity=list(PM_VELOCITIES), allow_missing=True),
+        run=PM_S1A_RUN,
+        status=PM_S1A_STATUS,
+        fragments=expand(PM_S1A_FRAGMENTS, rule=_pm.FRAGMENT_RULES, allow_missing=True),
+    output:
+        record=PM_S1A_RECORD,
+    params:
+        rules=" ".join(_pm.FRAGMENT_RULES),
+        kept=lambda wildcards: PM_S1A_KEPT.format(**wildcards),
+        code=code_version("post", "studies"),
+    threads: 1
+    log:
+        logfile("paper_match", "s1a", "records", "{setting}", "v{velocity}.log"),
+    benchmark:
+        benchfile("paper_match", "s1a", "records", "{setting}", "v{velocity}.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem study record --run {input.run} --fragments {input.fragments} --rules {params.rules}"
+        " --status {input.status} --key stage=s1a --key setting={wildcards.setting}"
+        " --key velocity={wildcards.velocity} -o {output.record} > {log} 2>&1"
+        " && mkdir -p $(dirname {params.kept}) && cp {output.record} {params.kept}"
+
+
+rule paper_match_s1a_summary:
+    # the summary of one candidate (setting x rule) rebuilt from its runs' records; empty
+    # when a run diverged
+    input:
+        records=pm_s1a_records_of,
     output:
         summary=PM_S1A_SUMMARY,
     params:
-        present=pm_present_test,
-        code=code_version("post"),
+        code=code_version("post", "studies"),
     threads: 1
     log:
         logfile("paper_match", "s1a", "summaries", "{setting}", "{rule}.log"),
@@ -212,17 +249,14 @@ rule paper_match_s1a_summary:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "if {params.present}; then"
-        " cdem summary --runs {input.runs} --fragments {input.fragments} -o {output.summary} > {log} 2>&1;"
-        " else : > {output.summary}; echo 'a run diverged: empty placeholder' > {log}; fi"
+        "cdem study records-summary --records {input.records} --rule {wildcards.rule} -o {output.summary} > {log} 2>&1"
 
 
 rule paper_match_s1a_table:
     input:
+        unpack(pm_s1a_gate_inputs),
         study=PM_CONFIG_FILE,
         today=PM_TODAY_FILE,
-        a3=PM_S1A_A3,
-        gates=PM_S1A_GATES,
         summaries=pm_s1a_summaries,
         status=pm_s1a_statuses,
     output:

@@ -30,6 +30,44 @@ PM_S1A_TABLE = res("paper_match", "s1a.nc")
 PM_S1A_CSV = res("paper_match", "s1a.csv")
 PM_S1A_MARKDOWN = res("paper_match", "s1a.md")
 PM_STAGE_OUTPUTS = {"s1a": [PM_S1A_TABLE, PM_S1A_CSV, PM_S1A_MARKDOWN]}
+# The compact record of each run (cdem.studies.records), written under results/ and kept
+# as a copy under docs/paper_match/records/ (committed as batches finish), and the kept
+# copies of the gates: a kept copy stands for its job, so a fresh clone schedules only
+# what is not yet recorded (Amendment 2.4)
+PM_KEPT_DIR = os.path.join("docs", "paper_match", "records")
+PM_S1A_RECORD = res("paper_match", "records", "s1a", "{setting}", "v{velocity}.nc")
+PM_S1A_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "{setting}", "v{velocity}.nc")
+PM_S1A_GATE_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "gates", "{level}.json")
+PM_S1A_A3_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "a3.xml")
+
+
+def pm_kept_or(kept, made):
+    """The kept copy if it exists (a source file: no job), else the file a job makes."""
+    return kept if os.path.exists(kept) else made
+
+
+def pm_gate_file(level):
+    kept = PM_S1A_GATE_KEPT.format(level=level)
+    if os.path.exists(kept):
+        return kept
+    return checkpoints.paper_match_gate.get(level=level).output.gate
+
+
+def pm_a3_file():
+    if os.path.exists(PM_S1A_A3_KEPT):
+        return PM_S1A_A3_KEPT
+    return checkpoints.paper_match_a3.get().output.xml
+
+
+def pm_s1a_gate_inputs(wildcards):
+    return {"a3": pm_kept_or(PM_S1A_A3_KEPT, PM_S1A_A3),
+            "gates": [pm_kept_or(PM_S1A_GATE_KEPT.format(level=lv), PM_S1A_GATE.format(level=lv)) for lv in PM_LEVELS]}
+
+
+def pm_s1a_records_of(wildcards):
+    """The records of one setting at every velocity (kept copy or job)."""
+    return [pm_kept_or(PM_S1A_KEPT.format(setting=wildcards.setting, velocity=v),
+                       PM_S1A_RECORD.format(setting=wildcards.setting, velocity=v)) for v in PM_VELOCITIES]
 
 
 def pm_screened(wildcards):
@@ -37,9 +75,9 @@ def pm_screened(wildcards):
     passed A3 (read from the checkpoints' outputs, so the DAG waits for the gates)."""
     gates = {}
     for level in PM_LEVELS:
-        with open(checkpoints.paper_match_gate.get(level=level).output.gate) as fh:
+        with open(pm_gate_file(level)) as fh:
             gates[level] = json.load(fh)
-    a3 = _pm.a3_from_junit(checkpoints.paper_match_a3.get().output.xml)
+    a3 = _pm.a3_from_junit(pm_a3_file())
     return [c for c in PM_CANDIDATES if gates[c.damping_level]["pass"] and a3[c.strain_rate_measure]]
 
 
@@ -61,8 +99,10 @@ def pm_s1a_summaries(wildcards):
 
 
 def pm_s1a_statuses(wildcards):
+    """The run records of the screened settings (they say which runs diverged)."""
     settings = dict.fromkeys(c.dynamic for c in pm_screened(wildcards))
-    return [PM_S1A_STATUS.format(setting=s, velocity=v) for s in settings for v in PM_VELOCITIES]
+    return [pm_kept_or(PM_S1A_KEPT.format(setting=s, velocity=v), PM_S1A_RECORD.format(setting=s, velocity=v))
+            for s in settings for v in PM_VELOCITIES]
 
 
 def pm_run_sets(wildcards):
@@ -70,6 +110,3 @@ def pm_run_sets(wildcards):
     return " ".join([PM_MESH_SET, cdem.studies.ensemble.set_args(PM_SETTINGS[wildcards.setting].run_sets())])
 
 
-def pm_present_test(wildcards, input):
-    """Shell test: every run of the summary has a non-empty file (none diverged)."""
-    return " && ".join(f"[ -s '{p}' ]" for p in input.runs)

@@ -60,12 +60,19 @@ FACTOR_KEYS = (
     ("numerics", "local_damping"),
     ("numerics", "fragment_rule"),
 )
-#: Keys a stage itself sets (its mesh, the velocity of each run): not factors, not A5 differences.
+#: Keys a stage itself sets (its mesh and time integration, the velocity of each run): not
+#: factors, not A5 differences (Amendment 2.2: S1b and S2 run the numerics the accuracy
+#: check adopts; S1a's rescoring pins the numerics S1a ran with).
 STAGE_KEYS = (
     ("mesh", "element_size"),
     ("mesh", "target_tets"),
     ("mesh", "seed"),
+    ("mesh", "gmsh_seed"),
     ("mesh", "optimize"),
+    ("numerics", "time_step_method"),
+    ("numerics", "time_step_factor"),
+    ("numerics", "mass_scaling_dt"),
+    ("numerics", "mass_scaling_ratio"),
     ("scene", "velocities"),
 )
 

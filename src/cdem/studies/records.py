@@ -44,8 +44,10 @@ class RecordError(ValueError):
 
 
 def _keys_attrs(keys):
-    return {f"record_{k}": (float(v) if isinstance(v, int | float) and not isinstance(v, bool) else str(v))
-            for k, v in keys.items()}
+    return {
+        f"record_{k}": (float(v) if isinstance(v, int | float) and not isinstance(v, bool) else str(v))
+        for k, v in keys.items()
+    }
 
 
 def run_record(run_path, fragment_paths: dict, keys: dict, status: dict | None = None) -> xr.Dataset:
@@ -78,13 +80,17 @@ def run_record(run_path, fragment_paths: dict, keys: dict, status: dict | None =
     for name in HISTORIES:
         var = run[name]
         data[f"{name}_history"] = xr.Variable(
-            ("time",), np.asarray(var.values, np.float32),  # 7 digits are plenty for a history
+            ("time",),
+            np.asarray(var.values, np.float32),  # 7 digits are plenty for a history
             dict(units=var.attrs.get("units", "1"), long_name=f"{var.attrs.get('long_name', name)} (history)"),
         )
     coords = {
         "fragment_rule": xr.Variable(("fragment_rule",), np.array(rules, object), {"long_name": "fragment rule"}),
-        "time": xr.Variable(("time",), np.asarray(run["time"].values, float),
-                            {"units": "s", "long_name": "time since first contact (output times)"}),
+        "time": xr.Variable(
+            ("time",),
+            np.asarray(run["time"].values, float),
+            {"units": "s", "long_name": "time since first contact (output times)"},
+        ),
     }
     for dim in first.dims:
         if dim != "impact_velocity" and dim in first.coords:
@@ -181,7 +187,9 @@ def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
     summary = xr.concat([rows[k] for k in order], dim="impact_velocity", data_vars="all", coords="minimal")
     summary = summary.assign_coords(
         impact_velocity=xr.Variable(
-            ("impact_velocity",), np.array([velocities[k] for k in order]), {"units": "m s-1", "long_name": "impact velocity"}
+            ("impact_velocity",),
+            np.array([velocities[k] for k in order]),
+            {"units": "m s-1", "long_name": "impact velocity"},
         )
     )
     study_cfg = json.loads(json.dumps(cfg0))
