@@ -474,7 +474,42 @@ def test_dry_run_gates(tmp_path):
     assert proc.returncode == 0, proc.stderr + proc.stdout
     out = proc.stdout + proc.stderr
     assert "paper_match_gate" in out and "paper_match_a3" in out
-    assert "paper_match_s1a_run" not in out
+    assert "paper_match_run" not in out
+
+
+def _clone_with_kept_gates(tmp_path):
+    """A copy of the repository (no results, no .snakemake, as a fresh clone) with kept
+    S1a gate results (the classical damping fails A4, as in S1a; A3 passes)."""
+    from test_triggers import _copy_repository  # the copy the rerun-trigger tests use
+
+    repo = tmp_path / "clone"
+    repo.mkdir()
+    _copy_repository(repo)
+    shutil.rmtree(repo / "docs" / "paper_match" / "records", ignore_errors=True)
+    kept = repo / "docs" / "paper_match" / "records" / "s1a"
+    (kept / "gates").mkdir(parents=True)
+    for lv in STUDY["factors"]["damping"]:
+        gate = {"damping_level": lv.name, "pass": not lv.name.startswith("cl")}
+        (kept / "gates" / f"{lv.name}.json").write_text(json.dumps(gate))
+    (kept / "a3.xml").write_text(
+        "<testsuite>"
+        + "".join(f'<testcase name="test_measures_are_zero_in_rigid_rotation[{m}]"/>' for m in pm.RATE_MEASURES)
+        + "</testsuite>"
+    )
+    return repo, kept
+
+
+def _dry_run(repo, target):
+    import sys
+
+    from test_workflow import job_counts
+
+    snakemake = Path(sys.executable).with_name("snakemake")
+    proc = subprocess.run(
+        [str(snakemake), "-n", target, "--cores", "2"], cwd=repo, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc, job_counts(proc.stdout)
 
 
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
@@ -483,25 +518,7 @@ def test_a_clone_schedules_only_the_s1a_runs_not_yet_recorded(tmp_path):
     repository (no results, no .snakemake, as a fresh clone) with the gates and every run
     record but two kept, a dry run of S1a schedules no gate, exactly the two runs, their
     fragments (both rules) and records, the summaries and the table."""
-    import sys
-
-    from test_triggers import _copy_repository  # the copy the rerun-trigger tests use
-    from test_workflow import job_counts
-
-    repo = tmp_path / "clone"
-    repo.mkdir()
-    _copy_repository(repo)
-    kept = repo / "docs" / "paper_match" / "records" / "s1a"
-    shutil.rmtree(kept, ignore_errors=True)
-    (kept / "gates").mkdir(parents=True)
-    for lv in STUDY["factors"]["damping"]:  # the classical damping fails A4, as in S1a
-        gate = {"damping_level": lv.name, "pass": not lv.name.startswith("cl")}
-        (kept / "gates" / f"{lv.name}.json").write_text(json.dumps(gate))
-    (kept / "a3.xml").write_text(
-        "<testsuite>"
-        + "".join(f'<testcase name="test_measures_are_zero_in_rigid_rotation[{m}]"/>' for m in pm.RATE_MEASURES)
-        + "</testsuite>"
-    )
+    repo, kept = _clone_with_kept_gates(tmp_path)
     settings = sorted({c.dynamic for c in pm.candidates(STUDY["factors"]) if not c.damping_level.startswith("cl")})
     assert len(settings) == 32
     missing = {("centroid-max-rel0.05", "100"), ("spring-current-cd0", "25")}
@@ -510,17 +527,78 @@ def test_a_clone_schedules_only_the_s1a_runs_not_yet_recorded(tmp_path):
             if (s, v) not in missing:
                 (kept / s).mkdir(exist_ok=True)
                 (kept / s / f"v{v}.nc").write_bytes(b"kept record")
-    snakemake = Path(sys.executable).with_name("snakemake")
-    proc = subprocess.run(
-        [str(snakemake), "-n", "paper_match_s1a", "--cores", "2"], cwd=repo, capture_output=True, text=True, timeout=300
-    )
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    counts = job_counts(proc.stdout)
+    proc, counts = _dry_run(repo, "paper_match_s1a")
     assert "paper_match_gate" not in counts and "paper_match_a3" not in counts
-    assert counts["paper_match_s1a_run"] == 2
-    assert counts["paper_match_s1a_fragments"] == 4
-    assert counts["paper_match_s1a_record"] == 2
-    assert counts["paper_match_s1a_summary"] == 64  # 32 settings x 2 rules, from the records
-    assert counts["paper_match_s1a_table"] == 1
+    assert counts["paper_match_run"] == 2
+    assert counts["paper_match_fragments"] == 4
+    assert counts["paper_match_record"] == 2
+    assert counts["paper_match_summary"] == 64  # 32 settings x 2 rules, from the records
+    assert counts["paper_match_table"] == 1
     out = proc.stdout
     assert "s1a/runs/centroid-max-rel0.05/v100.nc" in out and "s1a/runs/spring-current-cd0/v25.nc" in out
+
+
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+def test_s1b_runs_the_s1a_selection_and_today_from_the_kept_table(tmp_path):
+    """S1b takes its candidates from the kept S1a table (no S1a job at all) and adds today's
+    model; with every S1b record kept but one, only that run is scheduled."""
+    import pandas as pd
+
+    repo, kept = _clone_with_kept_gates(tmp_path)
+    cfg = repo / "config" / "paper_match.yaml"
+    cfg.write_text(cfg.read_text() + "\n# test: a stage mesh for S1b\n")
+    text = cfg.read_text().replace(
+        "mesh:\n", "mesh:\n  s1b: {mesh.element_size: 3.0e-3, numerics.time_step_method: power}\n", 1
+    )
+    cfg.write_text(text)
+    chosen = ["centroid-max-rel0.05-2of3", "face-max-cd0-all3", "centroid-max-rel0.05-all3"]
+    names = [c.name for c in pm.candidates(STUDY["factors"])]
+    pd.DataFrame({"candidate": names, "selected": [int(n in chosen) for n in names]}).to_csv(
+        kept / "table.csv", index=False
+    )
+    s1b = kept.parent / "s1b"
+    settings = ["centroid-max-rel0.05", "face-max-cd0", "spring-current-cl0.05"]  # + today's
+    for s in settings:
+        (s1b / s).mkdir(parents=True)
+        for v in ("25", "50", "75", "100", "125", "150"):
+            if (s, v) != ("spring-current-cl0.05", "150"):
+                (s1b / s / f"v{v}.nc").write_bytes(b"kept record")
+    proc, counts = _dry_run(repo, "paper_match_s1b")
+    assert "paper_match_gate" not in counts and "paper_match_a3" not in counts
+    assert counts["paper_match_run"] == 1 and counts["paper_match_record"] == 1
+    assert counts["paper_match_summary"] == 4  # the 3 chosen and today's (all3)
+    assert counts["paper_match_table"] == 1  # S1b's only: S1a's is kept
+    assert counts["paper_match_mesh"] == 1
+    assert "s1b/runs/spring-current-cl0.05/v150.nc" in proc.stdout
+    assert "numerics.time_step_method" in proc.stdout  # the stage's numerics reach the run
+    assert "--stage s1b" in proc.stdout
+
+
+def test_stage_candidates_from_the_previous_table():
+    import pandas as pd
+
+    names = [c.name for c in pm.candidates(STUDY["factors"])]
+    sel = ["face-max-cd0-all3", "spring-current-cl0.05-all3"]
+    table = pd.DataFrame({"candidate": names, "selected": [int(n in sel) for n in names]})
+    got = [c.name for c in pm.stage_candidates(STUDY, "s1b", table)]
+    assert sorted(got) == ["face-max-cd0-all3", "spring-current-cl0.05-all3"]  # today's not repeated
+    table["selected"] = [int(n == "face-max-cd0-all3") for n in names]
+    got = [c.name for c in pm.stage_candidates(STUDY, "s1b", table)]
+    assert got == ["face-max-cd0-all3", "spring-current-cl0.05-all3"]  # today's added
+    with pytest.raises(pm.EnsembleInputError, match="no candidate selected"):
+        pm.stage_candidates(STUDY, "s1b", table.assign(selected=0))
+    with pytest.raises(pm.EnsembleInputError, match="no column"):
+        pm.stage_candidates(STUDY, "s1b", table.drop(columns="selected"))
+    with pytest.raises(pm.EnsembleInputError, match="from the gates"):
+        pm.stage_candidates(STUDY, "s1a", table)
+
+
+def test_s1b_table_selects_top_s1b():
+    good, close = cand("face-max-rel0.02-all3"), cand("face-max-cd0-all3")
+    summaries = {
+        good.name: summary(cfg=candidate_cfg(good)),
+        close.name: summary({("d50", 100.0): 4.19e-3}, cfg=candidate_cfg(close)),
+    }
+    t = pm.build_table(dict(STUDY, top_s1b=1), summaries, passing_gates(), A3_ALL, today_cfg(), stage="s1b")
+    assert t.attrs["stage"] == "s1b" and t.attrs["top"] == 1
+    assert int(t["selected"].sel(candidate=good.name)) == 1 and int(t["selected"].sel(candidate=close.name)) == 0

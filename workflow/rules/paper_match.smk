@@ -8,7 +8,10 @@
 #                                           # whose damping level passed A4 and whose rate
 #                                           # measure passed A3, x 6 velocities, fragments
 #                                           # under both rules, summaries, the table
-#   snakemake paper_match --cores 2         # the stage of config/paper_match.yaml (s1a)
+#   snakemake paper_match_s1b --cores 2     # S1b: the S1a table's selected candidates and
+#                                           # today's model on the stage's mesh and numerics
+#                                           # (mesh.s1b of config/paper_match.yaml)
+#   snakemake paper_match --cores 2         # the stage of config/paper_match.yaml
 #
 # The gates are Snakemake checkpoints: the DAG of the runs is built from their results,
 # so one command is enough (the first is for looking at the gates before spending the
@@ -19,17 +22,18 @@
 # fragments and summary files are left empty and its status JSON says why; the table
 # marks the candidate inadmissible (A2).  Any other failure fails the job.
 #
-# Outputs under <results>/paper_match/: s1a/mesh.nc, s1a/a3.xml, s1a/gates/<level>.json,
-# s1a/runs/<setting>/v<velocity>.{nc,status.json}, s1a/fragments/<setting>/<rule>/
-# v<velocity>.nc, records/s1a/<setting>/v<velocity>.nc, s1a/summaries/<setting>/<rule>.nc,
-# s1a.{nc,csv,md}.
+# Outputs under <results>/paper_match/: s1a/a3.xml, s1a/gates/<level>.json, and per stage
+# <stage>/mesh.nc, <stage>/runs/<setting>/v<velocity>.{nc,status.json}, <stage>/fragments/
+# <setting>/<rule>/v<velocity>.nc, records/<stage>/<setting>/v<velocity>.nc,
+# <stage>/summaries/<setting>/<rule>.nc, <stage>.{nc,csv,md}.
 #
 # Nothing is lost between sessions (Amendment 2.4): each run is reduced to a compact record
 # (cdem study record: both fragment rules' summary values, the histories, config, code
 # version; ~20 kB) and the gates' results, and each is copied to docs/paper_match/records/
-# as it is made.  Commit those copies as batches finish: a kept copy stands for its job,
-# so a fresh clone schedules only the gates and runs not yet recorded, and the summaries
-# and the table are rebuilt from the records.  Every setting but
+# as it is made, and so is each stage's table (table.csv: the next stage reads its
+# selection from it).  Commit those copies as batches finish: a kept copy stands for its
+# job, so a fresh clone schedules only the gates and runs not yet recorded, and the
+# summaries and the tables are rebuilt from the records.  Every setting but
 # the four factors is today's (config/config.yaml: A5 compares against it, so run the
 # study without --config/--configfile overrides of the cdem sections).
 
@@ -37,6 +41,7 @@ include: "paper_match_common.smk"
 
 
 wildcard_constraints:
+    stage="|".join(_pm.STAGES),
     setting=r"(spring|face|principal|centroid)-(current|max)-(cd0|cl[0-9.]+|rel[0-9.]+)",
     rule=r"any_spring_intact|two_of_three_broken",
     level=r"cd0|cl[0-9.]+|rel[0-9.]+",
@@ -44,7 +49,7 @@ wildcard_constraints:
 
 rule paper_match:
     input:
-        pm_require_velocities(*PM_STAGE_OUTPUTS[PM["stage"]]),
+        pm_require_velocities(*pm_stage_outputs(PM["stage"])),
 
 
 rule paper_match_gates:
@@ -55,7 +60,12 @@ rule paper_match_gates:
 
 rule paper_match_s1a:
     input:
-        pm_require_velocities(PM_S1A_TABLE, PM_S1A_CSV, PM_S1A_MARKDOWN),
+        pm_require_velocities(*pm_stage_outputs("s1a")),
+
+
+rule paper_match_s1b:
+    input:
+        pm_require_velocities(*pm_stage_outputs("s1b")),
 
 
 rule paper_match_warmup:
@@ -85,19 +95,19 @@ rule paper_match_warmup:
         " --threads {threads} --quiet -o {output.run} > {log} 2>&1"
 
 
-rule paper_match_s1a_mesh:
+rule paper_match_mesh:
     input:
         cfg=MESH_CONFIG,
     output:
-        mesh=PM_S1A_MESH,
+        mesh=PM_MESH,
     params:
-        sets=PM_MESH_SET,
+        sets=lambda wildcards: PM_STAGE_SETS[wildcards.stage],
         code=code_version("mesh"),
     threads: 1
     log:
-        logfile("paper_match", "s1a", "mesh.log"),
+        logfile("paper_match", "{stage}", "mesh.log"),
     benchmark:
-        benchfile("paper_match", "s1a", "mesh.tsv")
+        benchfile("paper_match", "{stage}", "mesh.tsv")
     conda:
         "../envs/cdem.yaml"
     shell:
@@ -156,14 +166,14 @@ checkpoint paper_match_gate:
         " && mkdir -p $(dirname {params.kept}) && cp {output.gate} {params.kept}"
 
 
-rule paper_match_s1a_run:
+rule paper_match_run:
     input:
         cfg=RUN_CONFIG,
-        mesh=PM_S1A_MESH,
+        mesh=PM_MESH,
         numba_cache=PM_WARM,
     output:
-        run=PM_S1A_RUN,
-        status=PM_S1A_STATUS,
+        run=PM_RUN,
+        status=PM_STATUS,
     params:
         velocity=lambda wildcards: PM_VELOCITIES[wildcards.velocity],
         sets=pm_run_sets,
@@ -172,9 +182,9 @@ rule paper_match_s1a_run:
         code=code_version("sim"),
     threads: PM["threads_per_run"]
     log:
-        logfile("paper_match", "s1a", "runs", "{setting}", "v{velocity}.log"),
+        logfile("paper_match", "{stage}", "runs", "{setting}", "v{velocity}.log"),
     benchmark:
-        benchfile("paper_match", "s1a", "runs", "{setting}", "v{velocity}.tsv")
+        benchfile("paper_match", "{stage}", "runs", "{setting}", "v{velocity}.tsv")
     conda:
         "../envs/cdem.yaml"
     shell:
@@ -186,18 +196,18 @@ rule paper_match_s1a_run:
         " --run {output.run} --log {log} -o {output.status} 2>> {log}"
 
 
-rule paper_match_s1a_fragments:
+rule paper_match_fragments:
     input:
-        run=PM_S1A_RUN,
+        run=PM_RUN,
     output:
-        fragments=PM_S1A_FRAGMENTS,
+        fragments=PM_FRAGMENTS,
     params:
         code=code_version("post"),
     threads: 1
     log:
-        logfile("paper_match", "s1a", "fragments", "{setting}", "{rule}", "v{velocity}.log"),
+        logfile("paper_match", "{stage}", "fragments", "{setting}", "{rule}", "v{velocity}.log"),
     benchmark:
-        benchfile("paper_match", "s1a", "fragments", "{setting}", "{rule}", "v{velocity}.tsv")
+        benchfile("paper_match", "{stage}", "fragments", "{setting}", "{rule}", "v{velocity}.tsv")
     conda:
         "../envs/cdem.yaml"
     shell:
@@ -206,75 +216,77 @@ rule paper_match_s1a_fragments:
         " else : > {output.fragments}; echo 'run diverged: empty placeholder' > {log}; fi"
 
 
-rule paper_match_s1a_record:
+rule paper_match_record:
     # the compact record of one run (Amendment 2.4), kept as a copy under docs/ (commit it)
     input:
-        run=PM_S1A_RUN,
-        status=PM_S1A_STATUS,
-        fragments=expand(PM_S1A_FRAGMENTS, rule=_pm.FRAGMENT_RULES, allow_missing=True),
+        run=PM_RUN,
+        status=PM_STATUS,
+        fragments=expand(PM_FRAGMENTS, rule=_pm.FRAGMENT_RULES, allow_missing=True),
     output:
-        record=PM_S1A_RECORD,
+        record=PM_RECORD,
     params:
         rules=" ".join(_pm.FRAGMENT_RULES),
-        kept=lambda wildcards: PM_S1A_KEPT.format(**wildcards),
+        kept=lambda wildcards: PM_KEPT.format(**wildcards),
         code=code_version("post", "studies"),
     threads: 1
     log:
-        logfile("paper_match", "s1a", "records", "{setting}", "v{velocity}.log"),
+        logfile("paper_match", "{stage}", "records", "{setting}", "v{velocity}.log"),
     benchmark:
-        benchfile("paper_match", "s1a", "records", "{setting}", "v{velocity}.tsv")
+        benchfile("paper_match", "{stage}", "records", "{setting}", "v{velocity}.tsv")
     conda:
         "../envs/cdem.yaml"
     shell:
         "cdem study record --run {input.run} --fragments {input.fragments} --rules {params.rules}"
-        " --status {input.status} --key stage=s1a --key setting={wildcards.setting}"
+        " --status {input.status} --key stage={wildcards.stage} --key setting={wildcards.setting}"
         " --key velocity={wildcards.velocity} -o {output.record} > {log} 2>&1"
         " && mkdir -p $(dirname {params.kept}) && cp {output.record} {params.kept}"
 
 
-rule paper_match_s1a_summary:
+rule paper_match_summary:
     # the summary of one candidate (setting x rule) rebuilt from its runs' records; empty
     # when a run diverged
     input:
-        records=pm_s1a_records_of,
+        records=pm_records_of,
     output:
-        summary=PM_S1A_SUMMARY,
+        summary=PM_SUMMARY,
     params:
         code=code_version("post", "studies"),
     threads: 1
     log:
-        logfile("paper_match", "s1a", "summaries", "{setting}", "{rule}.log"),
+        logfile("paper_match", "{stage}", "summaries", "{setting}", "{rule}.log"),
     benchmark:
-        benchfile("paper_match", "s1a", "summaries", "{setting}", "{rule}.tsv")
+        benchfile("paper_match", "{stage}", "summaries", "{setting}", "{rule}.tsv")
     conda:
         "../envs/cdem.yaml"
     shell:
         "cdem study records-summary --records {input.records} --rule {wildcards.rule} -o {output.summary} > {log} 2>&1"
 
 
-rule paper_match_s1a_table:
+checkpoint paper_match_table:
+    # a checkpoint: the next stage's candidates are read from this table (or its kept copy)
     input:
-        unpack(pm_s1a_gate_inputs),
+        unpack(pm_gate_inputs),
         study=PM_CONFIG_FILE,
         today=PM_TODAY_FILE,
-        summaries=pm_s1a_summaries,
-        status=pm_s1a_statuses,
+        summaries=pm_summaries,
+        status=pm_statuses,
     output:
-        table=PM_S1A_TABLE,
-        csv=PM_S1A_CSV,
-        markdown=PM_S1A_MARKDOWN,
+        table=PM_TABLE,
+        csv=PM_CSV,
+        markdown=PM_MARKDOWN,
     params:
-        candidates=lambda wildcards: " ".join(c.name for c in pm_screened(wildcards)),
+        candidates=lambda wildcards: " ".join(c.name for c in pm_candidates(wildcards.stage)),
+        kept=lambda wildcards: PM_TABLE_KEPT.format(stage=wildcards.stage),
         code=code_version("studies", "post"),
     threads: 1
     log:
-        logfile("paper_match", "s1a", "table.log"),
+        logfile("paper_match", "{stage}", "table.log"),
     benchmark:
-        benchfile("paper_match", "s1a", "table.tsv")
+        benchfile("paper_match", "{stage}", "table.tsv")
     conda:
         "../envs/cdem.yaml"
     shell:
-        "cdem study paper-match --study {input.study} --today {input.today} --a3 {input.a3}"
-        " --gates {input.gates} --candidates {params.candidates} --summaries {input.summaries}"
+        "cdem study paper-match --study {input.study} --stage {wildcards.stage} --today {input.today}"
+        " --a3 {input.a3} --gates {input.gates} --candidates {params.candidates} --summaries {input.summaries}"
         " --status {input.status} -o {output.table} --csv {output.csv} --markdown {output.markdown}"
-        " > {log} 2>&1"
+        " > {log} 2>&1 && mkdir -p $(dirname {params.kept}) && cp {output.csv} {params.kept}"

@@ -14,7 +14,8 @@ PM_MISSING = [v for v in PM_VELOCITIES if v not in VELOCITIES]
 PM_CANDIDATES = _pm.candidates(PM["factors"])
 PM_SETTINGS = {c.dynamic: c for c in _pm.dynamic_candidates(PM["factors"])}
 PM_LEVELS = {lv.name: lv for lv in PM["factors"]["damping"]}
-PM_MESH_SET = cdem.studies.ensemble.set_args(PM["mesh"]["s1a"])
+PM_STAGE_SETS = {stage: cdem.studies.ensemble.set_args(sets) for stage, sets in PM["mesh"].items()}
+PM_MESH_SET = PM_STAGE_SETS["s1a"]  # the gates run on the S1a mesh (Amendment 1.2)
 PM_GATE = PM["gate"]
 
 PM_WARM = res("paper_match", "warmup", "run.nc")
@@ -22,23 +23,29 @@ PM_S1A_MESH = res("paper_match", "s1a", "mesh.nc")
 PM_S1A_A3 = res("paper_match", "s1a", "a3.xml")
 PM_S1A_GATE = res("paper_match", "s1a", "gates", "{level}.json")
 PM_S1A_GATES = expand(PM_S1A_GATE, level=list(PM_LEVELS))
-PM_S1A_RUN = res("paper_match", "s1a", "runs", "{setting}", "v{velocity}.nc")
-PM_S1A_STATUS = res("paper_match", "s1a", "runs", "{setting}", "v{velocity}.status.json")
-PM_S1A_FRAGMENTS = res("paper_match", "s1a", "fragments", "{setting}", "{rule}", "v{velocity}.nc")
-PM_S1A_SUMMARY = res("paper_match", "s1a", "summaries", "{setting}", "{rule}.nc")
-PM_S1A_TABLE = res("paper_match", "s1a.nc")
-PM_S1A_CSV = res("paper_match", "s1a.csv")
-PM_S1A_MARKDOWN = res("paper_match", "s1a.md")
-PM_STAGE_OUTPUTS = {"s1a": [PM_S1A_TABLE, PM_S1A_CSV, PM_S1A_MARKDOWN]}
+# per stage (s1a, s1b): mesh, runs, fragments, records, summaries, table
+PM_MESH = res("paper_match", "{stage}", "mesh.nc")
+PM_RUN = res("paper_match", "{stage}", "runs", "{setting}", "v{velocity}.nc")
+PM_STATUS = res("paper_match", "{stage}", "runs", "{setting}", "v{velocity}.status.json")
+PM_FRAGMENTS = res("paper_match", "{stage}", "fragments", "{setting}", "{rule}", "v{velocity}.nc")
+PM_SUMMARY = res("paper_match", "{stage}", "summaries", "{setting}", "{rule}.nc")
+PM_TABLE = res("paper_match", "{stage}.nc")
+PM_CSV = res("paper_match", "{stage}.csv")
+PM_MARKDOWN = res("paper_match", "{stage}.md")
 # The compact record of each run (cdem.studies.records), written under results/ and kept
-# as a copy under docs/paper_match/records/ (committed as batches finish), and the kept
-# copies of the gates: a kept copy stands for its job, so a fresh clone schedules only
-# what is not yet recorded (Amendment 2.4)
+# as a copy under docs/paper_match/records/ (committed as batches finish), with the kept
+# copies of the gates and of each stage's table: a kept copy stands for its job, so a
+# fresh clone schedules only what is not yet recorded (Amendment 2.4)
 PM_KEPT_DIR = os.path.join("docs", "paper_match", "records")
-PM_S1A_RECORD = res("paper_match", "records", "s1a", "{setting}", "v{velocity}.nc")
-PM_S1A_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "{setting}", "v{velocity}.nc")
+PM_RECORD = res("paper_match", "records", "{stage}", "{setting}", "v{velocity}.nc")
+PM_KEPT = os.path.join(PM_KEPT_DIR, "{stage}", "{setting}", "v{velocity}.nc")
+PM_TABLE_KEPT = os.path.join(PM_KEPT_DIR, "{stage}", "table.csv")
 PM_S1A_GATE_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "gates", "{level}.json")
 PM_S1A_A3_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "a3.xml")
+
+
+def pm_stage_outputs(stage):
+    return [p.format(stage=stage) for p in (PM_TABLE, PM_CSV, PM_MARKDOWN)]
 
 
 def pm_kept_or(kept, made):
@@ -59,26 +66,54 @@ def pm_a3_file():
     return checkpoints.paper_match_a3.get().output.xml
 
 
-def pm_s1a_gate_inputs(wildcards):
-    return {"a3": pm_kept_or(PM_S1A_A3_KEPT, PM_S1A_A3),
-            "gates": [pm_kept_or(PM_S1A_GATE_KEPT.format(level=lv), PM_S1A_GATE.format(level=lv)) for lv in PM_LEVELS]}
+def pm_gate_inputs(wildcards):
+    return {
+        "a3": pm_kept_or(PM_S1A_A3_KEPT, PM_S1A_A3),
+        "gates": [pm_kept_or(PM_S1A_GATE_KEPT.format(level=lv), PM_S1A_GATE.format(level=lv)) for lv in PM_LEVELS],
+    }
 
 
-def pm_s1a_records_of(wildcards):
+def pm_record_file(stage, setting, velocity):
+    keys = dict(stage=stage, setting=setting, velocity=velocity)
+    return pm_kept_or(PM_KEPT.format(**keys), PM_RECORD.format(**keys))
+
+
+def pm_records_of(wildcards):
     """The records of one setting at every velocity (kept copy or job)."""
-    return [pm_kept_or(PM_S1A_KEPT.format(setting=wildcards.setting, velocity=v),
-                       PM_S1A_RECORD.format(setting=wildcards.setting, velocity=v)) for v in PM_VELOCITIES]
+    return [pm_record_file(wildcards.stage, wildcards.setting, v) for v in PM_VELOCITIES]
 
 
-def pm_screened(wildcards):
+def pm_screened():
     """The candidates of S1a: those whose damping level passed A4 and whose rate measure
-    passed A3 (read from the checkpoints' outputs, so the DAG waits for the gates)."""
+    passed A3 (read from the kept gate results or the checkpoints' outputs, so the DAG
+    waits for the gates)."""
     gates = {}
     for level in PM_LEVELS:
         with open(pm_gate_file(level)) as fh:
             gates[level] = json.load(fh)
     a3 = _pm.a3_from_junit(pm_a3_file())
     return [c for c in PM_CANDIDATES if gates[c.damping_level]["pass"] and a3[c.strain_rate_measure]]
+
+
+def pm_previous_table(stage):
+    """The CSV table of the stage before ``stage`` (kept copy, else the checkpoint's)."""
+    previous = _pm.PREVIOUS_STAGE[stage]
+    kept = PM_TABLE_KEPT.format(stage=previous)
+    if os.path.exists(kept):
+        return kept
+    return checkpoints.paper_match_table.get(stage=previous).output.csv
+
+
+def pm_candidates(stage):
+    """The candidates a stage scores: S1a the screened ones, later stages the ones the
+    previous stage's table selected, with today's model as the reference (section 4)."""
+    if stage == "s1a":
+        return pm_screened()
+    if stage not in PM["mesh"]:
+        raise WorkflowError(
+            f"{PM_CONFIG_FILE}: mesh.{stage} is not set: write the stage's mesh and numerics there "
+            "(a dated amendment in docs/paper_match.md) before running it")
+    return _pm.stage_candidates(PM, stage, pm_previous_table(stage))
 
 
 def pm_require_velocities(*targets):
@@ -94,19 +129,18 @@ def pm_require_velocities(*targets):
     return inputs
 
 
-def pm_s1a_summaries(wildcards):
-    return [PM_S1A_SUMMARY.format(setting=c.dynamic, rule=c.fragment_rule) for c in pm_screened(wildcards)]
+def pm_summaries(wildcards):
+    return [PM_SUMMARY.format(stage=wildcards.stage, setting=c.dynamic, rule=c.fragment_rule)
+            for c in pm_candidates(wildcards.stage)]
 
 
-def pm_s1a_statuses(wildcards):
-    """The run records of the screened settings (they say which runs diverged)."""
-    settings = dict.fromkeys(c.dynamic for c in pm_screened(wildcards))
-    return [pm_kept_or(PM_S1A_KEPT.format(setting=s, velocity=v), PM_S1A_RECORD.format(setting=s, velocity=v))
-            for s in settings for v in PM_VELOCITIES]
+def pm_statuses(wildcards):
+    """The run records of the stage's settings (they say which runs diverged)."""
+    settings = dict.fromkeys(c.dynamic for c in pm_candidates(wildcards.stage))
+    return [pm_record_file(wildcards.stage, s, v) for s in settings for v in PM_VELOCITIES]
 
 
 def pm_run_sets(wildcards):
-    """--set arguments of one run: the stage's mesh, then the setting's four factor keys."""
-    return " ".join([PM_MESH_SET, cdem.studies.ensemble.set_args(PM_SETTINGS[wildcards.setting].run_sets())])
-
-
+    """--set arguments of one run: the stage's mesh and numerics, then the setting's four factor keys."""
+    return " ".join([PM_STAGE_SETS[wildcards.stage],
+                     cdem.studies.ensemble.set_args(PM_SETTINGS[wildcards.setting].run_sets())])

@@ -41,7 +41,11 @@ RATE_MEMORIES = ("current", "max")
 DAMPING_FORMS = ("local", "local_relative")
 FRAGMENT_RULES = ("any_spring_intact", "two_of_three_broken")
 FRAGMENT_RULE_LABELS = {"any_spring_intact": "all3", "two_of_three_broken": "2of3"}
-STAGES = ("s1a",)  # implemented stages (S1b and S2 follow once S1a has been run)
+STAGES = ("s1a", "s1b")  # implemented stages (the refinement check and S2 follow S1b)
+#: The stage whose table chooses each stage's candidates (S1b: the best of S1a, §4 and
+#: Amendment 1.1), and the config key of how many a stage passes on.
+PREVIOUS_STAGE = {"s1b": "s1a"}
+TOP_KEYS = {"s1a": "top_s1a", "s1b": "top_s1b"}
 
 #: Today's model (the bold levels of §1).
 TODAY = dict(
@@ -166,16 +170,19 @@ def load_paper_match_config(path, study_velocities=None):
     from .ensemble import check_sets
 
     data = read_yaml(path)
-    known = {"stage", "top_s1a", "threads_per_run", "velocities", "mesh", "factors", "gate"}
+    known = {"stage", "top_s1a", "top_s1b", "threads_per_run", "velocities", "mesh", "factors", "gate"}
     unknown = set(data) - known
     if unknown:
         raise EnsembleInputError(f"{path}: unknown keys {sorted(unknown)}")
     stage = data.get("stage", "s1a")
     if stage not in STAGES:
         raise EnsembleInputError(f"{path}: stage = {stage!r}: implemented stages are {list(STAGES)}")
-    top = data.get("top_s1a", 8)
-    if not isinstance(top, int) or isinstance(top, bool) or top < 1:
-        raise EnsembleInputError(f"{path}: top_s1a = {top!r}: must be an integer >= 1")
+    tops = {}
+    for key, default in (("top_s1a", 8), ("top_s1b", 3)):
+        top = data.get(key, default)
+        if not isinstance(top, int) or isinstance(top, bool) or top < 1:
+            raise EnsembleInputError(f"{path}: {key} = {top!r}: must be an integer >= 1")
+        tops[key] = top
     threads = data.get("threads_per_run", 1)
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
         raise EnsembleInputError(f"{path}: threads_per_run = {threads!r}: must be an integer >= 1")
@@ -198,8 +205,13 @@ def load_paper_match_config(path, study_velocities=None):
         if not any(abs(v - w) < 1e-9 for w in velocities):
             raise EnsembleInputError(f"{path}: velocities must include {v:g} m/s (targets C1-C6)")
     mesh = data.get("mesh") or {}
-    if not isinstance(mesh, dict) or stage not in mesh:
-        raise EnsembleInputError(f"{path}: mesh must map each stage ({stage} at least) to its mesh settings")
+    if not isinstance(mesh, dict) or "s1a" not in mesh or stage not in mesh:
+        raise EnsembleInputError(
+            f"{path}: mesh must map each stage (s1a, whose mesh the gates run on, and {stage}) to its settings"
+        )
+    unknown_stages = set(mesh) - set(STAGES)
+    if unknown_stages:
+        raise EnsembleInputError(f"{path}: mesh: unknown stages {sorted(unknown_stages)} (stages: {list(STAGES)})")
     mesh = {name: check_sets(path, f"mesh.{name}", sets) for name, sets in mesh.items()}
     factors = data.get("factors") or {}
     if not isinstance(factors, dict) or set(factors) != {
@@ -255,13 +267,41 @@ def load_paper_match_config(path, study_velocities=None):
         raise EnsembleInputError(f"{path}: gate.end_time must be > gate.contact_time")
     return dict(
         stage=stage,
-        top_s1a=top,
+        **tops,
         threads_per_run=threads,
         velocities=velocities,
         mesh=mesh,
         factors=out_factors,
         gate=gate,
     )
+
+
+def today_candidate(factors):
+    """Today's model as a candidate (run in S1b and S2 as the reference whatever its gates say, §4)."""
+    return next(c for c in candidates(factors) if c.is_today)
+
+
+def stage_candidates(study, stage, previous_table=None):
+    """The candidates a stage scores: S1b the ones the S1a table selected, then today's
+    model (``previous_table``: the previous stage's table as a frame or CSV path, the
+    columns ``candidate`` and ``selected``).  S1a's are screened by the gates instead
+    (the workflow's checkpoints)."""
+    import pandas as pd
+
+    if stage not in PREVIOUS_STAGE:
+        raise EnsembleInputError(f"stage {stage!r} takes its candidates from the gates, not from a table")
+    if previous_table is None:
+        raise EnsembleInputError(f"stage {stage}: the {PREVIOUS_STAGE[stage]} table is needed")
+    frame = previous_table if isinstance(previous_table, pd.DataFrame) else pd.read_csv(previous_table)
+    missing = {"candidate", "selected"} - set(frame.columns)
+    if missing:
+        raise EnsembleInputError(f"{previous_table}: not a stage table (no column {sorted(missing)})")
+    known = {c.name: c for c in candidates(study["factors"])}
+    chosen = [known[n] for n in frame.loc[frame["selected"] == 1, "candidate"] if n in known]
+    if not chosen:
+        raise EnsembleInputError(f"{previous_table}: no candidate selected for {stage}")
+    today = today_candidate(study["factors"])
+    return chosen + ([today] if today not in chosen else [])
 
 
 def candidates(factors):
@@ -800,10 +840,9 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
         n_passed[i], distance[i], tie[i] = s["n_passed"], s["distance"], s["tie_break"]
     rank_arr = np.array([ranks.get(nm, 0) for nm in names], np.int64)
     order = sorted((nm for nm in ranks), key=lambda nm: (ranks[nm], nm))
-    top = set(order[: study["top_s1a"]])
-    cutoff_tie = bool(
-        len(order) > study["top_s1a"] and ranks[order[study["top_s1a"] - 1]] == ranks[order[study["top_s1a"]]]
-    )
+    n_top = study[TOP_KEYS[stage]]
+    top = set(order[:n_top])
+    cutoff_tie = bool(len(order) > n_top and ranks[order[n_top - 1]] == ranks[order[n_top]])
     flag = lambda key: np.array([int(adm[nm][key]) for nm in names], np.int8)  # noqa: E731
     cd = ("candidate",)
     data = {
@@ -914,7 +953,7 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
             np.array([int(nm in top) for nm in names], np.int8),
             {
                 "units": "1",
-                "long_name": f"1 for the {study['top_s1a']} best admissible candidates (go on to the next stage)",
+                "long_name": f"1 for the {n_top} best admissible candidates (go on to the next stage)",
             },
         ),
         "target_quantity": xr.Variable(
@@ -966,7 +1005,7 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
     attrs.update(
         title=f"Paper-match identification study, stage {stage} (docs/paper_match.md)",
         stage=stage,
-        top=int(study["top_s1a"]),
+        top=int(n_top),
         selection_tie_at_cutoff=int(cutoff_tie),
         velocities=json.dumps(study["velocities"]),
         mesh_settings=json.dumps(study["mesh"].get(stage, [])),
@@ -1088,6 +1127,7 @@ def write_table(
     today_path=None,
     status_paths=(),
     study_velocities=None,
+    stage=None,
 ):
     """Read the inputs, build the table (:func:`build_table`), write netCDF (+ CSV, markdown).
 
@@ -1114,7 +1154,9 @@ def write_table(
     a3 = a3_from_junit(a3_path) if a3_path else None
     today = load_config(today_path, ()) if today_path else None
     statuses = [_status(p) for p in status_paths]
-    table = build_table(study, summaries, gates, a3, today, statuses=statuses)
+    if stage is not None and stage not in STAGES:
+        raise EnsembleInputError(f"stage {stage!r}: implemented stages are {list(STAGES)}")
+    table = build_table(study, summaries, gates, a3, today, stage=stage, statuses=statuses)
     write_netcdf_atomic(table, out_path)
     if csv_path:
         table_frame(table).to_csv(csv_path, index=False, float_format="%.6g")
