@@ -133,3 +133,41 @@ def test_cli_record_and_summary(study, tmp_path):
     from cdem.studies.paper_match import _status
 
     assert _status(d) == dict(setting="", velocity=50.0, diverged=True, message="run diverged at 3 us")
+
+
+def _tiny_run(tmp_path, name, *sets):
+    from cdem.cli import main
+
+    mesh = tmp_path / "mesh.nc"
+    if not mesh.exists():
+        assert main(["mesh", "--set", "mesh.element_size=0.003", "-o", str(mesh)]) == 0
+    out = tmp_path / f"{name}.nc"
+    args = ["run", "--mesh", str(mesh), "--velocity", "150", "--set", "scene.duration=4e-6"]
+    assert main([*args, "--set", "scene.output_interval=1e-6", *sets, "--threads", "1", "--quiet", "-o", str(out)]) == 0
+    return out
+
+
+def test_peak_strength_gains_of_a_run(tmp_path):
+    """Eq. (5) with both rate exponents 0 freezes every reached peak at the static strength:
+    the gains are exactly 1; with the paper's exponents they are above 1.  The record keeps them."""
+    import xarray as xr
+
+    static = xr.load_dataset(
+        _tiny_run(
+            tmp_path, "static", "--set", "material.rate_exponent_tensile=0", "--set", "material.rate_exponent_shear=0"
+        )
+    )
+    assert static["softened_tensile_fraction"] > 0  # something softened at 150 m/s
+    for s in ("median", "mean", "p90"):
+        assert float(static[f"peak_tensile_gain_{s}"]) == 1.0
+    rate = _tiny_run(tmp_path, "rate")
+    ds = xr.load_dataset(rate)
+    assert float(ds["peak_tensile_gain_median"]) > 1.0
+    assert float(ds["peak_tensile_gain_p90"]) >= float(ds["peak_tensile_gain_median"])
+    from cdem.cli import main
+
+    frag = tmp_path / "frag.nc"
+    assert main(["fragments", str(rate), "-o", str(frag)]) == 0
+    r = rec.run_record(rate, {"any_spring_intact": frag}, dict(setting="spring-current-cl0.05"))
+    assert float(r["peak_tensile_gain_median"]) == float(ds["peak_tensile_gain_median"])
+    assert r["peak_tensile_gain_median"].attrs["units"] == "1"

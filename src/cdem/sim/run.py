@@ -96,7 +96,7 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
             "impact_velocity is the speed)",
         },
     )
-    for name, (val, units, long_name) in cohesive_zone(sim).items():
+    for name, (val, units, long_name) in {**cohesive_zone(sim), **peak_strength_gains(sim)}.items():
         v[name] = ((), val, {"units": units, "long_name": long_name})
     # final state
     f_dt, f_dc = sim.damage_factors()
@@ -221,6 +221,36 @@ def snapshot_variables(sim) -> dict:
             {"units": "1", "long_name": "shear damage factor F_dc at each snapshot (eq. 21)"},
         ),
     }
+
+
+def peak_strength_gains(sim) -> dict:
+    """How much eq. (5) raised the strengths that were reached: σt_peak/σt0 and c_peak/c0
+    (median, mean, 90th percentile) over the springs whose softening started, and the
+    share of springs that started softening.  A rate law whose gains grow without bound
+    under mesh refinement is not a material property (docs/paper_match.md, Amendment 2.3).
+    Returns the dataset scalars (NaN where no spring softened)."""
+    p = sim.params
+    n = max(1, sim.peak_t.size)
+    out = {}
+    for key, word, peaks, soft, static in (
+        ("tensile", "tensile strength sigma_t_peak / sigma_t0", sim.peak_t, sim.softening_t, p.tensile_strength),
+        ("cohesion", "cohesion c_peak / c0", sim.peak_c, sim.softening_c, p.cohesion),
+    ):
+        gains = peaks[soft != 0] / static if static > 0 else np.zeros(0)
+        stats = (np.median(gains), gains.mean(), np.quantile(gains, 0.9)) if gains.size else (math.nan,) * 3
+        for stat, value in zip(("median", "mean", "p90"), stats):
+            label = {"median": "median", "mean": "mean", "p90": "90th percentile"}[stat]
+            out[f"peak_{key}_gain_{stat}"] = (
+                float(value),
+                "1",
+                f"{label} over the springs that started softening of the frozen peak {word} (eq. 5)",
+            )
+        out[f"softened_{key}_fraction"] = (
+            float(np.count_nonzero(soft)) / n,
+            "1",
+            f"share of the interface springs whose {key} softening started",
+        )
+    return out
 
 
 def cohesive_zone(sim) -> dict:

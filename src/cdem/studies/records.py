@@ -34,6 +34,15 @@ from cdem.variables import ENERGY_NAMES
 KIND = "run_record"
 #: Run histories kept at the output times.
 HISTORIES = (*ENERGY_NAMES, "energy_residual", "fracture_degree", "damage_degree")
+#: Run scalars kept beside the summary's: the rate law's peak-strength gains and the
+#: cohesive-zone resolution (the refinement check of docs/paper_match.md, Amendment 2.3).
+RUN_SCALARS = tuple(f"peak_{k}_gain_{s}" for k in ("tensile", "cohesion") for s in ("median", "mean", "p90")) + (
+    "softened_tensile_fraction",
+    "softened_cohesion_fraction",
+    "cohesive_zone_length",
+    "cohesive_zone_resolution",
+    "element_length",
+)
 #: Summary variables not kept per record: the paper's own numbers (constants of the
 #: summary) and the file names of a study directory.
 _NOT_KEPT = ("run_file", "fragments_file", "paper_behaviour")
@@ -77,6 +86,13 @@ def run_record(run_path, fragment_paths: dict, keys: dict, status: dict | None =
         stacked = np.stack([np.asarray(s[name].values)[0] for s in summaries])
         data[name] = xr.Variable(("fragment_rule", *var.dims[1:]), stacked, dict(var.attrs))
     run = open_cdem_dataset(run_path, "run")
+    for name in RUN_SCALARS:  # NaN where a run file predates the variable
+        var = run[name] if name in run.variables else None
+        data[name] = xr.Variable(
+            (),
+            float(var.values) if var is not None else math.nan,
+            dict(var.attrs) if var is not None else {"units": "1", "long_name": f"{name} (not in the run file)"},
+        )
     for name in HISTORIES:
         var = run[name]
         data[f"{name}_history"] = xr.Variable(
