@@ -602,3 +602,89 @@ def test_s1b_table_selects_top_s1b():
     t = pm.build_table(dict(STUDY, top_s1b=1), summaries, passing_gates(), A3_ALL, today_cfg(), stage="s1b")
     assert t.attrs["stage"] == "s1b" and t.attrs["top"] == 1
     assert int(t["selected"].sel(candidate=good.name)) == 1 and int(t["selected"].sel(candidate=close.name)) == 0
+
+
+def _record(stage, setting, velocity, n_tets, gain):
+    rules = ("any_spring_intact", "two_of_three_broken")
+    return xr.Dataset(
+        {
+            "n_tets": (("fragment_rule",), np.full(2, n_tets)),
+            "peak_tensile_gain_median": ((), gain),
+            "peak_cohesion_gain_median": ((), 1.0),
+            "peak_tensile_gain_p90": ((), 2 * gain),
+        },
+        coords={"fragment_rule": list(rules)},
+        attrs=dict(
+            record_stage=stage, record_setting=setting, impact_velocity=velocity, diverged=0, cdem_kind="run_record"
+        ),
+    )
+
+
+def test_refinement_table_recovers_the_gain_exponent():
+    """Gains made to grow as h^-s with h ~ n_tets^(-1/3): the table's exponent is s; a
+    constant gain has s = 0; scores per stage come from the stage tables."""
+    from cdem.studies.refinement import refinement_markdown, refinement_table
+
+    drifting, steady = cand("face-max-rel0.02-all3"), cand("centroid-max-cd0-2of3")
+    tets = {"ref2k": 2600, "ref11k": 11400, "ref80k": 79900}
+    tables, records = {}, []
+    for st, n in tets.items():
+        summaries = {
+            drifting.name: summary(cfg=candidate_cfg(drifting), velocities=[25.0, 50.0, 100.0]),
+            steady.name: summary(
+                {("d50", 100.0): 5e-3},
+                cfg=candidate_cfg(steady),
+                velocities=[25.0, 50.0, 100.0],
+                rule="two_of_three_broken",
+            ),
+        }
+        tables[st] = pm.build_table(STUDY, summaries, passing_gates(), A3_ALL, today_cfg(), stage=st)
+        for v in (25.0, 50.0, 100.0):
+            h = n ** (-1 / 3)
+            records.append(_record(st, drifting.dynamic, v, n, 1.5 * (h / 2600 ** (-1 / 3)) ** -0.4))
+            records.append(_record(st, steady.dynamic, v, n, 1.2))
+    t = refinement_table(tables, records)
+    assert list(t["stage"].values) == ["ref2k", "ref11k", "ref80k"]
+    np.testing.assert_array_equal(t["n_tets"].values, [2600, 11400, 79900])
+    s = t["peak_tensile_gain_median_exponent"]
+    np.testing.assert_allclose(s.sel(candidate=drifting.name).values, 0.4, rtol=1e-9)
+    np.testing.assert_allclose(s.sel(candidate=steady.name).values, 0.0, atol=1e-12)
+    assert (t["targets_passed"].sel(candidate=drifting.name).values == 6).all()
+    assert (t["targets_passed"].sel(candidate=steady.name).values == 5).all()  # C6 missed
+    assert int(tables["ref80k"]["selected"].sel(candidate=drifting.name)) == 1  # top_s2
+    assert int(tables["ref2k"]["selected"].sum()) == 0  # the coarser meshes select none
+    md = refinement_markdown(t)
+    assert "| face-max-rel0.02-all3 | 100 | 1.5 |" in md and "| 0.4 |" in md
+
+
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+def test_refinement_check_runs_the_best_of_each_pair_at_the_calibration_velocities(tmp_path):
+    """The refinement stages take the best admissible candidate of each measure x memory
+    pair from the kept S1a table (and today's model), at 25, 50 and 100 m/s only."""
+    import pandas as pd
+
+    repo, kept = _clone_with_kept_gates(tmp_path)
+    cfg = repo / "config" / "paper_match.yaml"
+    meshes = (
+        "  ref2k: {mesh.element_size: 3.0e-3}\n  ref11k: {mesh.element_size: 2.0e-3}\n"
+        "  ref80k: {mesh.element_size: 1.5e-3}\n"
+    )
+    cfg.write_text(cfg.read_text().replace("mesh:\n", "mesh:\n" + meshes, 1))
+    rows = [  # two of the pair face/max; the better one goes on
+        ("face-max-cd0-all3", 2, 1, "face", "max"),
+        ("face-max-rel0.05-2of3", 5, 1, "face", "max"),
+        ("centroid-max-rel0.05-2of3", 1, 1, "centroid", "max"),
+        ("spring-current-rel0.05-all3", 9, 1, "spring", "current"),
+        ("spring-current-cl0.05-all3", 0, 0, "spring", "current"),  # today's: inadmissible, still run
+    ]
+    frame = pd.DataFrame(rows, columns=["candidate", "rank", "admissible", "strain_rate_measure", "strain_rate_memory"])
+    frame.assign(selected=0).to_csv(kept / "table.csv", index=False)
+    proc, counts = _dry_run(repo, "paper_match_refinement")
+    # 4 settings (3 pairs' best + today's) x 3 stages x 3 velocities
+    assert counts["paper_match_run"] == 36 and counts["paper_match_record"] == 36
+    assert counts["paper_match_table"] == 3 and counts["paper_match_mesh"] == 3
+    assert counts["paper_match_refinement"] == 1
+    out = proc.stdout
+    assert "ref80k/runs/face-max-cd0/v100.nc" in out and "face-max-rel0.05" not in out
+    assert "ref2k/runs/spring-current-cl0.05/v25.nc" in out
+    assert "v75.nc" not in out and "v150.nc" not in out

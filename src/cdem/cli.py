@@ -404,6 +404,14 @@ def cmd_study_records_summary(args):
         write_netcdf_atomic(summary, args.output)
 
 
+def cmd_study_paper_match_refinement(args):
+    from .studies.refinement import refinement_markdown, write_refinement
+
+    _check_output(args.output)
+    table = write_refinement(args.tables, args.records, args.output, args.csv, args.markdown)
+    print(refinement_markdown(table), file=sys.stderr)
+
+
 def cmd_study_numerics_check_record(args):
     from .io import write_text_atomic
     from .studies.numerics_check import load_numerics_check_config, record
@@ -538,6 +546,13 @@ def _add_study_parsers(sub):
     p.add_argument("--csv")
     p.add_argument("--markdown")
     p.set_defaults(func=cmd_study_paper_match)
+    p = ss.add_parser("paper-match-refinement", help="the refinement check of the paper-match study")
+    p.add_argument("--tables", nargs="+", required=True, help="stage tables (netCDF) of ref2k, ref11k, ref80k")
+    p.add_argument("--records", nargs="+", required=True, help="run records of those stages")
+    p.add_argument("-o", "--output", required=True, help="netCDF")
+    p.add_argument("--csv")
+    p.add_argument("--markdown")
+    p.set_defaults(func=cmd_study_paper_match_refinement)
     p = ss.add_parser("record", help="the compact record (netCDF) of one study run (cdem.studies.records)")
     p.add_argument("--run", required=True, help="run file (empty, with a diverged --status: the run diverged)")
     p.add_argument("--fragments", nargs="+", required=True, help="fragments files, one per rule")

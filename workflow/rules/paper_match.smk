@@ -11,6 +11,9 @@
 #   snakemake paper_match_s1b --cores 2     # S1b: the S1a table's selected candidates and
 #                                           # today's model on the stage's mesh and numerics
 #                                           # (mesh.s1b of config/paper_match.yaml)
+#   snakemake paper_match_refinement --cores 2   # the refinement check (Amendment 2.3):
+#                                           # stages ref2k, ref11k, ref80k (calibration
+#                                           # velocities), then the gains side by side
 #   snakemake paper_match --cores 2         # the stage of config/paper_match.yaml
 #
 # The gates are Snakemake checkpoints: the DAG of the runs is built from their results,
@@ -66,6 +69,29 @@ rule paper_match_s1a:
 rule paper_match_s1b:
     input:
         pm_require_velocities(*pm_stage_outputs("s1b")),
+
+
+rule paper_match_refinement:
+    # the refinement check (Amendment 2.3): the three refinement stages' tables side by side
+    # with the peak-strength gains of their runs
+    input:
+        unpack(pm_refinement_inputs),
+    output:
+        table=PM_REFINEMENT,
+        csv=PM_REFINEMENT_CSV,
+        markdown=PM_REFINEMENT_MARKDOWN,
+    params:
+        code=code_version("studies"),
+    threads: 1
+    log:
+        logfile("paper_match", "refinement.log"),
+    benchmark:
+        benchfile("paper_match", "refinement.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem study paper-match-refinement --tables {input.tables} --records {input.records}"
+        " -o {output.table} --csv {output.csv} --markdown {output.markdown} > {log} 2>&1"
 
 
 rule paper_match_warmup:

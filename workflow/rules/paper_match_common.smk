@@ -44,6 +44,16 @@ PM_S1A_GATE_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "gates", "{level}.json")
 PM_S1A_A3_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "a3.xml")
 
 
+PM_REFINEMENT = res("paper_match", "refinement.nc")
+PM_REFINEMENT_CSV = res("paper_match", "refinement.csv")
+PM_REFINEMENT_MARKDOWN = res("paper_match", "refinement.md")
+
+
+def pm_velocity_labels(stage):
+    """The velocity labels of a stage's runs (the refinement check: calibration velocities)."""
+    return [velocity_label(v) for v in _pm.stage_velocities(PM, stage)]
+
+
 def pm_stage_outputs(stage):
     return [p.format(stage=stage) for p in (PM_TABLE, PM_CSV, PM_MARKDOWN)]
 
@@ -80,7 +90,7 @@ def pm_record_file(stage, setting, velocity):
 
 def pm_records_of(wildcards):
     """The records of one setting at every velocity (kept copy or job)."""
-    return [pm_record_file(wildcards.stage, wildcards.setting, v) for v in PM_VELOCITIES]
+    return [pm_record_file(wildcards.stage, wildcards.setting, v) for v in pm_velocity_labels(wildcards.stage)]
 
 
 def pm_screened():
@@ -136,8 +146,19 @@ def pm_summaries(wildcards):
 
 def pm_statuses(wildcards):
     """The run records of the stage's settings (they say which runs diverged)."""
-    settings = dict.fromkeys(c.dynamic for c in pm_candidates(wildcards.stage))
-    return [pm_record_file(wildcards.stage, s, v) for s in settings for v in PM_VELOCITIES]
+    return pm_stage_records(wildcards.stage)
+
+
+def pm_stage_records(stage):
+    settings = dict.fromkeys(c.dynamic for c in pm_candidates(stage))
+    return [pm_record_file(stage, s, v) for s in settings for v in pm_velocity_labels(stage)]
+
+
+def pm_refinement_inputs(wildcards):
+    return {
+        "tables": [PM_TABLE.format(stage=s) for s in _pm.REFINEMENT_STAGES],
+        "records": [r for s in _pm.REFINEMENT_STAGES for r in pm_stage_records(s)],
+    }
 
 
 def pm_run_sets(wildcards):

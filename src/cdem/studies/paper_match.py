@@ -41,11 +41,17 @@ RATE_MEMORIES = ("current", "max")
 DAMPING_FORMS = ("local", "local_relative")
 FRAGMENT_RULES = ("any_spring_intact", "two_of_three_broken")
 FRAGMENT_RULE_LABELS = {"any_spring_intact": "all3", "two_of_three_broken": "2of3"}
-STAGES = ("s1a", "s1b")  # implemented stages (the refinement check and S2 follow S1b)
+#: The refinement check of Amendment 2.3: the same candidates at 2.6k, 11.4k and 79.9k
+#: target tets, calibration velocities only.
+REFINEMENT_STAGES = ("ref2k", "ref11k", "ref80k")
+STAGES = ("s1a", "s1b", *REFINEMENT_STAGES)  # implemented stages (S2 follows the refinement check)
 #: The stage whose table chooses each stage's candidates (S1b: the best of S1a, §4 and
-#: Amendment 1.1), and the config key of how many a stage passes on.
-PREVIOUS_STAGE = {"s1b": "s1a"}
-TOP_KEYS = {"s1a": "top_s1a", "s1b": "top_s1b"}
+#: Amendment 1.1; the refinement check: the best admissible of each measure x memory pair
+#: of S1a, Amendment 2.3), and the config key of how many a stage's table selects (none
+#: for the coarser refinement meshes: S2's candidates come from the finest one).
+PREVIOUS_STAGE = {"s1b": "s1a", **{s: "s1a" for s in REFINEMENT_STAGES}}
+TOP_KEYS = {"s1a": "top_s1a", "s1b": "top_s1b", "ref80k": "top_s2"}
+REFINEMENT_VELOCITIES = (25.0, 50.0, 100.0)
 
 #: Today's model (the bold levels of §1).
 TODAY = dict(
@@ -170,7 +176,18 @@ def load_paper_match_config(path, study_velocities=None):
     from .ensemble import check_sets
 
     data = read_yaml(path)
-    known = {"stage", "top_s1a", "top_s1b", "threads_per_run", "velocities", "mesh", "factors", "gate"}
+    known = {
+        "stage",
+        "top_s1a",
+        "top_s1b",
+        "top_s2",
+        "threads_per_run",
+        "velocities",
+        "refinement_velocities",
+        "mesh",
+        "factors",
+        "gate",
+    }
     unknown = set(data) - known
     if unknown:
         raise EnsembleInputError(f"{path}: unknown keys {sorted(unknown)}")
@@ -178,7 +195,7 @@ def load_paper_match_config(path, study_velocities=None):
     if stage not in STAGES:
         raise EnsembleInputError(f"{path}: stage = {stage!r}: implemented stages are {list(STAGES)}")
     tops = {}
-    for key, default in (("top_s1a", 8), ("top_s1b", 3)):
+    for key, default in (("top_s1a", 8), ("top_s1b", 3), ("top_s2", 3)):
         top = data.get(key, default)
         if not isinstance(top, int) or isinstance(top, bool) or top < 1:
             raise EnsembleInputError(f"{path}: {key} = {top!r}: must be an integer >= 1")
@@ -204,6 +221,17 @@ def load_paper_match_config(path, study_velocities=None):
     for v in (25.0, 50.0, 100.0):  # the calibration targets need them
         if not any(abs(v - w) < 1e-9 for w in velocities):
             raise EnsembleInputError(f"{path}: velocities must include {v:g} m/s (targets C1-C6)")
+    refinement = data.get("refinement_velocities", list(REFINEMENT_VELOCITIES))
+    if (
+        not isinstance(refinement, list)
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in refinement)
+        or not all(any(abs(float(v) - w) < 1e-9 for w in velocities) for v in refinement)
+        or not all(any(abs(float(v) - v0) < 1e-9 for v in refinement) for v0 in (25.0, 50.0, 100.0))
+    ):
+        raise EnsembleInputError(
+            f"{path}: refinement_velocities = {refinement!r}: must be velocities of the study and include "
+            "25, 50 and 100 m/s (targets C1-C6)"
+        )
     mesh = data.get("mesh") or {}
     if not isinstance(mesh, dict) or "s1a" not in mesh or stage not in mesh:
         raise EnsembleInputError(
@@ -270,6 +298,7 @@ def load_paper_match_config(path, study_velocities=None):
         **tops,
         threads_per_run=threads,
         velocities=velocities,
+        refinement_velocities=[float(v) for v in refinement],
         mesh=mesh,
         factors=out_factors,
         gate=gate,
@@ -281,11 +310,25 @@ def today_candidate(factors):
     return next(c for c in candidates(factors) if c.is_today)
 
 
+def stage_velocities(study, stage):
+    """The impact velocities of a stage's runs (the refinement check: calibration velocities only)."""
+    return list(study["refinement_velocities"]) if stage in REFINEMENT_STAGES else list(study["velocities"])
+
+
+def best_per_pair(frame):
+    """The best-ranked admissible candidate of each (rate measure, memory) pair of a stage
+    table (a frame with ``candidate``, ``rank``, ``admissible``, ``strain_rate_measure``,
+    ``strain_rate_memory``), in the order of the pairs' best ranks."""
+    ranked = frame[(frame["admissible"] == 1) & (frame["rank"] > 0)].sort_values(["rank", "candidate"])
+    return list(ranked.drop_duplicates(["strain_rate_measure", "strain_rate_memory"])["candidate"])
+
+
 def stage_candidates(study, stage, previous_table=None):
     """The candidates a stage scores: S1b the ones the S1a table selected, then today's
-    model (``previous_table``: the previous stage's table as a frame or CSV path, the
-    columns ``candidate`` and ``selected``).  S1a's are screened by the gates instead
-    (the workflow's checkpoints)."""
+    model; the refinement check the best admissible of each measure x memory pair of S1a
+    (Amendment 2.3), then today's model.  ``previous_table``: the previous stage's table
+    as a frame or CSV path (:func:`table_frame`'s columns).  S1a's are screened by the
+    gates instead (the workflow's checkpoints)."""
     import pandas as pd
 
     if stage not in PREVIOUS_STAGE:
@@ -293,11 +336,15 @@ def stage_candidates(study, stage, previous_table=None):
     if previous_table is None:
         raise EnsembleInputError(f"stage {stage}: the {PREVIOUS_STAGE[stage]} table is needed")
     frame = previous_table if isinstance(previous_table, pd.DataFrame) else pd.read_csv(previous_table)
-    missing = {"candidate", "selected"} - set(frame.columns)
+    needed = {"candidate", "selected"}
+    if stage in REFINEMENT_STAGES:
+        needed = {"candidate", "rank", "admissible", "strain_rate_measure", "strain_rate_memory"}
+    missing = needed - set(frame.columns)
     if missing:
         raise EnsembleInputError(f"{previous_table}: not a stage table (no column {sorted(missing)})")
     known = {c.name: c for c in candidates(study["factors"])}
-    chosen = [known[n] for n in frame.loc[frame["selected"] == 1, "candidate"] if n in known]
+    names = best_per_pair(frame) if stage in REFINEMENT_STAGES else frame.loc[frame["selected"] == 1, "candidate"]
+    chosen = [known[n] for n in names if n in known]
     if not chosen:
         raise EnsembleInputError(f"{previous_table}: no candidate selected for {stage}")
     today = today_candidate(study["factors"])
@@ -818,7 +865,9 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
     scores, adm = {}, {}
     for c in cands:
         ds = summaries.get(c.name)
-        adm[c.name] = admissibility(ds, c, study["velocities"], gates, a3, today_cfg, run=c.name in summaries)
+        adm[c.name] = admissibility(
+            ds, c, stage_velocities(study, stage), gates, a3, today_cfg, run=c.name in summaries
+        )
         if c.dynamic in diverged:
             adm[c.name]["reasons"] += " [diverged: " + "; ".join(diverged[c.dynamic]) + "]"
         if ds is not None:
@@ -840,9 +889,9 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
         n_passed[i], distance[i], tie[i] = s["n_passed"], s["distance"], s["tie_break"]
     rank_arr = np.array([ranks.get(nm, 0) for nm in names], np.int64)
     order = sorted((nm for nm in ranks), key=lambda nm: (ranks[nm], nm))
-    n_top = study[TOP_KEYS[stage]]
+    n_top = study[TOP_KEYS[stage]] if stage in TOP_KEYS else 0
     top = set(order[:n_top])
-    cutoff_tie = bool(len(order) > n_top and ranks[order[n_top - 1]] == ranks[order[n_top]])
+    cutoff_tie = bool(0 < n_top < len(order) and ranks[order[n_top - 1]] == ranks[order[n_top]])
     flag = lambda key: np.array([int(adm[nm][key]) for nm in names], np.int8)  # noqa: E731
     cd = ("candidate",)
     data = {
@@ -953,7 +1002,9 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
             np.array([int(nm in top) for nm in names], np.int8),
             {
                 "units": "1",
-                "long_name": f"1 for the {n_top} best admissible candidates (go on to the next stage)",
+                "long_name": f"1 for the {n_top} best admissible candidates (go on to the next stage)"
+                if n_top
+                else "0: this stage selects none (a coarser mesh of the refinement check)",
             },
         ),
         "target_quantity": xr.Variable(
@@ -1007,7 +1058,7 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
         stage=stage,
         top=int(n_top),
         selection_tie_at_cutoff=int(cutoff_tie),
-        velocities=json.dumps(study["velocities"]),
+        velocities=json.dumps(stage_velocities(study, stage)),
         mesh_settings=json.dumps(study["mesh"].get(stage, [])),
         gates=json.dumps(
             {
@@ -1107,11 +1158,14 @@ def table_markdown(table):
         "| candidate | failed | passed | d |",
         "| --- | --- | --- | --- |",
     ]
-    for _, r in df[df["admissible"] == 0].iterrows():
+    not_run = df[(df["admissible"] == 0) & (df["exclusion_reasons"] == "not run")]
+    for _, r in df[(df["admissible"] == 0) & (df["exclusion_reasons"] != "not run")].iterrows():
         lines.append(
             f"| {r['candidate']} | {r['exclusion_reasons']} | "
             f"{r['targets_passed'] if r['targets_passed'] >= 0 else '—'} | {_fmt(r['distance'])} |"
         )
+    if len(not_run):
+        lines += ["", f"{len(not_run)} candidates that passed the gates were not run at this stage."]
     return "\n".join(lines) + "\n"
 
 
