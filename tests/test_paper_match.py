@@ -688,3 +688,95 @@ def test_refinement_check_runs_the_best_of_each_pair_at_the_calibration_velociti
     assert "ref80k/runs/face-max-cd0/v100.nc" in out and "face-max-rel0.05" not in out
     assert "ref2k/runs/spring-current-cl0.05/v25.nc" in out
     assert "v75.nc" not in out and "v150.nc" not in out
+
+
+def test_s2_table_scores_the_ensemble_mean_and_counts_members():
+    """S2 (§4): scored on the member mean; a target counts only if at least 3 of 5 members
+    meet it too.  A: mean D50(100) 3.44 mm in the band but only 2 members in it; B: 4."""
+    a, b = cand("face-max-rel0.02-all3"), cand("centroid-max-cd0-2of3")
+    d50 = {a: [3.0, 3.1, 4.5, 4.6, 2.0], b: [3.0, 3.2, 3.3, 3.4, 4.5]}
+    members = {
+        c.name: [summary({("d50", 100.0): x * 1e-3}, cfg=candidate_cfg(c), rule=c.fragment_rule) for x in d50[c]]
+        for c in (a, b)
+    }
+    means = {n: pm.ensemble_mean_summary(m) for n, m in members.items()}
+    assert float(means[a.name]["d50"].sel(impact_velocity=100.0)) == pytest.approx(3.44e-3)
+    study = dict(STUDY, s2_min_members=3)
+    t = pm.build_table(study, means, passing_gates(), A3_ALL, today_cfg(), stage="s2", member_summaries=members)
+    at = lambda var, name: t[var].sel(candidate=name).values.item()  # noqa: E731
+    assert int(t["target_member_passes"].sel(candidate=a.name, target="C6")) == 2
+    assert int(t["target_member_passes"].sel(candidate=b.name, target="C6")) == 4
+    assert at("targets_passed", a.name) == 5 and at("targets_passed", b.name) == 6
+    assert at("rank", b.name) == 1 and at("selected", b.name) == 1 and at("selected", a.name) == 0
+    assert pm.ensemble_mean_summary([members[a.name][0], None]) is None
+
+
+def test_s2_member_stages_stack_the_member_keys():
+    study = dict(
+        STUDY,
+        mesh={**STUDY["mesh"], "s2": ["mesh.target_tets=79901"]},
+        s2_members=[["mesh.gmsh_seed=0"], ["mesh.gmsh_seed=1", 'mesh.algorithm="hxt"']],
+    )
+    assert pm.member_stages(study) == ["s2m0", "s2m1"]
+    assert pm.stage_sets(study, "s2m1") == ["mesh.target_tets=79901", "mesh.gmsh_seed=1", 'mesh.algorithm="hxt"']
+    assert pm.base_stage("s2m1") == "s2" and pm.stage_velocities(study, "s2m0") == VELOCITIES
+
+
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+def test_s2_runs_every_member_mesh_from_the_kept_refinement_table(tmp_path):
+    """S2 takes the ref80k table's selection and today's model to every member mesh; with
+    every member record kept but one, only that run is scheduled, and one S2 table."""
+    import pandas as pd
+
+    repo, kept = _clone_with_kept_gates(tmp_path)
+    cfg = repo / "config" / "paper_match.yaml"
+    text = cfg.read_text().replace("mesh:\n", "mesh:\n  s2: {mesh.element_size: 3.0e-3}\n", 1)
+    text += "s2_members:\n  - {mesh.gmsh_seed: 0}\n  - {mesh.gmsh_seed: 1, mesh.algorithm: hxt}\ns2_min_members: 2\n"
+    cfg.write_text(text)
+    chosen = ["centroid-max-rel0.05-2of3", "face-max-cd0-all3"]
+    names = [c.name for c in pm.candidates(STUDY["factors"])]
+    ref80k = kept.parent / "ref80k"
+    ref80k.mkdir()
+    pd.DataFrame({"candidate": names, "selected": [int(n in chosen) for n in names]}).to_csv(
+        ref80k / "table.csv", index=False
+    )
+    for member in ("s2m0", "s2m1"):
+        for s in ("centroid-max-rel0.05", "face-max-cd0", "spring-current-cl0.05"):
+            (kept.parent / member / s).mkdir(parents=True)
+            for v in ("25", "50", "75", "100", "125", "150"):
+                if (member, s, v) != ("s2m1", "face-max-cd0", "75"):
+                    (kept.parent / member / s / f"v{v}.nc").write_bytes(b"kept record")
+    proc, counts = _dry_run(repo, "paper_match_s2")
+    assert counts["paper_match_run"] == 1 and counts["paper_match_mesh"] == 1
+    assert counts["paper_match_summary"] == 6  # (2 chosen + today's) x 2 members
+    assert counts["paper_match_s2_table"] == 1 and "paper_match_table" not in counts
+    out = proc.stdout
+    assert "s2m1/runs/face-max-cd0/v75.nc" in out and "mesh.algorithm" in out
+    assert "--stage s2 --members 2" in out
+
+
+def test_write_table_groups_member_summaries_candidate_by_candidate(tmp_path):
+    from cdem.io import write_netcdf_atomic
+
+    a, b = cand("face-max-rel0.02-all3"), cand("face-max-cd0-all3")
+    paths = []
+    for c, d50s in ((a, (3.0, 3.2)), (b, (9.0, 9.5))):  # b misses C6 in both members
+        for k, x in enumerate(d50s):
+            ds = summary({("d50", 100.0): x * 1e-3}, cfg=candidate_cfg(c))
+            paths.append(str(write_netcdf_atomic(ds, tmp_path / f"{c.name}-m{k}.nc")))
+    gates = []
+    for lv in STUDY["factors"]["damping"]:
+        p = tmp_path / f"{lv.name}.json"
+        p.write_text(json.dumps({"damping_level": lv.name, "pass": True}))
+        gates.append(str(p))
+    cfg = tmp_path / "pm.yaml"
+    text = (REPO / "config" / "paper_match.yaml").read_text()
+    text = text.replace("mesh:\n", "mesh:\n  s2: {mesh.element_size: 3.0e-3}\n", 1)
+    cfg.write_text(text + "s2_members:\n  - {mesh.gmsh_seed: 0}\n  - {mesh.gmsh_seed: 1}\ns2_min_members: 2\n")
+    args = (str(cfg), [a.name, b.name], paths, gates, tmp_path / "s2.nc")
+    t = pm.write_table(*args, today_path=str(REPO / "config" / "config.yaml"), stage="s2", members=2, a3_path=None)
+    assert float(t["target_value"].sel(candidate=a.name, target="C6")) == pytest.approx(3.1e-3)
+    assert float(t["target_value"].sel(candidate=b.name, target="C6")) == pytest.approx(9.25e-3)
+    assert int(t["target_member_passes"].sel(candidate=b.name, target="C6")) == 0
+    with pytest.raises(pm.EnsembleInputError, match="2 member summaries per candidate"):
+        pm.write_table(str(cfg), [a.name, b.name], paths[:3], gates, tmp_path / "x.nc", stage="s2", members=2)

@@ -363,6 +363,7 @@ def cmd_study_paper_match(args):
         args.today,
         args.status or [],
         stage=args.stage,
+        members=args.members,
     )
     print(table_markdown(table), file=sys.stderr)
 
@@ -536,6 +537,9 @@ def _add_study_parsers(sub):
     p = ss.add_parser("paper-match", help="table of a paper-match stage (scores, admissibility, ranking)")
     p.add_argument("--study", required=True, help="config/paper_match.yaml")
     p.add_argument("--stage", help="the stage of the table (default: the config's stage)")
+    p.add_argument(
+        "--members", type=int, help="S2: member summaries per candidate (given candidate by candidate, member order)"
+    )
     p.add_argument("--candidates", nargs="*", help="candidate names, one per summary")
     p.add_argument("--summaries", nargs="*", help="summary files (an empty file: a run of it diverged)")
     p.add_argument("--gates", nargs="+", required=True, help="A4 gate JSON files, one per damping level")

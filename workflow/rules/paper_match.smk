@@ -14,6 +14,8 @@
 #   snakemake paper_match_refinement --cores 2   # the refinement check (Amendment 2.3):
 #                                           # stages ref2k, ref11k, ref80k (calibration
 #                                           # velocities), then the gains side by side
+#   snakemake paper_match_s2 --cores 2      # S2: the ref80k table's selection and today's
+#                                           # model on each member mesh (mesh.s2 + s2_members)
 #   snakemake paper_match --cores 2         # the stage of config/paper_match.yaml
 #
 # The gates are Snakemake checkpoints: the DAG of the runs is built from their results,
@@ -44,7 +46,7 @@ include: "paper_match_common.smk"
 
 
 wildcard_constraints:
-    stage="|".join(_pm.STAGES),
+    stage=_pm.STAGE_PATTERN,
     setting=r"(spring|face|principal|centroid)-(current|max)-(cd0|cl[0-9.]+|rel[0-9.]+)",
     rule=r"any_spring_intact|two_of_three_broken",
     level=r"cd0|cl[0-9.]+|rel[0-9.]+",
@@ -69,6 +71,41 @@ rule paper_match_s1a:
 rule paper_match_s1b:
     input:
         pm_require_velocities(*pm_stage_outputs("s1b")),
+
+
+rule paper_match_s2:
+    input:
+        pm_require_velocities(*pm_stage_outputs("s2")),
+
+
+rule paper_match_s2_table:
+    # S2 (section 4): scored on the members' mean; a target counts only if at least
+    # s2_min_members members meet it too; rank 1 is the winner
+    input:
+        unpack(pm_s2_inputs),
+        study=PM_CONFIG_FILE,
+        today=PM_TODAY_FILE,
+    output:
+        table=PM_TABLE.format(stage="s2"),
+        csv=PM_CSV.format(stage="s2"),
+        markdown=PM_MARKDOWN.format(stage="s2"),
+    params:
+        candidates=pm_s2_candidates,
+        members=len(PM_MEMBER_STAGES),
+        kept=PM_TABLE_KEPT.format(stage="s2"),
+        code=code_version("studies", "post"),
+    threads: 1
+    log:
+        logfile("paper_match", "s2", "table.log"),
+    benchmark:
+        benchfile("paper_match", "s2", "table.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem study paper-match --study {input.study} --stage s2 --members {params.members} --today {input.today}"
+        " --a3 {input.a3} --gates {input.gates} --candidates {params.candidates} --summaries {input.summaries}"
+        " --status {input.status} -o {output.table} --csv {output.csv} --markdown {output.markdown}"
+        " > {log} 2>&1 && mkdir -p $(dirname {params.kept}) && cp {output.csv} {params.kept}"
 
 
 rule paper_match_refinement:
@@ -289,7 +326,10 @@ rule paper_match_summary:
 
 
 checkpoint paper_match_table:
-    # a checkpoint: the next stage's candidates are read from this table (or its kept copy)
+    # a checkpoint: the next stage's candidates are read from this table (or its kept copy);
+    # S2's table over its members is paper_match_s2_table
+    wildcard_constraints:
+        stage=_pm.TABLE_STAGE_PATTERN,
     input:
         unpack(pm_gate_inputs),
         study=PM_CONFIG_FILE,

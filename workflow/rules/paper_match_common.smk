@@ -14,7 +14,11 @@ PM_MISSING = [v for v in PM_VELOCITIES if v not in VELOCITIES]
 PM_CANDIDATES = _pm.candidates(PM["factors"])
 PM_SETTINGS = {c.dynamic: c for c in _pm.dynamic_candidates(PM["factors"])}
 PM_LEVELS = {lv.name: lv for lv in PM["factors"]["damping"]}
-PM_STAGE_SETS = {stage: cdem.studies.ensemble.set_args(sets) for stage, sets in PM["mesh"].items()}
+PM_MEMBER_STAGES = _pm.member_stages(PM) if "s2" in PM["mesh"] else []
+PM_STAGE_SETS = {
+    stage: cdem.studies.ensemble.set_args(_pm.stage_sets(PM, stage))
+    for stage in [s for s in PM["mesh"] if s != "s2"] + PM_MEMBER_STAGES
+}
 PM_MESH_SET = PM_STAGE_SETS["s1a"]  # the gates run on the S1a mesh (Amendment 1.2)
 PM_GATE = PM["gate"]
 
@@ -119,11 +123,11 @@ def pm_candidates(stage):
     previous stage's table selected, with today's model as the reference (section 4)."""
     if stage == "s1a":
         return pm_screened()
-    if stage not in PM["mesh"]:
+    if _pm.base_stage(stage) not in PM["mesh"]:
         raise WorkflowError(
             f"{PM_CONFIG_FILE}: mesh.{stage} is not set: write the stage's mesh and numerics there "
             "(a dated amendment in docs/paper_match.md) before running it")
-    return _pm.stage_candidates(PM, stage, pm_previous_table(stage))
+    return _pm.stage_candidates(PM, stage, pm_previous_table(_pm.base_stage(stage)))
 
 
 def pm_require_velocities(*targets):
@@ -152,6 +156,26 @@ def pm_statuses(wildcards):
 def pm_stage_records(stage):
     settings = dict.fromkeys(c.dynamic for c in pm_candidates(stage))
     return [pm_record_file(stage, s, v) for s in settings for v in pm_velocity_labels(stage)]
+
+
+def pm_s2_inputs(wildcards):
+    """S2's table: every candidate's summary in every member stage (candidate by candidate),
+    the records of all member runs, the gates."""
+    if not PM_MEMBER_STAGES:
+        raise WorkflowError(
+            f"{PM_CONFIG_FILE}: mesh.s2 and s2_members are not set: write S2's mesh, numerics and members "
+            "there (a dated amendment in docs/paper_match.md) before running it")
+    cands = pm_candidates(PM_MEMBER_STAGES[0])
+    return {
+        **pm_gate_inputs(wildcards),
+        "summaries": [PM_SUMMARY.format(stage=m, setting=c.dynamic, rule=c.fragment_rule)
+                      for c in cands for m in PM_MEMBER_STAGES],
+        "status": [r for m in PM_MEMBER_STAGES for r in pm_stage_records(m)],
+    }
+
+
+def pm_s2_candidates(wildcards):
+    return " ".join(c.name for c in pm_candidates(PM_MEMBER_STAGES[0]))
 
 
 def pm_refinement_inputs(wildcards):

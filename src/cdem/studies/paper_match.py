@@ -44,12 +44,21 @@ FRAGMENT_RULE_LABELS = {"any_spring_intact": "all3", "two_of_three_broken": "2of
 #: The refinement check of Amendment 2.3: the same candidates at 2.6k, 11.4k and 79.9k
 #: target tets, calibration velocities only.
 REFINEMENT_STAGES = ("ref2k", "ref11k", "ref80k")
-STAGES = ("s1a", "s1b", *REFINEMENT_STAGES)  # implemented stages (S2 follows the refinement check)
+STAGES = ("s1a", "s1b", *REFINEMENT_STAGES, "s2")
+#: S2 runs one mesh per ensemble member: its runs are in the member stages s2m0, s2m1, ...
+#: (mesh.s2 plus the member's keys), its table is over the members (``s2``).
+S2_MEMBER_PREFIX = "s2m"
+#: Regular expressions of the stage names: every stage with runs (the workflow's {stage}
+#: wildcard) and those whose table is a stage table (S2's own table is over its members).
+STAGE_PATTERN = "|".join([*STAGES, f"{S2_MEMBER_PREFIX}[0-9]+"])
+TABLE_STAGE_PATTERN = "|".join([*(s for s in STAGES if s != "s2"), f"{S2_MEMBER_PREFIX}[0-9]+"])
+#: S2 selects its winner (§4: "the S2 ranking alone decides").
+S2_WINNER = 1
 #: The stage whose table chooses each stage's candidates (S1b: the best of S1a, §4 and
 #: Amendment 1.1; the refinement check: the best admissible of each measure x memory pair
 #: of S1a, Amendment 2.3), and the config key of how many a stage's table selects (none
 #: for the coarser refinement meshes: S2's candidates come from the finest one).
-PREVIOUS_STAGE = {"s1b": "s1a", **{s: "s1a" for s in REFINEMENT_STAGES}}
+PREVIOUS_STAGE = {"s1b": "s1a", **{s: "s1a" for s in REFINEMENT_STAGES}, "s2": "ref80k"}
 TOP_KEYS = {"s1a": "top_s1a", "s1b": "top_s1b", "ref80k": "top_s2"}
 REFINEMENT_VELOCITIES = (25.0, 50.0, 100.0)
 
@@ -78,6 +87,7 @@ STAGE_KEYS = (
     ("mesh", "target_tets"),
     ("mesh", "seed"),
     ("mesh", "gmsh_seed"),
+    ("mesh", "algorithm"),
     ("mesh", "optimize"),
     ("numerics", "time_step_method"),
     ("numerics", "time_step_factor"),
@@ -185,6 +195,8 @@ def load_paper_match_config(path, study_velocities=None):
         "velocities",
         "refinement_velocities",
         "mesh",
+        "s2_members",
+        "s2_min_members",
         "factors",
         "gate",
     }
@@ -241,6 +253,20 @@ def load_paper_match_config(path, study_velocities=None):
     if unknown_stages:
         raise EnsembleInputError(f"{path}: mesh: unknown stages {sorted(unknown_stages)} (stages: {list(STAGES)})")
     mesh = {name: check_sets(path, f"mesh.{name}", sets) for name, sets in mesh.items()}
+    members = data.get("s2_members") or []
+    if not isinstance(members, list) or ("s2" in mesh and len(members) < 2):
+        raise EnsembleInputError(f"{path}: s2_members must list the mesh keys of at least two S2 members")
+    members = [check_sets(path, f"s2_members[{k}]", m) for k, m in enumerate(members)]
+    min_members = data.get("s2_min_members", 3)
+    if (
+        not isinstance(min_members, int)
+        or isinstance(min_members, bool)
+        or min_members < 1
+        or (members and min_members > len(members))
+    ):
+        raise EnsembleInputError(
+            f"{path}: s2_min_members = {min_members!r}: must be an integer in [1, number of S2 members]"
+        )
     factors = data.get("factors") or {}
     if not isinstance(factors, dict) or set(factors) != {
         "strain_rate_measure",
@@ -300,6 +326,8 @@ def load_paper_match_config(path, study_velocities=None):
         velocities=velocities,
         refinement_velocities=[float(v) for v in refinement],
         mesh=mesh,
+        s2_members=members,
+        s2_min_members=min_members,
         factors=out_factors,
         gate=gate,
     )
@@ -308,6 +336,25 @@ def load_paper_match_config(path, study_velocities=None):
 def today_candidate(factors):
     """Today's model as a candidate (run in S1b and S2 as the reference whatever its gates say, §4)."""
     return next(c for c in candidates(factors) if c.is_today)
+
+
+def member_stages(study):
+    """The stages of S2's members (s2m0, s2m1, ...): one mesh each."""
+    return [f"{S2_MEMBER_PREFIX}{k}" for k in range(len(study.get("s2_members") or []))]
+
+
+def base_stage(stage):
+    """``s2`` for a member stage s2m<k>, else the stage itself."""
+    return "s2" if stage.startswith(S2_MEMBER_PREFIX) else stage
+
+
+def stage_sets(study, stage):
+    """The ``section.key=value`` overrides of a stage's mesh and runs (a member of S2:
+    mesh.s2, then the member's own keys)."""
+    if stage.startswith(S2_MEMBER_PREFIX):
+        k = int(stage[len(S2_MEMBER_PREFIX) :])
+        return list(study["mesh"]["s2"]) + list(study["s2_members"][k])
+    return list(study["mesh"][stage])
 
 
 def stage_velocities(study, stage):
@@ -331,6 +378,7 @@ def stage_candidates(study, stage, previous_table=None):
     gates instead (the workflow's checkpoints)."""
     import pandas as pd
 
+    stage = base_stage(stage)
     if stage not in PREVIOUS_STAGE:
         raise EnsembleInputError(f"stage {stage!r} takes its candidates from the gates, not from a table")
     if previous_table is None:
@@ -845,14 +893,36 @@ def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
 # ---------------------------------------------------------------------------
 # The stage table
 # ---------------------------------------------------------------------------
-def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, statuses=()):
+def ensemble_mean_summary(members):
+    """The member-mean of summaries over the same impact velocities (S2 is scored on it, §4);
+    None when a member is None (one of its runs diverged)."""
+    if not members or any(m is None for m in members):
+        return None
+    v0 = np.asarray(members[0]["impact_velocity"].values, float)
+    for m in members[1:]:
+        if not np.array_equal(np.asarray(m["impact_velocity"].values, float), v0):
+            raise EnsembleInputError("the members' summaries are not over the same impact velocities")
+    numeric = [
+        n
+        for n, var in members[0].data_vars.items()
+        if var.dims[:1] == ("impact_velocity",) and var.dtype.kind in "fiu" and all(n in m for m in members)
+    ]
+    mean = xr.concat([m[numeric].astype(float) for m in members], dim="member").mean("member", keep_attrs=True)
+    mean.attrs = dict(members[0].attrs, ensemble_members=len(members))
+    return mean
+
+
+def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, statuses=(), member_summaries=None):
     """The stage table over all candidates of the factorial (dimension ``candidate``).
 
     ``study``: :func:`load_paper_match_config` output; ``summaries``: {candidate name:
     summary Dataset or None (a run diverged)}; candidates absent from it were not run
     (a gate failed).  ``gates``: {damping level: gate dict}; ``a3``: {measure: bool};
     ``today_cfg``: today's resolved config (A5); ``statuses``: run status dicts (diverged
-    runs are named in ``reasons``).
+    runs are named in ``reasons``).  ``member_summaries`` (S2): {candidate name: [member
+    summary or None]}; ``summaries`` are then their means (:func:`ensemble_mean_summary`),
+    and a target counts as met only if the mean meets it and at least
+    ``study["s2_min_members"]`` members do (§4).
     """
     from cdem.io import provenance_attrs
 
@@ -872,12 +942,26 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
             adm[c.name]["reasons"] += " [diverged: " + "; ".join(diverged[c.dynamic]) + "]"
         if ds is not None:
             scores[c.name] = dict(score(ds), factors_changed=c.factors_changed())
+        if ds is not None and member_summaries is not None:
+            members = member_summaries[c.name]
+            for m in members:  # A5 and the config of every member, not only the first
+                if m is not None:
+                    extra = admissibility(m, c, stage_velocities(study, stage), gates, a3, today_cfg)
+                    if not extra["a5"] and adm[c.name]["a5"]:
+                        adm[c.name].update(a5=False, admissible=False)
+                        adm[c.name]["reasons"] += ("; " if adm[c.name]["reasons"] else "") + extra["reasons"]
+            sc = scores[c.name]
+            counts = {t.id: sum(int(score(m)["passed"][t.id]) for m in members) for t in TARGETS}
+            sc["member_passes"] = counts
+            sc["passed"] = {t: sc["passed"][t] and counts[t] >= study["s2_min_members"] for t in sc["passed"]}
+            sc["n_passed"] = int(sum(sc["passed"].values()))
     ranks = rank({n: s for n, s in scores.items() if adm[n]["admissible"]})
     names = [c.name for c in cands]
     n, nt = len(cands), len(TARGETS)
     nan = lambda: np.full(n, np.nan)  # noqa: E731
     value, violation, residual = np.full((n, nt), np.nan), np.full((n, nt), np.nan), np.full((n, nt), np.nan)
     passed = np.zeros((n, nt), np.int8)
+    member_pass = np.full((n, nt), -1, np.int64)
     n_passed, distance, tie = np.full(n, -1, np.int64), nan(), nan()
     for i, c in enumerate(cands):
         s = scores.get(c.name)
@@ -886,10 +970,11 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
         for j, t in enumerate(TARGETS):
             value[i, j], violation[i, j] = s["values"][t.id], s["violations"][t.id]
             residual[i, j], passed[i, j] = s["residuals"][t.id], int(s["passed"][t.id])
+            member_pass[i, j] = s.get("member_passes", {}).get(t.id, -1)
         n_passed[i], distance[i], tie[i] = s["n_passed"], s["distance"], s["tie_break"]
     rank_arr = np.array([ranks.get(nm, 0) for nm in names], np.int64)
     order = sorted((nm for nm in ranks), key=lambda nm: (ranks[nm], nm))
-    n_top = study[TOP_KEYS[stage]] if stage in TOP_KEYS else 0
+    n_top = S2_WINNER if stage == "s2" else study[TOP_KEYS[stage]] if stage in TOP_KEYS else 0
     top = set(order[:n_top])
     cutoff_tie = bool(0 < n_top < len(order) and ranks[order[n_top - 1]] == ranks[order[n_top]])
     flag = lambda key: np.array([int(adm[nm][key]) for nm in names], np.int8)  # noqa: E731
@@ -967,6 +1052,21 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
         ),
         "targets_passed": xr.Variable(
             cd, n_passed, {"units": "1", "long_name": "number of calibration targets met (-1: not scored)"}
+        ),
+        **(
+            {
+                "target_member_passes": xr.Variable(
+                    ("candidate", "target"),
+                    member_pass,
+                    {
+                        "units": "1",
+                        "long_name": f"ensemble members meeting the target (met: the mean and at least "
+                        f"{study['s2_min_members']} members; -1: not scored)",
+                    },
+                )
+            }
+            if member_summaries is not None
+            else {}
         ),
         "distance": xr.Variable(cd, distance, {"units": "1", "long_name": "normalised distance d = sqrt(sum r_i^2)"}),
         "tie_break": xr.Variable(cd, tie, {"units": "1", "long_name": "sum over C2-C4, C6 of ((x - paper) / scale)^2"}),
@@ -1182,6 +1282,7 @@ def write_table(
     status_paths=(),
     study_velocities=None,
     stage=None,
+    members=None,
 ):
     """Read the inputs, build the table (:func:`build_table`), write netCDF (+ CSV, markdown).
 
@@ -1191,16 +1292,23 @@ def write_table(
     from cdem.io import open_cdem_dataset, write_netcdf_atomic
 
     study = load_paper_match_config(study_path, study_velocities)
-    if len(names) != len(summary_paths):
-        raise EnsembleInputError(f"{len(names)} candidate names for {len(summary_paths)} summaries")
+    per = members or 1
+    if len(names) * per != len(summary_paths):
+        raise EnsembleInputError(
+            f"{len(names)} candidate names for {len(summary_paths)} summaries"
+            + (f" (S2: {per} member summaries per candidate, candidate by candidate)" if members else "")
+        )
     known = {c.name for c in candidates(study["factors"])}
     unknown = [n for n in names if n not in known]
     if unknown:
         raise EnsembleInputError(f"candidates {unknown} are not in {study_path}")
     gates = read_gates(gate_paths)
-    summaries = {}
-    for name, path in zip(names, summary_paths):
-        summaries[name] = None if Path(path).stat().st_size == 0 else open_cdem_dataset(path, "summary")
+    opened = [None if Path(p).stat().st_size == 0 else open_cdem_dataset(p, "summary") for p in summary_paths]
+    member_summaries = {n: opened[i * per : (i + 1) * per] for i, n in enumerate(names)} if members else None
+    if members:
+        summaries = {n: ensemble_mean_summary(m) for n, m in member_summaries.items()}
+    else:
+        summaries = dict(zip(names, opened))
     for name in names:  # a candidate run although its gate failed is still excluded (A4)
         c = next(c for c in candidates(study["factors"]) if c.name == name)
         if c.damping_level not in gates:
@@ -1210,7 +1318,9 @@ def write_table(
     statuses = [_status(p) for p in status_paths]
     if stage is not None and stage not in STAGES:
         raise EnsembleInputError(f"stage {stage!r}: implemented stages are {list(STAGES)}")
-    table = build_table(study, summaries, gates, a3, today, stage=stage, statuses=statuses)
+    table = build_table(
+        study, summaries, gates, a3, today, stage=stage, statuses=statuses, member_summaries=member_summaries
+    )
     write_netcdf_atomic(table, out_path)
     if csv_path:
         table_frame(table).to_csv(csv_path, index=False, float_format="%.6g")
