@@ -780,3 +780,35 @@ def test_write_table_groups_member_summaries_candidate_by_candidate(tmp_path):
     assert int(t["target_member_passes"].sel(candidate=b.name, target="C6")) == 0
     with pytest.raises(pm.EnsembleInputError, match="2 member summaries per candidate"):
         pm.write_table(str(cfg), [a.name, b.name], paths[:3], gates, tmp_path / "x.nc", stage="s2", members=2)
+
+
+def test_held_out_report_over_members():
+    """H1-H6 on the members' mean and per member: D50(150) of 0.84, 0.84, 1.5 mm gives a
+    mean of 1.06 mm (outside the ±25 % band) while two of three members pass."""
+    from cdem.studies.held_out import held_out_markdown, held_out_report
+
+    c = cand("face-max-rel0.02-all3")
+    members = [(summary({("d50", 150.0): x * 1e-3}, cfg=candidate_cfg(c)), {}) for x in (0.84, 0.84, 1.5)]
+    rep = held_out_report({c.name: members})[c.name]
+    assert rep["H1"]["pass_on_mean"] is False
+    assert rep["H1"]["members_passing"] == 2 and rep["H1"]["members_evaluated"] == 3
+    assert rep["H1"]["mean"] == pytest.approx(1.06e-3) and rep["H1"]["max"] == pytest.approx(1.5e-3)
+    assert rep["H1"]["std"] == pytest.approx(np.std([0.84e-3, 0.84e-3, 1.5e-3], ddof=1))
+    assert rep["H2"]["pass_on_mean"] is True and rep["H12"]["members_evaluated"] == 0  # no histories
+    md = held_out_markdown({c.name: rep}, c.name)
+    assert "| H1 | fail | 2/3 | 1.06 ± 0.38 (0.84–1.5) mm | 0.84 mm |" in md
+    diverged = held_out_report({c.name: [members[0], (None, {})]})
+    assert "diverged" in diverged[c.name]["error"]
+
+
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+def test_held_out_checks_wait_for_the_committed_s2_winner(tmp_path):
+    proc = subprocess.run(
+        ["snakemake", "-n", "--cores", "1", "paper_match_held_out", "--config", f"workflow={{results: {tmp_path}}}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode != 0
+    assert "run and commit S2" in proc.stdout + proc.stderr

@@ -413,6 +413,16 @@ def cmd_study_paper_match_refinement(args):
     print(refinement_markdown(table), file=sys.stderr)
 
 
+def cmd_study_paper_match_held_out(args):
+    from .studies.held_out import write_held_out
+
+    _check_output(args.output)
+    winner, _ = write_held_out(
+        args.table, args.candidates, args.summaries, args.records, args.members, args.output, args.markdown
+    )
+    print(f"held-out checks written for the S2 winner {winner}", file=sys.stderr)
+
+
 def cmd_study_numerics_check_record(args):
     from .io import write_text_atomic
     from .studies.numerics_check import load_numerics_check_config, record
@@ -557,6 +567,15 @@ def _add_study_parsers(sub):
     p.add_argument("--csv")
     p.add_argument("--markdown")
     p.set_defaults(func=cmd_study_paper_match_refinement)
+    p = ss.add_parser("paper-match-held-out", help="held-out checks H1-H12 on the S2 runs (after the winner)")
+    p.add_argument("--table", required=True, help="the committed S2 table (CSV; rank 1 is the winner)")
+    p.add_argument("--candidates", nargs="+", required=True, help="the winner and today's model")
+    p.add_argument("--members", type=int, required=True)
+    p.add_argument("--summaries", nargs="+", required=True, help="member summaries, candidate by candidate")
+    p.add_argument("--records", nargs="+", required=True, help="the members' run records (H12)")
+    p.add_argument("-o", "--output", required=True, help="JSON")
+    p.add_argument("--markdown", required=True)
+    p.set_defaults(func=cmd_study_paper_match_held_out)
     p = ss.add_parser("record", help="the compact record (netCDF) of one study run (cdem.studies.records)")
     p.add_argument("--run", required=True, help="run file (empty, with a diverged --status: the run diverged)")
     p.add_argument("--fragments", nargs="+", required=True, help="fragments files, one per rule")

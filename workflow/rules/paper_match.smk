@@ -108,6 +108,33 @@ rule paper_match_s2_table:
         " > {log} 2>&1 && mkdir -p $(dirname {params.kept}) && cp {output.csv} {params.kept}"
 
 
+rule paper_match_held_out:
+    # section 5: the held-out checks H1-H12 on the S2 runs of the winner and of today's model,
+    # only once the S2 table (winner and scores) is kept under docs/ and committed
+    input:
+        unpack(pm_held_out_inputs),
+    output:
+        json=PM_HELD_OUT_JSON,
+        markdown=PM_HELD_OUT_MARKDOWN,
+    params:
+        candidates=lambda wildcards: " ".join(c.name for c in pm_held_out_candidates()),
+        members=len(PM_MEMBER_STAGES),
+        code=code_version("studies", "post"),
+    threads: 1
+    log:
+        logfile("paper_match", "held_out.log"),
+    benchmark:
+        benchfile("paper_match", "held_out.tsv")
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "( git ls-files --error-unmatch {input.table} > /dev/null 2>&1 && git diff --quiet HEAD -- {input.table} )"
+        " || {{ echo '{input.table}: commit the S2 table (winner and scores) before the held-out checks' >&2;"
+        " exit 1; }}; cdem study paper-match-held-out --table {input.table} --candidates {params.candidates}"
+        " --members {params.members} --summaries {input.summaries} --records {input.records}"
+        " -o {output.json} --markdown {output.markdown} > {log} 2>&1"
+
+
 rule paper_match_refinement:
     # the refinement check (Amendment 2.3): the three refinement stages' tables side by side
     # with the peak-strength gains of their runs

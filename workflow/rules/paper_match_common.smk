@@ -178,6 +178,37 @@ def pm_s2_candidates(wildcards):
     return " ".join(c.name for c in pm_candidates(PM_MEMBER_STAGES[0]))
 
 
+PM_HELD_OUT_JSON = res("paper_match", "held_out.json")
+PM_HELD_OUT_MARKDOWN = res("paper_match", "held_out.md")
+
+
+def pm_held_out_candidates():
+    """The S2 winner (rank 1 of the kept, committed S2 table) and today's model."""
+    import pandas as pd
+
+    kept = PM_TABLE_KEPT.format(stage="s2")
+    if not os.path.exists(kept):
+        raise WorkflowError(f"{kept} does not exist: run and commit S2 (its winner and scores) before the held-out checks")
+    table = pd.read_csv(kept)
+    winner = list(table.loc[table["rank"] == 1, "candidate"])
+    if len(winner) != 1:
+        raise WorkflowError(f"{kept}: {len(winner)} candidates of rank 1")
+    known = {c.name: c for c in PM_CANDIDATES}
+    today = _pm.today_candidate(PM["factors"])
+    return [known[winner[0]]] + ([today] if today.name != winner[0] else [])
+
+
+def pm_held_out_inputs(wildcards):
+    cands = pm_held_out_candidates()
+    return {
+        "table": PM_TABLE_KEPT.format(stage="s2"),
+        "summaries": [PM_SUMMARY.format(stage=m, setting=c.dynamic, rule=c.fragment_rule)
+                      for c in cands for m in PM_MEMBER_STAGES],
+        "records": [pm_record_file(m, c.dynamic, v) for c in cands for m in PM_MEMBER_STAGES
+                    for v in pm_velocity_labels(m)],
+    }
+
+
 def pm_refinement_inputs(wildcards):
     return {
         "tables": [PM_TABLE.format(stage=s) for s in _pm.REFINEMENT_STAGES],
