@@ -812,3 +812,18 @@ def test_held_out_checks_wait_for_the_committed_s2_winner(tmp_path):
     )
     assert proc.returncode != 0
     assert "run and commit S2" in proc.stdout + proc.stderr
+
+
+def test_s2_members_from_the_mesh_ensemble_file(tmp_path):
+    text = (REPO / "config" / "paper_match.yaml").read_text()
+    text = text.replace("mesh:\n", "mesh:\n  s2: {mesh.target_tets: 79901}\n", 1)
+    (tmp_path / "config").mkdir()
+    cfg = tmp_path / "config" / "paper_match.yaml"
+    cfg.write_text(text + "s2_members: config/paper_match_s2_meshes.yaml\n")
+    shutil.copy(REPO / "config" / "paper_match_s2_meshes.yaml", tmp_path / "config")
+    study = pm.load_paper_match_config(cfg)
+    assert len(study["s2_members"]) == 5 and pm.member_stages(study)[-1] == "s2m4"
+    assert 'mesh.algorithm="hxt"' in pm.stage_sets(study, "s2m2")
+    cfg.write_text(text + "s2_members: config/nothing.yaml\n")
+    with pytest.raises(pm.EnsembleInputError, match="s2_members.*no such file"):
+        pm.load_paper_match_config(cfg)

@@ -254,6 +254,11 @@ def load_paper_match_config(path, study_velocities=None):
         raise EnsembleInputError(f"{path}: mesh: unknown stages {sorted(unknown_stages)} (stages: {list(STAGES)})")
     mesh = {name: check_sets(path, f"mesh.{name}", sets) for name, sets in mesh.items()}
     members = data.get("s2_members") or []
+    if isinstance(members, str):  # a file of members (config/paper_match_s2_meshes.yaml: `members:`)
+        member_file = Path(path).parent.parent / members if not Path(members).is_absolute() else Path(members)
+        if not member_file.is_file():
+            raise EnsembleInputError(f"{path}: s2_members = {members!r}: no such file ({member_file})")
+        members = (read_yaml(member_file) or {}).get("members")
     if not isinstance(members, list) or ("s2" in mesh and len(members) < 2):
         raise EnsembleInputError(f"{path}: s2_members must list the mesh keys of at least two S2 members")
     members = [check_sets(path, f"s2_members[{k}]", m) for k, m in enumerate(members)]
