@@ -170,3 +170,29 @@ def test_dry_run_of_the_study_targets(target, tmp_path):
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert f"{target}_table" in proc.stdout
+
+
+def test_the_stability_maps_sentence():
+    """README (Studies) and docs/convergence.md: on the map's own mesh and runs
+    (config/stability.yaml: 1,500 target tets, 5 us, fracturing with damping, dt = factor x
+    the ``bound`` estimate, stopped by the blow-up and energy-residual checks) every factor
+    <= 1 is stable; alpha = 1 diverges from 1.05 at 25 m/s and 1.1 at 150 m/s; alpha = 10
+    from 1.4 at 25 m/s (the residual check) and 2.0 at 150 m/s; alpha = 100 from 2.0.
+    Recomputed here: the cells on both sides of each boundary."""
+    stab = stability.load_stability_config(REPO / "config" / "stability.yaml")
+    points, tets, _ = sphere_mesh(0.010, target_tets=stab["target_tets"])
+    cfg = load_config(None, ["numerics.time_step_method=bound"])
+    expected = {
+        (1.0, 25.0): {1.0: 1, 1.05: 0},
+        (1.0, 150.0): {1.0: 1, 1.05: 1, 1.1: 0},
+        (10.0, 25.0): {1.0: 1, 1.2: 1, 1.4: 0},
+        (10.0, 150.0): {1.0: 1, 1.4: 1, 2.0: 0},
+        (100.0, 25.0): {1.0: 1, 1.4: 1, 2.0: 0},
+        (100.0, 150.0): {1.0: 1, 1.4: 1, 2.0: 0},
+    }
+    for (alpha, v), cells in expected.items():
+        ds = stability.stability_cell(
+            cfg, points, tets, alpha, v, list(cells), stab["duration"], stab["output_interval"]
+        )
+        got = dict(zip(ds.time_step_factor.values.tolist(), ds.stable.values.tolist()))
+        assert got == cells, (alpha, v, got)
