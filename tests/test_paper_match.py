@@ -655,6 +655,9 @@ def test_refinement_table_recovers_the_gain_exponent():
     assert int(tables["ref2k"]["selected"].sum()) == 0  # the coarser meshes select none
     md = refinement_markdown(t)
     assert "| face-max-rel0.02-all3 | 100 | 1.5 |" in md and "| 0.4 |" in md
+    records[0] = _record("ref2k", drifting.dynamic, 25.0, 2700, 1.5)  # a stale record on another mesh
+    with pytest.raises(ValueError, match="ref2k: records on meshes of 2700 and 2600 tets"):
+        refinement_table(tables, records)
 
 
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
@@ -680,13 +683,13 @@ def test_refinement_check_runs_the_best_of_each_pair_at_the_calibration_velociti
     frame = pd.DataFrame(rows, columns=["candidate", "rank", "admissible", "strain_rate_measure", "strain_rate_memory"])
     frame.assign(selected=0).to_csv(kept / "table.csv", index=False)
     proc, counts = _dry_run(repo, "paper_match_refinement")
-    # 4 settings (3 pairs' best + today's) x 3 stages x 3 velocities
-    assert counts["paper_match_run"] == 36 and counts["paper_match_record"] == 36
+    # 3 settings (the 3 pairs' best; no reference run, Amendment 2.3) x 3 stages x 3 velocities
+    assert counts["paper_match_run"] == 27 and counts["paper_match_record"] == 27
     assert counts["paper_match_table"] == 3 and counts["paper_match_mesh"] == 3
     assert counts["paper_match_refinement"] == 1
     out = proc.stdout
     assert "ref80k/runs/face-max-cd0/v100.nc" in out and "face-max-rel0.05" not in out
-    assert "ref2k/runs/spring-current-cl0.05/v25.nc" in out
+    assert "ref2k/runs/spring-current-rel0.05/v25.nc" in out and "spring-current-cl0.05" not in out
     assert "v75.nc" not in out and "v150.nc" not in out
 
 
@@ -709,6 +712,9 @@ def test_s2_table_scores_the_ensemble_mean_and_counts_members():
     assert at("targets_passed", a.name) == 5 and at("targets_passed", b.name) == 6
     assert at("rank", b.name) == 1 and at("selected", b.name) == 1 and at("selected", a.name) == 0
     assert pm.ensemble_mean_summary([members[a.name][0], None]) is None
+    worst = summary(residual=0.008, cfg=candidate_cfg(a))  # A1 holds for every run, not for the mean
+    mixed = pm.ensemble_mean_summary([members[a.name][0], worst])
+    assert float(mixed["max_abs_energy_residual_fraction"].max()) == 0.008
 
 
 def test_s2_member_stages_stack_the_member_keys():
@@ -797,8 +803,9 @@ def test_held_out_report_over_members():
     assert rep["H2"]["pass_on_mean"] is True and rep["H12"]["members_evaluated"] == 0  # no histories
     md = held_out_markdown({c.name: rep}, c.name)
     assert "| H1 | fail | 2/3 | 1.06 ± 0.38 (0.84–1.5) mm | 0.84 mm |" in md
-    diverged = held_out_report({c.name: [members[0], (None, {})]})
-    assert "diverged" in diverged[c.name]["error"]
+    diverged = held_out_report({c.name: [members[0], (None, {})]})[c.name]  # reported from the member that ran
+    assert diverged["H1"]["members_diverged"] == 1 and diverged["H1"]["members_evaluated"] == 1
+    assert "error" in held_out_report({c.name: [(None, {})]})[c.name]
 
 
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
@@ -823,6 +830,7 @@ def test_s2_members_from_the_mesh_ensemble_file(tmp_path):
     shutil.copy(REPO / "config" / "paper_match_s2_meshes.yaml", tmp_path / "config")
     study = pm.load_paper_match_config(cfg)
     assert len(study["s2_members"]) == 5 and pm.member_stages(study)[-1] == "s2m4"
+    assert study["s2_members"][0][0] == "mesh.target_tets=79901"  # the file's size reaches every member
     assert 'mesh.algorithm="hxt"' in pm.stage_sets(study, "s2m2")
     cfg.write_text(text + "s2_members: config/nothing.yaml\n")
     with pytest.raises(pm.EnsembleInputError, match="s2_members.*no such file"):

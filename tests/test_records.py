@@ -171,3 +171,36 @@ def test_peak_strength_gains_of_a_run(tmp_path):
     r = rec.run_record(rate, {"any_spring_intact": frag}, dict(setting="spring-current-cl0.05"))
     assert float(r["peak_tensile_gain_median"]) == float(ds["peak_tensile_gain_median"])
     assert r["peak_tensile_gain_median"].attrs["units"] == "1"
+
+
+def test_a_stale_or_misplaced_record_is_refused(study):
+    _, _, records = study
+    r = records[0]  # 150 m/s, setting face-max-cd0, the default config
+    rec.check_record(
+        r, "ok.nc", ["numerics.local_damping=0.05", "mesh.element_size=0.0006"], {"setting": "face-max-cd0"}
+    )
+    with pytest.raises(rec.RecordError, match="stale.nc: mesh.element_size = 0.0006.*sets 0.001"):
+        rec.check_record(r, "stale.nc", ["mesh.element_size=0.001"])
+    with pytest.raises(rec.RecordError, match="numerics.strain_rate_measure"):
+        rec.check_record(r, "stale.nc", ["numerics.strain_rate_measure=face"])
+    with pytest.raises(rec.RecordError, match="a record of setting 'face-max-cd0', expected 'x'"):
+        rec.check_record(r, "moved.nc", (), {"setting": "x"})
+    with pytest.raises(rec.RecordError, match="a record of velocity"):
+        rec.check_record(r, "moved.nc", (), {"velocity": 25.0})
+
+
+def test_keep_is_atomic_and_refuses_to_replace_a_different_kept_table(tmp_path):
+    from cdem.cli import main
+
+    src, kept = tmp_path / "table.csv", tmp_path / "docs" / "table.csv"
+    src.write_text("candidate,rank\na,1\n")
+    assert main(["study", "keep", "--refuse-different", str(src), str(kept)]) == 0
+    assert kept.read_text() == src.read_text() and not list(kept.parent.glob(".*tmp*"))
+    assert main(["study", "keep", "--refuse-different", str(src), str(kept)]) == 0  # same content: nothing to do
+    src.write_text("candidate,rank\nb,1\n")
+    with pytest.raises(SystemExit, match="differs from it"):
+        main(["study", "keep", "--refuse-different", str(src), str(kept)])
+    assert kept.read_text() == "candidate,rank\na,1\n"  # the kept one untouched
+    assert (kept.parent / "table.csv.new").read_text() == src.read_text()
+    assert main(["study", "keep", str(src), str(kept)]) == 0  # records: the newest wins
+    assert kept.read_text() == src.read_text()

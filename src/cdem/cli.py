@@ -391,12 +391,42 @@ def cmd_study_record(args):
     records.write_record(ds, args.output)
 
 
+def cmd_study_keep(args):
+    """Copy a finished output to its kept place under docs/ atomically (never half-written)."""
+    import filecmp
+    import shutil
+    from pathlib import Path
+
+    from .io import atomic_output
+
+    src, dst = Path(args.source), Path(args.kept)
+    if not src.is_file():
+        raise SystemExit(f"cdem study keep: {src}: no such file")
+    if dst.exists() and filecmp.cmp(src, dst, shallow=False):
+        return
+    if dst.exists() and args.refuse_different:
+        new = dst.with_name(dst.name + ".new")
+        shutil.copyfile(src, new)
+        raise SystemExit(
+            f"{dst} is kept (committed results stand for their jobs) and {src} differs from it: the new one is "
+            f"in {new}; compare them, and replace the kept copy only in a dated amendment"
+        )
+    with atomic_output(dst) as tmp:
+        shutil.copyfile(src, tmp)
+
+
 def cmd_study_records_summary(args):
     from .io import write_netcdf_atomic, write_text_atomic
     from .studies import records
 
     _check_output(args.output)
     recs = [records.read_record(p) for p in args.records]
+    keys = dict(kv.partition("=")[::2] for kv in (args.expect_key or ()))
+    if args.velocities and len(args.velocities) != len(recs):
+        raise SystemExit("cdem study records-summary: give one --velocities entry per record")
+    for i, (p, r) in enumerate(zip(args.records, recs)):
+        expect = dict(keys, **({"velocity": args.velocities[i]} if args.velocities else {}))
+        records.check_record(r, p, args.expect or (), expect)
     summary = records.summary_from_records(recs, args.rule, args.records)
     if summary is None:  # a run diverged: the empty file the stage tables read as such
         write_text_atomic("", args.output)
@@ -584,9 +614,19 @@ def _add_study_parsers(sub):
     p.add_argument("--status", help="status JSON of the run (cdem study paper-match-status)")
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=cmd_study_record)
+    p = ss.add_parser("keep", help="copy a finished study output to its kept place (atomic)")
+    p.add_argument("source")
+    p.add_argument("kept")
+    p.add_argument("--refuse-different", action="store_true", help="fail if a different kept copy exists")
+    p.set_defaults(func=cmd_study_keep)
     p = ss.add_parser("records-summary", help="the summary over velocity rebuilt from run records (one rule)")
     p.add_argument("--records", nargs="+", required=True, help="record files of one setting")
     p.add_argument("--rule", required=True, help="fragment rule")
+    p.add_argument(
+        "--expect", nargs="*", help="section.key=value settings every record's run must have (stale records refused)"
+    )
+    p.add_argument("--expect-key", action="append", help="name=value every record's record_<name> must equal")
+    p.add_argument("--velocities", nargs="*", type=float, help="the impact velocity of each record, in order")
     p.add_argument("-o", "--output", required=True, help="summary netCDF (empty when a run diverged)")
     p.set_defaults(func=cmd_study_records_summary)
     p = ss.add_parser("numerics-check-record", help="the compact record (CSV) of one numerics-check run")

@@ -114,7 +114,7 @@ rule breakage_record:
         "cdem study breakage-record --config {input.config} --run {input.run} --fragments {input.fragments}"
         " --resolution {wildcards.resolution} --diameter {params.diameter} --member {wildcards.member}"
         " -o {output.record} > {log} 2>&1"
-        " && mkdir -p $(dirname {params.kept}) && cp {output.record} {params.kept}"
+        " && cdem study keep {output.record} {params.kept}"
 
 
 rule breakage_table:

@@ -131,7 +131,7 @@ rule numerics_check_record:
         "cdem study numerics-check-record --config {input.config} --run {input.run}"
         " --fragments {input.fragments} --rules {params.rules} --model {wildcards.model}"
         " --numerics {wildcards.numerics} --member {wildcards.member} -o {output.record} > {log} 2>&1"
-        " && mkdir -p $(dirname {params.kept}) && cp {output.record} {params.kept}"
+        " && cdem study keep {output.record} {params.kept}"
 
 
 rule numerics_check_table:

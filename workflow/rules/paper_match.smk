@@ -105,7 +105,7 @@ rule paper_match_s2_table:
         "cdem study paper-match --study {input.study} --stage s2 --members {params.members} --today {input.today}"
         " --a3 {input.a3} --gates {input.gates} --candidates {params.candidates} --summaries {input.summaries}"
         " --status {input.status} -o {output.table} --csv {output.csv} --markdown {output.markdown}"
-        " > {log} 2>&1 && mkdir -p $(dirname {params.kept}) && cp {output.csv} {params.kept}"
+        " > {log} 2>&1 && cdem study keep --refuse-different {output.csv} {params.kept}"
 
 
 rule paper_match_held_out:
@@ -118,6 +118,8 @@ rule paper_match_held_out:
         markdown=PM_HELD_OUT_MARKDOWN,
     params:
         candidates=lambda wildcards: " ".join(c.name for c in pm_held_out_candidates()),
+        winner=lambda wildcards: pm_held_out_candidates()[0].name,
+        doc="docs/paper_match.md",
         members=len(PM_MEMBER_STAGES),
         code=code_version("studies", "post"),
     threads: 1
@@ -128,9 +130,10 @@ rule paper_match_held_out:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "( git ls-files --error-unmatch {input.table} > /dev/null 2>&1 && git diff --quiet HEAD -- {input.table} )"
-        " || {{ echo '{input.table}: commit the S2 table (winner and scores) before the held-out checks' >&2;"
-        " exit 1; }}; cdem study paper-match-held-out --table {input.table} --candidates {params.candidates}"
+        "( git ls-files --error-unmatch {input.table} > /dev/null 2>&1 && git diff --quiet HEAD -- {input.table}"
+        " {params.doc} && grep -q '{params.winner}' {params.doc} )"
+        " || {{ echo 'commit the S2 table and the winner with its scores in {params.doc} (section 5) before the"
+        " held-out checks' >&2; exit 1; }}; cdem study paper-match-held-out --table {input.table} --candidates {params.candidates}"
         " --members {params.members} --summaries {input.summaries} --records {input.records}"
         " -o {output.json} --markdown {output.markdown} > {log} 2>&1"
 
@@ -224,7 +227,7 @@ checkpoint paper_match_a3:
         "../envs/cdem.yaml"
     shell:
         "( python -m pytest -q -p no:cacheprovider '{input.test}::{params.case}' --junitxml={output.xml}"
-        " > {log} 2>&1 || test -s {output.xml} ) && mkdir -p $(dirname {params.kept}) && cp {output.xml} {params.kept}"
+        " > {log} 2>&1 || test -s {output.xml} ) && cdem study keep {output.xml} {params.kept}"
 
 
 checkpoint paper_match_gate:
@@ -253,7 +256,7 @@ checkpoint paper_match_gate:
         "NUMBA_NUM_THREADS={threads} cdem study paper-match-gate --config {input.cfg} {params.sets}"
         " --mesh {input.mesh} --damping {params.damping} --local-damping {params.local_damping}"
         " {params.gate} --threads {threads} -o {output.gate} > {log} 2>&1"
-        " && mkdir -p $(dirname {params.kept}) && cp {output.gate} {params.kept}"
+        " && cdem study keep {output.gate} {params.kept}"
 
 
 rule paper_match_run:
@@ -329,7 +332,7 @@ rule paper_match_record:
         "cdem study record --run {input.run} --fragments {input.fragments} --rules {params.rules}"
         " --status {input.status} --key stage={wildcards.stage} --key setting={wildcards.setting}"
         " --key velocity={wildcards.velocity} -o {output.record} > {log} 2>&1"
-        " && mkdir -p $(dirname {params.kept}) && cp {output.record} {params.kept}"
+        " && cdem study keep {output.record} {params.kept}"
 
 
 rule paper_match_summary:
@@ -340,6 +343,7 @@ rule paper_match_summary:
     output:
         summary=PM_SUMMARY,
     params:
+        expect=pm_expect,
         code=code_version("post", "studies"),
     threads: 1
     log:
@@ -349,14 +353,15 @@ rule paper_match_summary:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "cdem study records-summary --records {input.records} --rule {wildcards.rule} -o {output.summary} > {log} 2>&1"
+        "cdem study records-summary --records {input.records} --rule {wildcards.rule} {params.expect}"
+        " -o {output.summary} > {log} 2>&1"
 
 
 checkpoint paper_match_table:
     # a checkpoint: the next stage's candidates are read from this table (or its kept copy);
     # S2's table over its members is paper_match_s2_table
     wildcard_constraints:
-        stage=_pm.TABLE_STAGE_PATTERN,
+        stage=_pm.STAGE_PATTERN,
     input:
         unpack(pm_gate_inputs),
         study=PM_CONFIG_FILE,
@@ -382,4 +387,4 @@ checkpoint paper_match_table:
         "cdem study paper-match --study {input.study} --stage {wildcards.stage} --today {input.today}"
         " --a3 {input.a3} --gates {input.gates} --candidates {params.candidates} --summaries {input.summaries}"
         " --status {input.status} -o {output.table} --csv {output.csv} --markdown {output.markdown}"
-        " > {log} 2>&1 && mkdir -p $(dirname {params.kept}) && cp {output.csv} {params.kept}"
+        " > {log} 2>&1 && cdem study keep --refuse-different {output.csv} {params.kept}"

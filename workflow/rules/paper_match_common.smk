@@ -216,6 +216,19 @@ def pm_refinement_inputs(wildcards):
     }
 
 
+def pm_expect(wildcards):
+    """What every record of a summary must be (its stage's settings and the setting's
+    factors; cdem study records-summary refuses a stale or misplaced kept record)."""
+    import shlex
+
+    sets = _pm.stage_sets(PM, wildcards.stage) + PM_SETTINGS[wildcards.setting].run_sets()
+    return (
+        "--expect " + " ".join(shlex.quote(s) for s in sets)
+        + f" --expect-key stage={wildcards.stage} --expect-key setting={wildcards.setting}"
+        + " --velocities " + " ".join(f"{PM_VELOCITIES[v]!r}" for v in pm_velocity_labels(wildcards.stage))
+    )
+
+
 def pm_run_sets(wildcards):
     """--set arguments of one run: the stage's mesh and numerics, then the setting's four factor keys."""
     return " ".join([PM_STAGE_SETS[wildcards.stage],

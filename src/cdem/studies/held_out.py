@@ -24,13 +24,13 @@ def held_out_report(candidates: dict, band=HELD_OUT_BAND) -> dict:
     """
     out = {}
     for name, members in candidates.items():
-        summaries = [m for m, _ in members]
-        mean = ensemble_mean_summary(summaries)
-        if mean is None:
-            out[name] = {"error": "a run of a member diverged: no held-out checks"}
+        ran = [(m, h) for m, h in members if m is not None]  # a member with a diverged run has no summary
+        if not ran:
+            out[name] = {"error": "a run of every member diverged: no held-out checks"}
             continue
+        mean = ensemble_mean_summary([m for m, _ in ran])
         on_mean = held_out(mean, None, band)
-        per_member = [held_out(m, h, band) for m, h in members]
+        per_member = [held_out(m, h, band) for m, h in ran]
         rep = {}
         for hid in HELD_OUT:
             passes = [pm[hid]["pass"] for pm in per_member if pm[hid]["pass"] is not None]
@@ -39,6 +39,7 @@ def held_out_report(candidates: dict, band=HELD_OUT_BAND) -> dict:
                 "pass_on_mean": on_mean[hid]["pass"],
                 "members_passing": int(sum(bool(p) for p in passes)),
                 "members_evaluated": len(passes),
+                "members_diverged": len(members) - len(ran),
             }
             if hid == "H12":  # the degrees at 20 us need each member's own histories
                 entry["pass_on_mean"] = None
@@ -110,6 +111,8 @@ def write_held_out(table_csv, names, summary_paths, record_paths, members, out_j
     winners = list(table.loc[table["rank"] == 1, "candidate"])
     if len(winners) != 1:
         raise EnsembleInputError(f"{table_csv}: {len(winners)} candidates of rank 1; the S2 winner must be one")
+    if not names or names[0] != winners[0]:
+        raise EnsembleInputError(f"the first candidate must be the S2 winner {winners[0]} (rank 1 of {table_csv})")
     if len(summary_paths) != len(names) * members:
         raise EnsembleInputError(f"{len(summary_paths)} summaries for {len(names)} candidates x {members} members")
     records = [read_record(p) for p in record_paths]

@@ -50,8 +50,7 @@ STAGES = ("s1a", "s1b", *REFINEMENT_STAGES, "s2")
 S2_MEMBER_PREFIX = "s2m"
 #: Regular expressions of the stage names: every stage with runs (the workflow's {stage}
 #: wildcard) and those whose table is a stage table (S2's own table is over its members).
-STAGE_PATTERN = "|".join([*STAGES, f"{S2_MEMBER_PREFIX}[0-9]+"])
-TABLE_STAGE_PATTERN = "|".join([*(s for s in STAGES if s != "s2"), f"{S2_MEMBER_PREFIX}[0-9]+"])
+STAGE_PATTERN = "|".join([*(s for s in STAGES if s != "s2"), f"{S2_MEMBER_PREFIX}[0-9]+"])
 #: S2 selects its winner (§4: "the S2 ranking alone decides").
 S2_WINNER = 1
 #: The stage whose table chooses each stage's candidates (S1b: the best of S1a, §4 and
@@ -258,7 +257,13 @@ def load_paper_match_config(path, study_velocities=None):
         member_file = Path(path).parent.parent / members if not Path(members).is_absolute() else Path(members)
         if not member_file.is_file():
             raise EnsembleInputError(f"{path}: s2_members = {members!r}: no such file ({member_file})")
-        members = (read_yaml(member_file) or {}).get("members")
+        content = read_yaml(member_file) or {}
+        unknown = set(content) - {"members", "target_tets"}
+        if unknown:
+            raise EnsembleInputError(f"{member_file}: unknown keys {sorted(unknown)} (members, target_tets)")
+        members = content.get("members")
+        if "target_tets" in content and isinstance(members, list):  # the file's size, unless a member sets one
+            members = [{"mesh.target_tets": content["target_tets"], **(m or {})} for m in members]
     if not isinstance(members, list) or ("s2" in mesh and len(members) < 2):
         raise EnsembleInputError(f"{path}: s2_members must list the mesh keys of at least two S2 members")
     members = [check_sets(path, f"s2_members[{k}]", m) for k, m in enumerate(members)]
@@ -400,6 +405,8 @@ def stage_candidates(study, stage, previous_table=None):
     chosen = [known[n] for n in names if n in known]
     if not chosen:
         raise EnsembleInputError(f"{previous_table}: no candidate selected for {stage}")
+    if stage in REFINEMENT_STAGES:  # Amendment 2.3: the eight pairs' best, no reference run
+        return chosen
     today = today_candidate(study["factors"])
     return chosen + ([today] if today not in chosen else [])
 
@@ -899,8 +906,10 @@ def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
 # The stage table
 # ---------------------------------------------------------------------------
 def ensemble_mean_summary(members):
-    """The member-mean of summaries over the same impact velocities (S2 is scored on it, §4);
-    None when a member is None (one of its runs diverged)."""
+    """The member-mean of summaries over the same impact velocities (S2 is scored on it, §4),
+    with the worst member's energy residual (A1 holds for every run); None when a member
+    is None (one of its runs diverged).  The distance d of §3.3 is then the mean's: a
+    target missed only by the member rule has no violation in d, it counts as not met."""
     if not members or any(m is None for m in members):
         return None
     v0 = np.asarray(members[0]["impact_velocity"].values, float)
@@ -912,7 +921,10 @@ def ensemble_mean_summary(members):
         for n, var in members[0].data_vars.items()
         if var.dims[:1] == ("impact_velocity",) and var.dtype.kind in "fiu" and all(n in m for m in members)
     ]
-    mean = xr.concat([m[numeric].astype(float) for m in members], dim="member").mean("member", keep_attrs=True)
+    stacked = xr.concat([m[numeric].astype(float) for m in members], dim="member")
+    mean = stacked.mean("member", keep_attrs=True)
+    if "max_abs_energy_residual_fraction" in stacked:  # A1 holds for every run, not for a mean
+        mean["max_abs_energy_residual_fraction"] = stacked["max_abs_energy_residual_fraction"].max("member")
     mean.attrs = dict(members[0].attrs, ensemble_members=len(members))
     return mean
 
@@ -1321,8 +1333,8 @@ def write_table(
     a3 = a3_from_junit(a3_path) if a3_path else None
     today = load_config(today_path, ()) if today_path else None
     statuses = [_status(p) for p in status_paths]
-    if stage is not None and stage not in STAGES:
-        raise EnsembleInputError(f"stage {stage!r}: implemented stages are {list(STAGES)}")
+    if stage is not None and stage not in STAGES and not stage.startswith(S2_MEMBER_PREFIX):
+        raise EnsembleInputError(f"stage {stage!r}: implemented stages are {list(STAGES)} and the S2 members")
     table = build_table(
         study, summaries, gates, a3, today, stage=stage, statuses=statuses, member_summaries=member_summaries
     )

@@ -172,29 +172,74 @@ def status_of(record) -> dict:
     )
 
 
+def _parse(value):
+    try:
+        return json.loads(value)
+    except ValueError:
+        return value
+
+
+def check_record(record, path, expect_sets=(), expect_keys=None):
+    """Refuse a record that is not the run its place stands for (a kept copy made with
+    another mesh or numerics, or moved): ``expect_sets``, the ``section.key=value``
+    settings of its stage and setting, must all hold in the record's config, and
+    ``expect_keys`` ({key: value}) must equal its ``record_<key>`` attributes (the
+    velocity compared as a number).  The message names the file and the key."""
+    from cdem.post.summary import _config, _flatten
+
+    for key, want in (expect_keys or {}).items():
+        have = record.attrs.get("impact_velocity" if key == "velocity" else f"record_{key}")
+        same = (
+            have is not None and abs(float(have) - float(want)) < 1e-6 if key == "velocity" else str(have) == str(want)
+        )
+        if not same:
+            raise RecordError(
+                f"{path}: a record of {key} {have!r}, expected {want!r} (a record kept in the wrong place?)"
+            )
+    if is_diverged(record) or not expect_sets:
+        return
+    flat = _flatten(_config(record, path))
+    for item in expect_sets:
+        key, _, value = item.partition("=")
+        want, have = _parse(value), flat.get(key, "<missing>")
+        if isinstance(want, int | float) and isinstance(have, int | float) and not isinstance(want, bool):
+            same = float(want) == float(have)
+        else:
+            same = want == have
+        if not same:
+            raise RecordError(
+                f"{path}: {key} = {have!r} in the record's run, but its stage sets {want!r}: the record is stale "
+                "(made before the stage's settings changed); delete it to run it again"
+            )
+
+
 def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
     """The summary dataset over impact velocity (sorted) of one setting's records under
-    one fragment rule; None when a run diverged.  Raises :class:`RecordError` when two
+    one fragment rule; None when a run diverged.  Config keys added to cdem after a record
+    was written are filled with their defaults, as :func:`cdem.post.summary.build_summary`
+    does (named in ``config_filled_defaults``).  Raises :class:`RecordError` when two
     records share a velocity, a record lacks the rule, or the records' configs differ in
     more than the velocity."""
     from cdem.io import provenance_attrs
-    from cdem.post.summary import _config_differences, _without_velocities
+    from cdem.post.summary import _config, _config_differences, _without_velocities
 
     paths = list(paths) if paths is not None else [f"record {i}" for i in range(len(records))]
     if not records:
         raise RecordError("no records given")
     if any(is_diverged(r) for r in records):
         return None
+    filled = set()
+    configs = [_config(r, p, filled) for r, p in zip(records, paths)]
     velocities = [float(r.attrs["impact_velocity"]) for r in records]
     for i, v in enumerate(velocities):
         if any(abs(v - w) < 1e-6 for w in velocities[:i]):
             raise RecordError(f"{paths[i]}: a second record at {v:g} m/s")
     rows = []
-    cfg0 = json.loads(records[0].attrs["config"])
-    for path, r in zip(paths, records):
+    cfg0 = configs[0]
+    for path, r, cfg in zip(paths, records, configs):
         if rule not in list(r["fragment_rule"].values):
             raise RecordError(f"{path}: no values for fragment rule {rule!r} (has {list(r['fragment_rule'].values)})")
-        diff = _config_differences(_without_velocities(cfg0), _without_velocities(json.loads(r.attrs["config"])))
+        diff = _config_differences(_without_velocities(cfg0), _without_velocities(cfg))
         if diff:
             raise RecordError(f"{path}: config differs from {paths[0]} in more than the velocity: " + "; ".join(diff))
         one = r.sel(fragment_rule=rule).drop_vars("fragment_rule")
@@ -214,6 +259,8 @@ def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
         study_cfg["scene"]["velocities"] = [velocities[k] for k in order]
     summary.attrs = provenance_attrs(study_cfg, "summary")
     summary.attrs.update(title="Study summary rebuilt from run records (cdem.studies.records)", fragment_rule=rule)
+    if filled:
+        summary.attrs["config_filled_defaults"] = ", ".join(sorted(filled))
     return summary
 
 

@@ -48,7 +48,11 @@ def refinement_table(tables: dict, records: list) -> xr.Dataset:
     names = []
     for st in stages:
         t = tables[st]
-        scored = [str(c) for c, n in zip(t["candidate"].values, t["targets_passed"].values) if int(n) >= 0]
+        scored = [  # scored, or run and excluded because a run diverged (its other runs' gains still count)
+            str(c)
+            for c, n, why in zip(t["candidate"].values, t["targets_passed"].values, t["exclusion_reasons"].values)
+            if int(n) >= 0 or "A2" in str(why)
+        ]
         for c in scored:
             run[(st, c)] = True
             if c not in names:
@@ -82,7 +86,13 @@ def refinement_table(tables: dict, records: list) -> xr.Dataset:
                 r = by_key.get((st, setting, v))
                 if r is None or is_diverged(r):
                     continue
-                n_tets[j] = float(np.asarray(r["n_tets"].values).ravel()[0])
+                n = float(np.asarray(r["n_tets"].values).ravel()[0])
+                if np.isfinite(n_tets[j]) and n != n_tets[j]:
+                    raise ValueError(
+                        f"stage {st}: records on meshes of {n_tets[j]:g} and {n:g} tets ({setting}, {v:g} m/s): "
+                        "a stale record?"
+                    )
+                n_tets[j] = n
                 for g in GAINS:
                     gains[g][i, j, k] = float(r[g].values)
     slope = {g: np.array([[_slope(n_tets, gains[g][i, :, k]) for k in range(nv)] for i in range(nc)]) for g in GAINS}
