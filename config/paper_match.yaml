@@ -16,7 +16,8 @@ velocities: [25, 50, 75, 100, 125, 150]   # m/s, all six at every stage
 # runs them whatever the defaults become.
 mesh:
   s1a: {mesh.element_size: 1.0e-3, mesh.seed: 0, mesh.optimize: default,
-        numerics.time_step_method: bound, numerics.time_step_factor: 0.8}
+        numerics.time_step_method: bound, numerics.time_step_factor: 0.8,
+        numerics.mass_scaling_ratio: null, numerics.mass_scaling_dt: null}
 
 # Candidate factors of section 1: full factorial 4 x 2 x 7 x 2 = 112 candidates,
 # 56 run settings (the fragment rule is post-processing).
