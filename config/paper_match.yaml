@@ -18,6 +18,20 @@ mesh:
   s1a: {mesh.element_size: 1.0e-3, mesh.seed: 0, mesh.optimize: default,
         numerics.time_step_method: bound, numerics.time_step_factor: 0.8,
         numerics.mass_scaling_ratio: null, numerics.mass_scaling_dt: null}
+  # S1b and the refinement check (Amendment 4): today's numerics, as the numerics check
+  # adopted no candidate; pinned like S1a's
+  s1b: {mesh.element_size: 0.6e-3, mesh.seed: 0, mesh.optimize: default,
+        numerics.time_step_method: bound, numerics.time_step_factor: 0.8,
+        numerics.mass_scaling_ratio: null, numerics.mass_scaling_dt: null}
+  ref2k: {mesh.element_size: 1.0e-3, mesh.seed: 0, mesh.gmsh_seed: 0, mesh.optimize: default,
+          numerics.time_step_method: bound, numerics.time_step_factor: 0.8,
+          numerics.mass_scaling_ratio: null, numerics.mass_scaling_dt: null}
+  ref11k: {mesh.element_size: 0.6e-3, mesh.seed: 0, mesh.gmsh_seed: 0, mesh.optimize: default,
+           numerics.time_step_method: bound, numerics.time_step_factor: 0.8,
+           numerics.mass_scaling_ratio: null, numerics.mass_scaling_dt: null}
+  ref80k: {mesh.target_tets: 79901, mesh.seed: 0, mesh.gmsh_seed: 0, mesh.optimize: default,
+           numerics.time_step_method: bound, numerics.time_step_factor: 0.8,
+           numerics.mass_scaling_ratio: null, numerics.mass_scaling_dt: null}
 
 # Candidate factors of section 1: full factorial 4 x 2 x 7 x 2 = 112 candidates,
 # 56 run settings (the fragment rule is post-processing).

@@ -544,13 +544,7 @@ def test_s1b_runs_the_s1a_selection_and_today_from_the_kept_table(tmp_path):
     model; with every S1b record kept but one, only that run is scheduled."""
     import pandas as pd
 
-    repo, kept = _clone_with_kept_gates(tmp_path)
-    cfg = repo / "config" / "paper_match.yaml"
-    cfg.write_text(cfg.read_text() + "\n# test: a stage mesh for S1b\n")
-    text = cfg.read_text().replace(
-        "mesh:\n", "mesh:\n  s1b: {mesh.element_size: 3.0e-3, numerics.time_step_method: power}\n", 1
-    )
-    cfg.write_text(text)
+    repo, kept = _clone_with_kept_gates(tmp_path)  # config/paper_match.yaml sets mesh.s1b (Amendment 4)
     chosen = ["centroid-max-rel0.05-2of3", "face-max-cd0-all3", "centroid-max-rel0.05-all3"]
     names = [c.name for c in pm.candidates(STUDY["factors"])]
     pd.DataFrame({"candidate": names, "selected": [int(n in chosen) for n in names]}).to_csv(
@@ -666,13 +660,7 @@ def test_refinement_check_runs_the_best_of_each_pair_at_the_calibration_velociti
     pair from the kept S1a table (and today's model), at 25, 50 and 100 m/s only."""
     import pandas as pd
 
-    repo, kept = _clone_with_kept_gates(tmp_path)
-    cfg = repo / "config" / "paper_match.yaml"
-    meshes = (
-        "  ref2k: {mesh.element_size: 3.0e-3}\n  ref11k: {mesh.element_size: 2.0e-3}\n"
-        "  ref80k: {mesh.element_size: 1.5e-3}\n"
-    )
-    cfg.write_text(cfg.read_text().replace("mesh:\n", "mesh:\n" + meshes, 1))
+    repo, kept = _clone_with_kept_gates(tmp_path)  # config/paper_match.yaml sets the meshes (Amendment 4)
     rows = [  # two of the pair face/max; the better one goes on
         ("face-max-cd0-all3", 2, 1, "face", "max"),
         ("face-max-rel0.05-2of3", 5, 1, "face", "max"),
