@@ -85,6 +85,7 @@ rule breakage_fragments:
     params:
         rule=BK["criterion"]["fragment_rule"],
         code=code_version("post"),
+    priority: 50  # as soon as its run has finished: a record is what a session keeps
     threads: 1
     log:
         logfile("breakage", "{resolution}", "d{diameter}", "m{member}", "fragments_v{velocity}.log"),
@@ -105,6 +106,7 @@ rule breakage_record:
         diameter=lambda wildcards: BK_DIAMETERS[wildcards.diameter],
         kept=lambda wildcards: BK_KEPT.format(**wildcards),
         code=code_version("post", "studies"),
+    priority: 50  # as soon as its run has finished: a record is what a session keeps
     threads: 1
     log:
         logfile("breakage", "{resolution}", "d{diameter}", "m{member}", "record_v{velocity}.log"),

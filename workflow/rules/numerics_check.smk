@@ -102,6 +102,7 @@ rule numerics_check_fragments:
         fragments=NC_FRAGMENTS,
     params:
         code=code_version("post"),
+    priority: 50  # as soon as its run has finished: a record is what a session keeps
     threads: 1
     log:
         logfile("numerics_check", "{model}", "{numerics}", "m{member}", "fragments", "{rule}", "v{velocity}.log"),
@@ -122,6 +123,7 @@ rule numerics_check_record:
         rules=" ".join(NC["fragment_rules"]),
         kept=lambda wildcards: NC_KEPT.format(**wildcards),
         code=code_version("post", "studies"),
+    priority: 50  # as soon as its run has finished: a record is what a session keeps
     threads: 1
     log:
         logfile("numerics_check", "{model}", "{numerics}", "m{member}", "record_v{velocity}.log"),

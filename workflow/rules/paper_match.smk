@@ -296,6 +296,7 @@ rule paper_match_fragments:
         fragments=PM_FRAGMENTS,
     params:
         code=code_version("post"),
+    priority: 50  # as soon as its run has finished: a record is what a session keeps
     threads: 1
     log:
         logfile("paper_match", "{stage}", "fragments", "{setting}", "{rule}", "v{velocity}.log"),
@@ -321,6 +322,7 @@ rule paper_match_record:
         rules=" ".join(_pm.FRAGMENT_RULES),
         kept=lambda wildcards: PM_KEPT.format(**wildcards),
         code=code_version("post", "studies"),
+    priority: 50  # as soon as its run has finished: a record is what a session keeps
     threads: 1
     log:
         logfile("paper_match", "{stage}", "records", "{setting}", "v{velocity}.log"),
