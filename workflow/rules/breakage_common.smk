@@ -46,8 +46,7 @@ def _bk_paths(keep):
         keys = dict(
             resolution=resolution, diameter=_bk.diameter_label(d), member=str(member), velocity=velocity_label(v)
         )
-        kept = BK_KEPT.format(**keys)
-        paths.append(kept if os.path.exists(kept) else BK_RECORD.format(**keys))
+        paths.append(kept_or(BK_KEPT.format(**keys), BK_RECORD.format(**keys)))
     return paths
 
 

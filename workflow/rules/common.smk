@@ -201,6 +201,12 @@ def res(*parts):
     return os.path.join(RESULTS, *parts)
 
 
+def kept_or(kept, made):
+    """A study's committed copy of an output (docs/<study>/records/...) if it exists, a
+    source file that stands for its job, else the file the job makes under results/."""
+    return kept if os.path.exists(kept) else made
+
+
 FIGURE_NAMES = list(cdem.plot.figures.FIGURE_NAMES)
 FIGURE_FORMATS = ["png", "pdf"]
 

@@ -42,6 +42,5 @@ def nc_records(wildcards):
             for member in NC_MEMBERS:
                 for velocity in NC_VELOCITIES:
                     keys = dict(model=model, numerics=numerics, member=member, velocity=velocity)
-                    kept = NC_KEPT.format(**keys)
-                    paths.append(kept if os.path.exists(kept) else NC_RECORD.format(**keys))
+                    paths.append(kept_or(NC_KEPT.format(**keys), NC_RECORD.format(**keys)))
     return paths

@@ -62,11 +62,6 @@ def pm_stage_outputs(stage):
     return [p.format(stage=stage) for p in (PM_TABLE, PM_CSV, PM_MARKDOWN)]
 
 
-def pm_kept_or(kept, made):
-    """The kept copy if it exists (a source file: no job), else the file a job makes."""
-    return kept if os.path.exists(kept) else made
-
-
 def pm_gate_file(level):
     kept = PM_S1A_GATE_KEPT.format(level=level)
     if os.path.exists(kept):
@@ -82,14 +77,14 @@ def pm_a3_file():
 
 def pm_gate_inputs(wildcards):
     return {
-        "a3": pm_kept_or(PM_S1A_A3_KEPT, PM_S1A_A3),
-        "gates": [pm_kept_or(PM_S1A_GATE_KEPT.format(level=lv), PM_S1A_GATE.format(level=lv)) for lv in PM_LEVELS],
+        "a3": kept_or(PM_S1A_A3_KEPT, PM_S1A_A3),
+        "gates": [kept_or(PM_S1A_GATE_KEPT.format(level=lv), PM_S1A_GATE.format(level=lv)) for lv in PM_LEVELS],
     }
 
 
 def pm_record_file(stage, setting, velocity):
     keys = dict(stage=stage, setting=setting, velocity=velocity)
-    return pm_kept_or(PM_KEPT.format(**keys), PM_RECORD.format(**keys))
+    return kept_or(PM_KEPT.format(**keys), PM_RECORD.format(**keys))
 
 
 def pm_records_of(wildcards):
