@@ -69,6 +69,8 @@ def run_record(run_path, fragment_paths: dict, keys: dict, status: dict | None =
     from cdem.io import open_cdem_dataset, provenance_attrs
     from cdem.post.summary import build_summary
 
+    if status and status.get("diverged"):
+        raise RecordError(f"{run_path}: the status says the run diverged, but the run file is complete")
     if not fragment_paths:
         raise RecordError(f"{run_path}: no fragments files given for the record")
     rules = list(fragment_paths)
@@ -122,8 +124,6 @@ def run_record(run_path, fragment_paths: dict, keys: dict, status: dict | None =
         run_cdem_version=str(run.attrs.get("cdem_version", "")),
         **_keys_attrs(keys),
     )
-    if status and status.get("diverged"):
-        raise RecordError(f"{run_path}: the status says the run diverged, but the run file is complete")
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
@@ -275,21 +275,4 @@ def histories(records) -> dict:
             {q: ("time", np.asarray(r[f"{q}_history"].values)) for q in ("fracture_degree", "damage_degree")},
             coords={"time": r["time"].values},
         )
-    return out
-
-
-def max_residual(record) -> float:
-    """Worst |energy residual| / E0 of a record's run (NaN for a diverged run)."""
-    if is_diverged(record):
-        return math.nan
-    return float(np.nanmax(np.asarray(record["max_abs_energy_residual_fraction"].values, float)))
-
-
-def record_paths(kept_pattern: str, result_pattern: str, keys_list) -> list[str]:
-    """For each keys dict: the kept (committed) record if it exists, else the record a job
-    writes (the pattern of a workflow's input function)."""
-    out = []
-    for keys in keys_list:
-        kept = kept_pattern.format(**keys)
-        out.append(kept if Path(kept).exists() else result_pattern.format(**keys))
     return out
