@@ -144,18 +144,9 @@ def test_outputs_from_records(tmp_path):
 def test_a_clone_schedules_only_the_runs_not_yet_recorded(tmp_path):
     """Kept records stand for their runs: in a copy of the repository with every record
     but two present, a dry run of the study schedules exactly those two runs."""
-    import shutil
-    import subprocess
-    import sys
-    from pathlib import Path
+    from test_triggers import clone_dry_run, fresh_clone
 
-    from test_triggers import _copy_repository
-    from test_workflow import job_counts
-
-    repo = tmp_path / "clone"
-    repo.mkdir()
-    _copy_repository(repo)
-    shutil.rmtree(repo / "docs" / "breakage" / "records", ignore_errors=True)
+    repo = fresh_clone(tmp_path, "docs/breakage/records")
     cfg = bk.load_breakage_config(repo / "config" / "breakage.yaml")
     missing = {("coarse", "20", 7, "15"), ("fine", "10", 2, "65")}
     for res, d, m, v in bk.points(cfg):
@@ -165,12 +156,7 @@ def test_a_clone_schedules_only_the_runs_not_yet_recorded(tmp_path):
         path = repo / "docs" / "breakage" / "records" / res / f"d{key[1]}" / f"m{m}" / f"v{key[3]}.csv"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text("resolution\n" + res + "\n")
-    snakemake = Path(sys.executable).with_name("snakemake")
-    proc = subprocess.run(
-        [str(snakemake), "-n", "breakage", "--cores", "2"], cwd=repo, capture_output=True, text=True, timeout=300
-    )
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    counts = job_counts(proc.stdout)
+    proc, counts = clone_dry_run(repo, "breakage")
     assert counts["breakage_run"] == 2 and counts["breakage_fragments"] == 2 and counts["breakage_record"] == 2
     assert counts["breakage_mesh"] == 2 and counts["breakage_table"] == 1
     assert "coarse/d20/m7/runs/v15.nc" in proc.stdout and "fine/d10/m2/runs/v65.nc" in proc.stdout

@@ -106,18 +106,9 @@ def test_a_clone_schedules_only_the_runs_not_yet_recorded(tmp_path):
     """Committed records stand for their runs: in a copy of the repository (no results,
     no .snakemake, as a fresh clone) with every record but two present, a dry run of
     the check schedules exactly two runs, their fragments and records, and the table."""
-    import shutil
-    import subprocess
-    import sys
-    from pathlib import Path
+    from test_triggers import clone_dry_run, fresh_clone
 
-    from test_triggers import _copy_repository  # the copy the rerun-trigger tests use
-    from test_workflow import job_counts
-
-    repo = tmp_path / "clone"
-    repo.mkdir()
-    _copy_repository(repo)
-    shutil.rmtree(repo / "docs" / "numerics_check" / "records", ignore_errors=True)
+    repo = fresh_clone(tmp_path, "docs/numerics_check/records")
     cfg = nc.load_numerics_check_config(repo / "config" / "numerics_check.yaml")
     missing = {("leader", "b", 4, "150"), ("today", "baseline", 0, "25")}
     for model in cfg["models"]:
@@ -129,12 +120,7 @@ def test_a_clone_schedules_only_the_runs_not_yet_recorded(tmp_path):
                     path = repo / "docs" / "numerics_check" / "records" / model / numerics / f"m{member}" / f"v{v}.csv"
                     path.parent.mkdir(parents=True, exist_ok=True)
                     path.write_text("model\n" + model + "\n")
-    snakemake = Path(sys.executable).with_name("snakemake")
-    proc = subprocess.run(
-        [str(snakemake), "-n", "numerics_check", "--cores", "2"], cwd=repo, capture_output=True, text=True, timeout=300
-    )
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    counts = job_counts(proc.stdout)
+    proc, counts = clone_dry_run(repo, "numerics_check")
     assert counts["numerics_check_run"] == 2
     assert counts["numerics_check_record"] == 2
     assert counts["numerics_check_fragments"] == 4  # two rules each

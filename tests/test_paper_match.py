@@ -5,12 +5,13 @@ stage table, the held-out checks, the A4 Galilean gate on a tiny mesh, dry runs.
 import json
 import math
 import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 import xarray as xr
+from test_triggers import clone_dry_run
+from test_workflow import snakemake
 
 from cdem.config import load_config
 from cdem.studies import paper_match as pm
@@ -464,14 +465,7 @@ def test_gate_cli(tmp_path):
 # ---------------------------------------------------------------------------
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 def test_dry_run_gates(tmp_path):
-    proc = subprocess.run(
-        ["snakemake", "-n", "--cores", "2", "paper_match_gates", "--config", f"workflow={{results: {tmp_path}}}"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr + proc.stdout
+    proc = snakemake("-n", "--cores", "2", "paper_match_gates", "--config", f"workflow={{results: {tmp_path}}}")
     out = proc.stdout + proc.stderr
     assert "paper_match_gate" in out and "paper_match_a3" in out
     assert "paper_match_run" not in out
@@ -480,12 +474,9 @@ def test_dry_run_gates(tmp_path):
 def _clone_with_kept_gates(tmp_path):
     """A copy of the repository (no results, no .snakemake, as a fresh clone) with kept
     S1a gate results (the classical damping fails A4, as in S1a; A3 passes)."""
-    from test_triggers import _copy_repository  # the copy the rerun-trigger tests use
+    from test_triggers import fresh_clone
 
-    repo = tmp_path / "clone"
-    repo.mkdir()
-    _copy_repository(repo)
-    shutil.rmtree(repo / "docs" / "paper_match" / "records", ignore_errors=True)
+    repo = fresh_clone(tmp_path, "docs/paper_match/records")
     kept = repo / "docs" / "paper_match" / "records" / "s1a"
     (kept / "gates").mkdir(parents=True)
     for lv in STUDY["factors"]["damping"]:
@@ -497,19 +488,6 @@ def _clone_with_kept_gates(tmp_path):
         + "</testsuite>"
     )
     return repo, kept
-
-
-def _dry_run(repo, target):
-    import sys
-
-    from test_workflow import job_counts
-
-    snakemake = Path(sys.executable).with_name("snakemake")
-    proc = subprocess.run(
-        [str(snakemake), "-n", target, "--cores", "2"], cwd=repo, capture_output=True, text=True, timeout=300
-    )
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    return proc, job_counts(proc.stdout)
 
 
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
@@ -527,7 +505,7 @@ def test_a_clone_schedules_only_the_s1a_runs_not_yet_recorded(tmp_path):
             if (s, v) not in missing:
                 (kept / s).mkdir(exist_ok=True)
                 (kept / s / f"v{v}.nc").write_bytes(b"kept record")
-    proc, counts = _dry_run(repo, "paper_match_s1a")
+    proc, counts = clone_dry_run(repo, "paper_match_s1a")
     assert "paper_match_gate" not in counts and "paper_match_a3" not in counts
     assert counts["paper_match_run"] == 2
     assert counts["paper_match_fragments"] == 4
@@ -557,7 +535,7 @@ def test_s1b_runs_the_s1a_selection_and_today_from_the_kept_table(tmp_path):
         for v in ("25", "50", "75", "100", "125", "150"):
             if (s, v) != ("spring-current-cl0.05", "150"):
                 (s1b / s / f"v{v}.nc").write_bytes(b"kept record")
-    proc, counts = _dry_run(repo, "paper_match_s1b")
+    proc, counts = clone_dry_run(repo, "paper_match_s1b")
     assert "paper_match_gate" not in counts and "paper_match_a3" not in counts
     assert counts["paper_match_run"] == 1 and counts["paper_match_record"] == 1
     assert counts["paper_match_summary"] == 4  # the 3 chosen and today's (all3)
@@ -670,7 +648,7 @@ def test_refinement_check_runs_the_best_of_each_pair_at_the_calibration_velociti
     ]
     frame = pd.DataFrame(rows, columns=["candidate", "rank", "admissible", "strain_rate_measure", "strain_rate_memory"])
     frame.assign(selected=0).to_csv(kept / "table.csv", index=False)
-    proc, counts = _dry_run(repo, "paper_match_refinement")
+    proc, counts = clone_dry_run(repo, "paper_match_refinement")
     # 3 settings (the 3 pairs' best; no reference run, Amendment 2.3) x 3 stages x 3 velocities
     assert counts["paper_match_run"] == 27 and counts["paper_match_record"] == 27
     assert counts["paper_match_table"] == 3 and counts["paper_match_mesh"] == 3
@@ -740,7 +718,7 @@ def test_s2_runs_every_member_mesh_from_the_kept_refinement_table(tmp_path):
             for v in ("25", "50", "75", "100", "125", "150"):
                 if (member, s, v) != ("s2m1", "face-max-cd0", "75"):
                     (kept.parent / member / s / f"v{v}.nc").write_bytes(b"kept record")
-    proc, counts = _dry_run(repo, "paper_match_s2")
+    proc, counts = clone_dry_run(repo, "paper_match_s2")
     assert counts["paper_match_run"] == 1 and counts["paper_match_mesh"] == 1
     assert counts["paper_match_summary"] == 6  # (2 chosen + today's) x 2 members
     assert counts["paper_match_s2_table"] == 1 and "paper_match_table" not in counts
@@ -798,13 +776,8 @@ def test_held_out_report_over_members():
 
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 def test_held_out_checks_wait_for_the_committed_s2_winner(tmp_path):
-    proc = subprocess.run(
-        ["snakemake", "-n", "--cores", "1", "paper_match_held_out", "--config", f"workflow={{results: {tmp_path}}}"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    config = f"workflow={{results: {tmp_path}}}"
+    proc = snakemake("-n", "--cores", "1", "paper_match_held_out", "--config", config, check=False)
     assert proc.returncode != 0
     assert "run and commit S2" in proc.stdout + proc.stderr
 

@@ -98,6 +98,28 @@ def _copy_repository(dest):
         shutil.copy2(cache, target)
 
 
+def fresh_clone(tmp_path, kept):
+    """A copy of the repository as a fresh clone has it (no results, no .snakemake), with the
+    study's kept records ``kept`` (a folder relative to the root) removed: the test lays
+    down the records it wants.  Returns the copy's root."""
+    repo = tmp_path / "clone"
+    repo.mkdir()
+    _copy_repository(repo)
+    shutil.rmtree(repo / kept, ignore_errors=True)
+    return repo
+
+
+def clone_dry_run(repo, target):
+    """(process, job counts) of ``snakemake -n target`` in ``repo`` with the snakemake
+    beside this Python; fails with the end of its output if the dry run fails."""
+    snakemake = Path(sys.executable).with_name("snakemake")
+    proc = subprocess.run(
+        [str(snakemake), "-n", target, "--cores", "2"], cwd=repo, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc, job_counts(proc.stdout)
+
+
 class Workflow:
     def __init__(self, root, env):
         self.root, self.env = root, env
