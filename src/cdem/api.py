@@ -38,6 +38,26 @@ def fragments_file(run_path, out_path, rule=None) -> xr.Dataset:
     return ds
 
 
+def crosscheck_file(run_path, out_path=None, velocity_tolerances=None, gap_tolerance=None):
+    """The fragments of a run under both connectivity rules and the kinematic definition
+    (:func:`cdem.post.kinematic.crosscheck`), written atomically to ``out_path`` if given."""
+    from .post import kinematic
+
+    run = open_cdem_dataset(run_path, "run")
+    options = {}
+    if velocity_tolerances:
+        options["velocity_tolerances"] = tuple(velocity_tolerances)
+        if kinematic.REFERENCE_VELOCITY_TOLERANCE not in options["velocity_tolerances"]:
+            options["reference"] = options["velocity_tolerances"][0]
+    if gap_tolerance is not None:
+        options["gap_tolerance"] = gap_tolerance
+    ds = kinematic.crosscheck(run, **options)
+    ds.attrs["source_run"] = str(run_path)
+    if out_path is not None:
+        write_netcdf_atomic(ds, out_path)
+    return ds
+
+
 def run_config(ds: xr.Dataset) -> dict:
     """The resolved config stored in a dataset's attributes."""
     return json.loads(ds.attrs["config"])

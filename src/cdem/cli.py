@@ -105,6 +105,16 @@ def cmd_fragments(args):
     )
 
 
+def cmd_fragments_crosscheck(args):
+    from .api import crosscheck_file
+    from .post.kinematic import crosscheck_table
+
+    if args.output:
+        _check_output(args.output)
+    ds = crosscheck_file(args.run, args.output, args.velocity_tolerance, args.gap_tolerance)
+    print(crosscheck_table(ds), end="")
+
+
 def cmd_summary(args):
     from .post.summary import write_summary
 
@@ -693,6 +703,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=cmd_fragments)
+
+    p = sub.add_parser(
+        "fragments-crosscheck",
+        help="a run's fragments under both connectivity rules and the kinematic definition (cdem.post.kinematic)",
+    )
+    p.add_argument("run")
+    p.add_argument(
+        "--velocity-tolerance",
+        type=float,
+        nargs="+",
+        metavar="ETA",
+        help="relative speeds of a bonded node pair over the impact speed (default 0.005 0.01 0.02 0.05; "
+        "the rules are compared with 0.01, or with the first if 0.01 is not given)",
+    )
+    p.add_argument("--gap-tolerance", type=float, help="closed pair: distance over the face size (default 0.02)")
+    p.add_argument("-o", "--output", help="also write the table as netCDF")
+    p.set_defaults(func=cmd_fragments_crosscheck)
 
     p = sub.add_parser("summary", help="one dataset over impact velocity from runs and fragments")
     p.add_argument("--runs", nargs="+", required=True)

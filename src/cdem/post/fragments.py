@@ -512,6 +512,21 @@ def fragments_dataset(labels, props, impact_velocity=None, attrs=None, rule=DEFA
     return xr.Dataset(v, attrs={**dict(attrs or {}), "fragment_rule": rule})
 
 
+def run_fragment_properties(labels, arrays, density):
+    """:func:`fragment_properties` of the run variables ``arrays`` (a dict over :data:`RUN_VARIABLES`)."""
+    return fragment_properties(
+        labels,
+        arrays["tet_volume"],
+        density,
+        arrays["node_position"],
+        arrays["node_velocity"],
+        arrays["face_tets"],
+        arrays["spring_area"],
+        arrays["spring_tensile_damage"],
+        arrays["spring_shear_damage"],
+    )
+
+
 def fragment_rule_of(config):
     """The fragment rule of a config dict: numerics.fragment_rule, default if missing."""
     rule = (config.get("numerics") or {}).get("fragment_rule", DEFAULT_FRAGMENT_RULE)
@@ -552,17 +567,7 @@ def fragments_from_run(run_ds, rule=None):
     a = {name: np.asarray(run_ds[name].values) for name in RUN_VARIABLES}
     n_tets = a["tet_volume"].size
     labels = label_fragments(n_tets, a["face_tets"], a["spring_broken"], a["tet_volume"], rule=rule)
-    props = fragment_properties(
-        labels,
-        a["tet_volume"],
-        density,
-        a["node_position"],
-        a["node_velocity"],
-        a["face_tets"],
-        a["spring_area"],
-        a["spring_tensile_damage"],
-        a["spring_shear_damage"],
-    )
+    props = run_fragment_properties(labels, a, density)
     attrs = {k: run_ds.attrs[k] for k in ("cdem_version", "git_commit") if k in run_ds.attrs}
     attrs["config"] = json.dumps(config, sort_keys=True)
     source = str(run_ds.encoding.get("source", ""))
