@@ -1,6 +1,7 @@
 """Tests of cdem.io: atomic writes, provenance attributes, checked reads, code version."""
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -158,3 +159,19 @@ def test_code_version_tracks_sources(monkeypatch, tmp_path):
     assert code_version("sim") != sim and code_version("post") != post
     with pytest.raises(ValueError, match="plto"):
         code_version("plto")
+
+
+def test_source_sha1_identifies_the_sources_without_git(tmp_path):
+    import shutil
+
+    root = Path(cdem.__file__).resolve().parent
+    copy = tmp_path / "cdem"
+    shutil.copytree(root, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    assert io.source_sha1(copy) == io.source_sha1(root) == provenance_attrs(kind="run")["cdem_source_sha1"]
+    (copy / "__pycache__").mkdir(exist_ok=True)
+    (copy / "__pycache__" / "stray.py").write_text("x = 1\n")  # compiled caches do not count
+    (copy / "notes.txt").write_text("not a source\n")
+    assert io.source_sha1(copy) == io.source_sha1(root)
+    io_file = copy / "io.py"
+    io_file.write_text(io_file.read_text() + "\n# one more line\n")
+    assert io.source_sha1(copy) != io.source_sha1(root)

@@ -7,6 +7,7 @@ with a clear message instead of a KeyError deep inside the code.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import subprocess
@@ -96,6 +97,34 @@ def git_commit():
     return commit + ("-dirty" if dirty else "")
 
 
+def source_sha1(root=None) -> str:
+    """SHA-1 (first 16 hex digits) of the package's sources: every .py and .json file under
+    ``root`` (default: the imported cdem package), by relative path and content.
+
+    Identifies the code where :func:`git_commit` cannot (a non-editable install, as the
+    study batches use, is not inside a checkout): the same function on ``src/cdem`` of a
+    checkout of any commit gives that commit's value, so a file's ``cdem_source_sha1``
+    can be matched to the commit that wrote it.
+    """
+    if root is None:
+        return _package_sha1()
+    digest = hashlib.sha1()
+    root = Path(root)
+    files = sorted(
+        p for p in root.rglob("*") if p.suffix in (".py", ".json") and p.is_file() and "__pycache__" not in p.parts
+    )
+    for p in files:
+        digest.update(p.relative_to(root).as_posix().encode() + b"\0")
+        digest.update(p.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+@functools.lru_cache(maxsize=1)
+def _package_sha1():
+    """:func:`source_sha1` of the imported package, once per process."""
+    return source_sha1(Path(cdem.__file__).resolve().parent)
+
+
 def netcdf_attrs(attrs):
     """Copy of ``attrs`` made netCDF-safe: bools -> 0/1, numpy scalars -> Python, None dropped.
 
@@ -127,6 +156,7 @@ def provenance_attrs(cfg=None, kind="run"):
         "cdem_kind": str(kind),
         "cdem_version": str(cdem.__version__),
         "git_commit": git_commit(),
+        "cdem_source_sha1": source_sha1(),
     }
     if cfg is not None:
         attrs["config"] = config_json(cfg)

@@ -122,6 +122,7 @@ def run_record(run_path, fragment_paths: dict, keys: dict, status: dict | None =
         message="",
         run_git_commit=str(run.attrs.get("git_commit", "")),
         run_cdem_version=str(run.attrs.get("cdem_version", "")),
+        run_cdem_source_sha1=str(run.attrs.get("cdem_source_sha1", "")),
         **_keys_attrs(keys),
     )
     return xr.Dataset(data, coords=coords, attrs=attrs)
