@@ -283,7 +283,8 @@ def test_d50_log_normal_sample():
     size = np.random.default_rng(3).lognormal(math.log(MM), sigma, 200_000)
     mass = RHO * math.pi / 6 * size**3
     got = d50(size, mass)
-    assert got == pytest.approx(MM * math.exp(3 * sigma**2), rel=0.02)
+    # sampling error of this seed: -0.47 % (measured 2026-12-18); tolerance 1.5x that
+    assert got == pytest.approx(MM * math.exp(3 * sigma**2), rel=0.007)
     # and exactly the weighted median of the sample: the first size whose cumulative mass >= 1/2
     order = np.argsort(size)
     cum = np.cumsum(mass[order]) / mass.sum()
