@@ -47,8 +47,6 @@ def crosscheck_file(run_path, out_path=None, velocity_tolerances=None, gap_toler
     options = {}
     if velocity_tolerances:
         options["velocity_tolerances"] = tuple(velocity_tolerances)
-        if kinematic.REFERENCE_VELOCITY_TOLERANCE not in options["velocity_tolerances"]:
-            options["reference"] = options["velocity_tolerances"][0]
     if gap_tolerance is not None:
         options["gap_tolerance"] = gap_tolerance
     ds = kinematic.crosscheck(run, **options)

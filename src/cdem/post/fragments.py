@@ -512,6 +512,20 @@ def fragments_dataset(labels, props, impact_velocity=None, attrs=None, rule=DEFA
     return xr.Dataset(v, attrs={**dict(attrs or {}), "fragment_rule": rule})
 
 
+def read_run(run_ds, names):
+    """The variables ``names`` of a run dataset as numpy arrays, and its config dict.
+
+    Raises ValueError naming every missing variable, or a missing config attribute.
+    """
+    what = str(run_ds.encoding.get("source", "")) or "run dataset"
+    missing = [name for name in names if name not in run_ds.variables]
+    if missing:
+        raise ValueError(f"{what}: run dataset lacks variable(s): {', '.join(missing)}")
+    if "config" not in run_ds.attrs:
+        raise ValueError(f"{what}: run dataset lacks attribute: config")
+    return {name: np.asarray(run_ds[name].values) for name in names}, json.loads(run_ds.attrs["config"])
+
+
 def run_fragment_properties(labels, arrays, density):
     """:func:`fragment_properties` of the run variables ``arrays`` (a dict over :data:`RUN_VARIABLES`)."""
     return fragment_properties(
@@ -553,18 +567,11 @@ def fragments_from_run(run_ds, rule=None):
     `fragment_rule` and `source_run` (the run's file name if xarray knows it,
     else ""; the caller may overwrite it).
     """
-    what = str(run_ds.encoding.get("source", "")) or "run dataset"
-    missing = [name for name in RUN_VARIABLES if name not in run_ds.variables]
-    if missing:
-        raise ValueError(f"{what}: run dataset lacks variable(s): {', '.join(missing)}")
-    if "config" not in run_ds.attrs:
-        raise ValueError(f"{what}: run dataset lacks attribute: config")
-    config = json.loads(run_ds.attrs["config"])
+    a, config = read_run(run_ds, RUN_VARIABLES)
     density = float(config["material"]["density"])
     if rule is not None:
         config.setdefault("numerics", {})["fragment_rule"] = rule
     rule = fragment_rule_of(config)
-    a = {name: np.asarray(run_ds[name].values) for name in RUN_VARIABLES}
     n_tets = a["tet_volume"].size
     labels = label_fragments(n_tets, a["face_tets"], a["spring_broken"], a["tet_volume"], rule=rule)
     props = run_fragment_properties(labels, a, density)

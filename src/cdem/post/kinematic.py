@@ -29,8 +29,6 @@ that both have exactly (:func:`identical_mass_fraction`).
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import xarray as xr
 
@@ -39,6 +37,7 @@ from cdem.post.fragments import (
     d50,
     d50_lab,
     label_fragments,
+    read_run,
     run_fragment_properties,
 )
 
@@ -151,7 +150,7 @@ def _statistics(labels, a, density):
 def crosscheck(
     run_ds,
     velocity_tolerances=VELOCITY_TOLERANCES,
-    reference=REFERENCE_VELOCITY_TOLERANCE,
+    reference=None,
     gap_tolerance=GAP_TOLERANCE,
 ):
     """The fragments of a run under both connectivity rules and the kinematic definition.
@@ -160,24 +159,20 @@ def crosscheck(
     :data:`FRAGMENT_RULES`, then ``kinematic`` at each velocity tolerance; per definition
     the number of fragments, the largest fragment's mass fraction, D50 as the mass-median
     on the equivalent diameter and on the sieve size, the laboratory D50, and the
-    mass fraction in fragments identical to the kinematic ones at ``reference``.
+    mass fraction in fragments identical to the kinematic ones at ``reference`` (default
+    :data:`REFERENCE_VELOCITY_TOLERANCE` if among the tolerances, else the first).
     Raises ValueError naming missing variables, a missing config or a ``reference`` not
     among ``velocity_tolerances``.
     """
-    what = str(run_ds.encoding.get("source", "")) or "run dataset"
-    missing = [name for name in CROSSCHECK_VARIABLES if name not in run_ds.variables]
-    if missing:
-        raise ValueError(f"{what}: run dataset lacks variable(s): {', '.join(missing)}")
-    if "config" not in run_ds.attrs:
-        raise ValueError(f"{what}: run dataset lacks attribute: config")
+    a, config = read_run(run_ds, CROSSCHECK_VARIABLES)
     tolerances = [float(t) for t in velocity_tolerances]
+    if reference is None:
+        reference = REFERENCE_VELOCITY_TOLERANCE if REFERENCE_VELOCITY_TOLERANCE in tolerances else tolerances[0]
     if float(reference) not in tolerances:
         raise ValueError(f"reference velocity tolerance {reference} is not among {tolerances}")
     if not gap_tolerance > 0 or any(not t > 0 for t in tolerances):
         raise ValueError("gap and velocity tolerances must be positive")
-    config = json.loads(run_ds.attrs["config"])
     density = float(config["material"]["density"])
-    a = {name: np.asarray(run_ds[name].values) for name in CROSSCHECK_VARIABLES}
     n_tets = a["tet_volume"].size
     speed = float(a["impact_velocity"])
     pairs = face_node_pairs(a["tet_node_connectivity"], a["face_tets"])
