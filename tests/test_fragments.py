@@ -448,7 +448,7 @@ def synthetic_run(numerics=None):
             "spring_broken": (("spring",), broken),
             "impact_velocity": ((), 50.0, {"units": "m s-1"}),
         },
-        attrs={"config": json.dumps(config), "cdem_version": "0.1.0", "git_commit": "abc"},
+        attrs={"config": json.dumps(config), "cdem_version": "0.1.0", "git_commit": "abc", "cdem_source_sha1": "f00"},
     )
     return run, h, box
 
@@ -490,6 +490,7 @@ def test_fragments_from_run(tmp_path):
     assert float(ds["impact_velocity"]) == 50.0
     assert ds.attrs["cdem_kind"] == "fragments"
     assert ds.attrs["git_commit"] == "abc" and ds.attrs["cdem_version"] == "0.1.0"
+    assert ds.attrs["cdem_source_sha1"] == "f00"
     assert json.loads(ds.attrs["config"])["material"]["density"] == RHO
 
     for name, var in ds.variables.items():

@@ -512,6 +512,15 @@ def fragments_dataset(labels, props, impact_velocity=None, attrs=None, rule=DEFA
     return xr.Dataset(v, attrs={**dict(attrs or {}), "fragment_rule": rule})
 
 
+#: The attributes that identify the code that wrote a run (cdem.io.provenance_attrs).
+CODE_ATTRS = ("cdem_version", "git_commit", "cdem_source_sha1")
+
+
+def code_attrs(run_ds):
+    """The run's :data:`CODE_ATTRS` that it has, for a dataset derived from it."""
+    return {k: run_ds.attrs[k] for k in CODE_ATTRS if k in run_ds.attrs}
+
+
 def read_run(run_ds, names):
     """The variables ``names`` of a run dataset as numpy arrays, and its config dict.
 
@@ -563,7 +572,7 @@ def fragments_from_run(run_ds, rule=None):
     the key is missing, e.g. a run written before it existed) from the run's JSON
     `config` attribute; raises ValueError naming any missing variable or a
     missing config. Copies `impact_velocity` if present and the attributes
-    `config`, `cdem_version`, `git_commit`; sets `cdem_kind = "fragments"`,
+    `config` and :data:`CODE_ATTRS`; sets `cdem_kind = "fragments"`,
     `fragment_rule` and `source_run` (the run's file name if xarray knows it,
     else ""; the caller may overwrite it).
     """
@@ -575,7 +584,7 @@ def fragments_from_run(run_ds, rule=None):
     n_tets = a["tet_volume"].size
     labels = label_fragments(n_tets, a["face_tets"], a["spring_broken"], a["tet_volume"], rule=rule)
     props = run_fragment_properties(labels, a, density)
-    attrs = {k: run_ds.attrs[k] for k in ("cdem_version", "git_commit") if k in run_ds.attrs}
+    attrs = code_attrs(run_ds)
     attrs["config"] = json.dumps(config, sort_keys=True)
     source = str(run_ds.encoding.get("source", ""))
     attrs.update(cdem_kind="fragments", source_run=source.replace("\\", "/").split("/")[-1])

@@ -34,6 +34,7 @@ import xarray as xr
 
 from cdem.post.fragments import (
     FRAGMENT_RULES,
+    code_attrs,
     d50,
     d50_lab,
     label_fragments,
@@ -227,7 +228,7 @@ def crosscheck(
             "impact_velocity": speed,
             "source_run": str(run_ds.encoding.get("source", "")).replace("\\", "/").split("/")[-1],
             "config": run_ds.attrs["config"],
-            **{k: run_ds.attrs[k] for k in ("cdem_version", "git_commit") if k in run_ds.attrs},
+            **code_attrs(run_ds),
         },
     )
 
