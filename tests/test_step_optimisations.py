@@ -26,3 +26,40 @@ def test_skipping_idle_broken_pairs_changes_nothing():
     broken = skipped.broken != 0
     assert broken.sum() > 100
     assert (skipped.skip_until[broken] > skipped.travel).sum() > 0  # some pairs are being skipped now
+
+
+def test_rate_enhanced_strength_bound_changes_nothing():
+    """With a running-max rate (strain_rate_memory: max) the peak of eq. (5) can only grow,
+    so spring_law stores the last peak of an undamaged spring as the elastic pass's
+    strength: springs between σt0 (c0) and their rate-enhanced peak no longer go through
+    the full law.  The run is bit-identical to one without the bound, and fewer springs
+    reach the full law."""
+    points, tets = box_mesh(4, 4, 4, 2e-3, 2e-3, 2e-3)
+    params = Parameters(
+        time_step_method="bound",
+        time_step_factor=0.5,
+        tensile_strength=1e6,
+        cohesion=3e6,
+        strain_rate_measure="centroid",
+        strain_rate_memory="max",
+        damping="local_relative",
+    )
+    runs, counts = [], []
+    for bound in (False, True):
+        sim = Simulation(build_blocks(points + [0.0, 0.0, 1e-5], tets), params)
+        sim.law = sim.law._replace(monotone_rate=bound)
+        sim.v[2] = -100.0
+        n_active = 0
+        for _ in range(1500):
+            sim.step(1)
+            n_active += int(sim.active.sum())
+        runs.append(sim)
+        counts.append(n_active)
+    plain, bounded = runs
+    for name in Simulation.STATE:
+        if name != "strength_t" and name != "strength_c":  # the bound itself differs while undamaged
+            assert np.array_equal(getattr(plain, name), getattr(bounded, name)), name
+    assert (bounded.broken != 0).sum() > 50
+    undamaged = (bounded.softening_t == 0) & (bounded.softening_c == 0)
+    assert (bounded.strength_t[undamaged] > params.tensile_strength).any()  # the bound was used
+    assert counts[1] < counts[0]

@@ -171,6 +171,7 @@ class Simulation:
             e_s=float(p.rate_exponent_shear),
             rate_scaled_gf=bool(p.rate_scaled_fracture_energy),
             rate_from_state=not (p.strain_rate_measure == "spring" and p.strain_rate_memory == "current"),
+            monotone_rate=p.strain_rate_memory == "max",
         )
         if p.strain_rate_measure not in kernels.RATE_MEASURES:
             raise ValueError(
