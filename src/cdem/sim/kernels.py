@@ -245,8 +245,10 @@ class SpringState(NamedTuple):
     peak_t: np.ndarray  # (S,) frozen peak tensile strength σt_peak, Pa (eq. 5)
     peak_c: np.ndarray  # (S,) frozen peak cohesion c_peak, Pa (eq. 5)
     broken: np.ndarray  # (S,) int8: 1 once σt or c reached zero (a contact from then on)
-    strength_t: np.ndarray  # (S,) lower bound on σt for the elastic pass (σt0 or eq. 5's last peak while undamaged), Pa
-    strength_c: np.ndarray  # (S,) lower bound on c for the elastic pass (c0 or eq. 5's last peak while undamaged), Pa
+    strength_t: (
+        np.ndarray
+    )  # (S,) σt of the elastic pass's check: the softened σt; while undamaged σt0 or a peak bound, Pa
+    strength_c: np.ndarray  # (S,) c of the elastic pass's check: the softened c; while undamaged c0 or a peak bound, Pa
     rate_t: np.ndarray  # (S,) tensile strain rate of eq. (5) by the measure, current or running max, 1/s
     rate_c: np.ndarray  # (S,) shear strain rate of eq. (5), 1/s
     w_fracture: np.ndarray  # (S,) cumulative work of softening of the intact spring, J (eqs. 10-11)
@@ -292,7 +294,7 @@ class InterfaceLaw(NamedTuple):
     e_s: float  # rate exponent e1 of c (eq. 5)
     rate_scaled_gf: bool  # Gf scaled with the rate-enhanced peak (not the paper's choice)
     rate_from_state: bool  # eq. (5)'s rate from SpringState.rate_t/rate_c (False: the spring's own current rate)
-    monotone_rate: bool  # that rate is a running max (numerics.strain_rate_memory: max): it never decreases
+    monotone_rate: bool  # that rate is a running max (strain_rate_memory: max); used with rate_from_state only
 
 
 @nb.njit(inline="always", cache=True)
@@ -351,9 +353,10 @@ def elastic_springs(v, dt, normal, geom, st, law, active, skip_until, travel):
     Branch-free so that it vectorises.  A spring is ``active`` (handed to
     :func:`spring_law`) if it is broken, or if its trial forces exceed its current
     strengths σt A_c (tension) or Fn tan φ + c A_c (shear): while undamaged σt0 and c0
-    (the rate factor of eq. 5 is >= 1, so below them nothing can yield), or with a
-    running-max rate the last peak of eq. (5) that :func:`spring_law` found (the rate,
-    and with it the peak, can only grow); the softened σt and c once damaged.  Inactive springs get their new forces here; active ones
+    (the rate factor of eq. 5 is >= 1, so below them nothing can yield), raised with a
+    running-max rate to the largest rate-enhanced peak :func:`spring_law` has found
+    (the rate can only grow, so σ0 (1 + ε̇)^e stays above it); the softened σt and c
+    once damaged.  Inactive springs get their new forces here; active ones
     keep their old state for :func:`spring_law`.  Broken pairs whose ``skip_until`` is
     beyond ``travel`` (certain to stay apart, see :func:`spring_law`) keep their state
     but are not flagged (``travel`` = inf: none is skipped).
@@ -854,20 +857,20 @@ def spring_law(x, v, dt, normal, geom, st, law, active, skip_until, travel):
                             broken[s] = 1
                         s_new = max(0.0, n_force * tan_phi + c_new * area)
                         u_ps[s] += dus
-                    # current strengths for the elastic pass's check: the softened ones once
-                    # damaged; while undamaged the static σt0, c0, or, with a running-max rate
-                    # (which can only grow), this step's peak of eq. (5), a lower bound on the
-                    # peak of every later step (1e-12 below it, far above pow's round-off), so
-                    # that springs between σt0 and their rate-enhanced peak stay in the
-                    # elastic pass: exact, they would not yield here
+                    # strengths for the elastic pass's check: the softened ones once damaged;
+                    # while undamaged σt0, c0, raised, with a running-max rate from the state
+                    # (it only grows while undamaged), to the largest peak of eq. (5) seen
+                    # (1e-12 below it, far above pow's round-off): σ0 (1 + ε̇)^e of every later
+                    # step is at least that, and where the law takes the static σ0 instead
+                    # nothing yields, so a spring below the bound would not yield in the law
                     if softening_t[s] != 0:
                         strength_t[s] = linear_softening(st_peak, gft, u_pn[s])[1]
-                    elif law.monotone_rate:
-                        strength_t[s] = st_peak * (1.0 - 1e-12)
+                    elif law.monotone_rate and law.rate_from_state:
+                        strength_t[s] = max(strength_t[s], st_peak * (1.0 - 1e-12))
                     if softening_c[s] != 0:
                         strength_c[s] = linear_softening(c_peak, gfs, u_ps[s])[1]
-                    elif law.monotone_rate:
-                        strength_c[s] = c_peak * (1.0 - 1e-12)
+                    elif law.monotone_rate and law.rate_from_state:
+                        strength_c[s] = max(strength_c[s], c_peak * (1.0 - 1e-12))
                     if broken[s] != 0:
                         # just broken: both strengths are zero (F_dt = F_dc = 1) and the
                         # interface becomes a contact of the node pair
