@@ -33,6 +33,11 @@ mesh:
            numerics.time_step_method: bound, numerics.time_step_factor: 0.8,
            numerics.mass_scaling_ratio: null, numerics.mass_scaling_dt: null}
 
+# s2_reuse: [ref80k] lets an S2 member whose mesh and numerics are a refinement stage's
+# take that stage's kept record of the same run (checked against the member's settings,
+# its origin kept in record_reused_from) instead of running it again; set in the
+# amendment before S2 (default: none).
+
 # Candidate factors of section 1: full factorial 4 x 2 x 7 x 2 = 112 candidates,
 # 56 run settings (the fragment rule is post-processing).
 factors:

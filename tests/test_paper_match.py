@@ -694,17 +694,17 @@ def test_s2_member_stages_stack_the_member_keys():
     assert pm.base_stage("s2m1") == "s2" and pm.stage_velocities(study, "s2m0") == VELOCITIES
 
 
-@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
-def test_s2_runs_every_member_mesh_from_the_kept_refinement_table(tmp_path):
-    """S2 takes the ref80k table's selection and today's model to every member mesh; with
-    every member record kept but one, only that run is scheduled, and one S2 table."""
+def _clone_for_s2(tmp_path, s2_mesh, extra=""):
+    """A fresh-clone copy with kept gates, S2 set up (mesh.s2 = ``s2_mesh``, two members:
+    gmsh_seed 0 and gmsh_seed 1 with HXT, ``extra`` config lines) and a kept ref80k table
+    that selects centroid-max-rel0.05-2of3 and face-max-cd0-all3."""
     import pandas as pd
 
     repo, kept = _clone_with_kept_gates(tmp_path)
     cfg = repo / "config" / "paper_match.yaml"
-    text = cfg.read_text().replace("mesh:\n", "mesh:\n  s2: {mesh.element_size: 3.0e-3}\n", 1)
+    text = cfg.read_text().replace("mesh:\n", f"mesh:\n  s2: {s2_mesh}\n", 1)
     text += "s2_members:\n  - {mesh.gmsh_seed: 0}\n  - {mesh.gmsh_seed: 1, mesh.algorithm: hxt}\ns2_min_members: 2\n"
-    cfg.write_text(text)
+    cfg.write_text(text + extra)
     chosen = ["centroid-max-rel0.05-2of3", "face-max-cd0-all3"]
     names = [c.name for c in pm.candidates(STUDY["factors"])]
     ref80k = kept.parent / "ref80k"
@@ -712,6 +712,15 @@ def test_s2_runs_every_member_mesh_from_the_kept_refinement_table(tmp_path):
     pd.DataFrame({"candidate": names, "selected": [int(n in chosen) for n in names]}).to_csv(
         ref80k / "table.csv", index=False
     )
+    return repo, kept, ref80k
+
+
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+def test_s2_runs_every_member_mesh_from_the_kept_refinement_table(tmp_path):
+    """S2 takes the ref80k table's selection and today's model to every member mesh; with
+    every member record kept but one, only that run is scheduled, and one S2 table."""
+
+    repo, kept, _ = _clone_for_s2(tmp_path, "{mesh.element_size: 3.0e-3}")
     for member in ("s2m0", "s2m1"):
         for s in ("centroid-max-rel0.05", "face-max-cd0", "spring-current-cl0.05"):
             (kept.parent / member / s).mkdir(parents=True)
@@ -725,6 +734,51 @@ def test_s2_runs_every_member_mesh_from_the_kept_refinement_table(tmp_path):
     out = proc.stdout
     assert "s2m1/runs/face-max-cd0/v75.nc" in out and "mesh.algorithm" in out
     assert "--stage s2 --members 2" in out
+
+
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+def test_s2_reuses_the_kept_refinement_records_of_the_same_run(tmp_path):
+    """With s2_reuse: [ref80k], an S2 member whose mesh and numerics are ref80k's takes the
+    kept ref80k record of the same run (its config checked) instead of running it again;
+    a record made with another mesh, a diverged one, the other member and today's model
+    (not in ref80k) are run."""
+    from test_summary_figures import make_fragments, make_run
+
+    from cdem.studies import records as rec
+
+    ref80k_sets = STUDY["mesh"]["ref80k"]
+    s2 = "{" + ", ".join(f"{k}: {v}" for k, v in (x.split("=", 1) for x in ref80k_sets) if k != "mesh.gmsh_seed") + "}"
+    repo, kept, ref80k = _clone_for_s2(tmp_path, s2, "s2_reuse: [ref80k]\n")
+    settings = {c.dynamic: c for c in pm.candidates(STUDY["factors"])}
+
+    def record(setting, v, extra=()):
+        sets = [*ref80k_sets, *settings[setting].run_sets(), f"scene.velocities=[{v}]", *extra]
+        run_cfg = load_config(REPO / "config" / "config.yaml", sets)
+        run = make_run(tmp_path / f"run_{setting}_{v}.nc", float(v), cfg=run_cfg)
+        frags = {
+            r: make_fragments(tmp_path / f"f_{setting}_{v}_{r}.nc", float(v), cfg=run_cfg, rule=r)
+            for r in pm.FRAGMENT_RULES
+        }
+        r = rec.run_record(run, frags, dict(stage="ref80k", setting=setting, velocity=v))
+        (ref80k / setting).mkdir(exist_ok=True)
+        rec.write_record(r, ref80k / setting / f"v{v}.nc")
+
+    for v in (25, 50, 100):
+        record("centroid-max-rel0.05", v)
+    record("face-max-cd0", 25, extra=["mesh.gmsh_seed=5"])  # another mesh: not the same run
+    (ref80k / "face-max-cd0").mkdir(exist_ok=True)
+    rec.write_record(
+        rec.diverged_record(dict(stage="ref80k", setting="face-max-cd0", velocity=50), 50.0, {"message": "x"}),
+        ref80k / "face-max-cd0" / "v50.nc",
+    )
+    proc, counts = clone_dry_run(repo, "paper_match_s2")
+    assert counts["paper_match_reuse"] == 3
+    assert counts["paper_match_run"] == 3 * 2 * 6 - 3  # (2 chosen + today's) x 2 members x 6 velocities
+    out = proc.stdout
+    for v in (25, 50, 100):
+        assert f"reused/s2m0/centroid-max-rel0.05/v{v}.nc" in out
+        assert f"s2m0/runs/centroid-max-rel0.05/v{v}.nc" not in out
+    assert "s2m0/runs/face-max-cd0/v25.nc" in out and "s2m0/runs/face-max-cd0/v50.nc" in out
 
 
 def test_write_table_groups_member_summaries_candidate_by_candidate(tmp_path):

@@ -204,3 +204,40 @@ def test_keep_is_atomic_and_refuses_to_replace_a_different_kept_table(tmp_path):
     assert (kept.parent / "table.csv.new").read_text() == src.read_text()
     assert main(["study", "keep", str(src), str(kept)]) == 0  # records: the newest wins
     assert kept.read_text() == src.read_text()
+
+
+def test_a_record_reused_in_another_stage_is_checked_and_says_where_it_came_from(study, tmp_path, capsys):
+    """An earlier stage's kept record may stand for the same run in an S2 member
+    (docs/paper_match.md, s2_reuse): only when its run's config meets every setting of the
+    new place; the copy names the new stage and keeps its origin, its values unchanged."""
+    from cdem.cli import main
+
+    path = tmp_path / "record_v150.nc"  # the study fixture's record: stage s1a, default config
+    sets = ["mesh.element_size=0.0006", "numerics.local_damping=0.05"]
+    assert rec.reusable(path, sets)
+    assert not rec.reusable(path, ["mesh.element_size=0.001"])
+    assert not rec.reusable(tmp_path / "missing.nc", sets)
+    src = rec.read_record(path)
+    r = rec.reused_record(src, path, "s2m0", sets)
+    assert r.attrs["record_stage"] == "s2m0"
+    assert r.attrs["record_reused_from"] == f"s1a: {path.as_posix()}"
+    rec.check_record(r, "new.nc", sets, {"stage": "s2m0", "setting": "face-max-cd0", "velocity": 150.0})
+    for name in src.data_vars:
+        assert np.array_equal(src[name].values, r[name].values, equal_nan=True), name
+    with pytest.raises(rec.RecordError, match="mesh.element_size = 0.0006.*sets 0.001"):
+        rec.reused_record(src, path, "s2m0", ["mesh.element_size=0.001"])
+    diverged = rec.write_record(
+        rec.diverged_record(dict(stage="ref80k", setting="x", velocity=50.0), 50.0, {"message": "run diverged"}),
+        tmp_path / "diverged.nc",
+    )
+    assert not rec.reusable(diverged, sets)  # keeps no config to compare: its place runs again
+    out = tmp_path / "reused.nc"
+    assert (
+        main(["study", "record-reuse", "--record", str(path), "--stage", "s2m1", "--expect", *sets, "-o", str(out)])
+        == 0
+    )
+    assert rec.read_record(out).attrs["record_stage"] == "s2m1"
+    bad = ["--expect", "mesh.element_size=0.001", "-o", str(tmp_path / "bad.nc")]
+    assert main(["study", "record-reuse", "--record", str(path), "--stage", "s2m1", *bad]) != 0
+    assert "mesh.element_size = 0.0006" in capsys.readouterr().err
+    assert not (tmp_path / "bad.nc").exists()

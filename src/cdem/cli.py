@@ -401,6 +401,14 @@ def cmd_study_record(args):
     records.write_record(ds, args.output)
 
 
+def cmd_study_record_reuse(args):
+    from .studies import records
+
+    _check_output(args.output)
+    src = records.read_record(args.record)
+    records.write_record(records.reused_record(src, args.record, args.stage, args.expect or ()), args.output)
+
+
 def cmd_study_keep(args):
     """Copy a finished output to its kept place under docs/ atomically (never half-written)."""
     import filecmp
@@ -624,6 +632,12 @@ def _add_study_parsers(sub):
     p.add_argument("--status", help="status JSON of the run (cdem study paper-match-status)")
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=cmd_study_record)
+    p = ss.add_parser("record-reuse", help="an earlier stage's record standing for the same run in another stage")
+    p.add_argument("--record", required=True, help="the earlier stage's (kept) record")
+    p.add_argument("--stage", required=True, help="the stage the record is to stand in")
+    p.add_argument("--expect", nargs="*", help="section.key=value settings of the new place (refused if any differs)")
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_study_record_reuse)
     p = ss.add_parser("keep", help="copy a finished study output to its kept place (atomic)")
     p.add_argument("source")
     p.add_argument("kept")

@@ -337,6 +337,31 @@ rule paper_match_record:
         " && cdem study keep {output.record} {params.kept}"
 
 
+rule paper_match_reuse:
+    # an S2 member's record from the kept record of the same run in a stage of s2_reuse
+    # (checked against the member's mesh, numerics and setting; its origin kept in
+    # record_reused_from), kept like a record of the member's own run
+    wildcard_constraints:
+        stage=_pm.S2_MEMBER_PREFIX + "[0-9]+",
+    input:
+        unpack(pm_reuse_inputs),
+    output:
+        record=PM_REUSED,
+    params:
+        expect=pm_reuse_expect,
+        kept=lambda wildcards: PM_KEPT.format(**wildcards),
+        code=code_version("studies"),
+    priority: 50
+    threads: 1
+    log:
+        logfile("paper_match", "{stage}", "reused", "{setting}", "v{velocity}.log"),
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem study record-reuse --record {input.record} --stage {wildcards.stage} {params.expect}"
+        " -o {output.record} > {log} 2>&1 && cdem study keep {output.record} {params.kept}"
+
+
 rule paper_match_summary:
     # the summary of one candidate (setting x rule) rebuilt from its runs' records; empty
     # when a run diverged

@@ -3,6 +3,7 @@
 
 import cdem.studies.ensemble
 import cdem.studies.paper_match as _pm
+import cdem.studies.records as _records
 
 PM_CONFIG_FILE = "config/paper_match.yaml"
 PM_TODAY_FILE = "config/config.yaml"
@@ -44,6 +45,9 @@ PM_KEPT_DIR = os.path.join("docs", "paper_match", "records")
 PM_RECORD = res("paper_match", "records", "{stage}", "{setting}", "v{velocity}.nc")
 PM_KEPT = os.path.join(PM_KEPT_DIR, "{stage}", "{setting}", "v{velocity}.nc")
 PM_TABLE_KEPT = os.path.join(PM_KEPT_DIR, "{stage}", "table.csv")
+# an S2 member's record made from the kept record of the same run in an earlier stage
+# (config s2_reuse: the refinement stage whose mesh and numerics are the member's)
+PM_REUSED = res("paper_match", "reused", "{stage}", "{setting}", "v{velocity}.nc")
 PM_S1A_GATE_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "gates", "{level}.json")
 PM_S1A_A3_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "a3.xml")
 
@@ -82,9 +86,48 @@ def pm_gate_inputs(wildcards):
     }
 
 
+def pm_reuse_source(stage, setting, velocity):
+    """The kept record of a stage in ``s2_reuse`` that is the same run as S2 member
+    ``stage``'s (setting, velocity): its run's config meets the member's mesh and numerics
+    and the setting's factors (cdem.studies.records.reusable), or None."""
+    if not stage.startswith(_pm.S2_MEMBER_PREFIX) or setting not in PM_SETTINGS:
+        return None
+    sets = _pm.stage_sets(PM, stage) + PM_SETTINGS[setting].run_sets()
+    for source in PM["s2_reuse"]:
+        if velocity not in pm_velocity_labels(source):
+            continue
+        path = PM_KEPT.format(stage=source, setting=setting, velocity=velocity)
+        if _records.reusable(path, sets):
+            return path
+    return None
+
+
 def pm_record_file(stage, setting, velocity):
+    """The record of one run: its kept copy, else one made from the same run's kept record
+    in an earlier stage (s2_reuse), else the record its run's job writes."""
     keys = dict(stage=stage, setting=setting, velocity=velocity)
-    return kept_or(PM_KEPT.format(**keys), PM_RECORD.format(**keys))
+    kept = PM_KEPT.format(**keys)
+    if os.path.exists(kept):
+        return kept
+    if pm_reuse_source(stage, setting, velocity) is not None:
+        return PM_REUSED.format(**keys)
+    return PM_RECORD.format(**keys)
+
+
+def pm_reuse_inputs(wildcards):
+    source = pm_reuse_source(wildcards.stage, wildcards.setting, wildcards.velocity)
+    if source is None:
+        raise WorkflowError(
+            f"no kept record of an s2_reuse stage is the same run as {wildcards.stage}/{wildcards.setting}/"
+            f"v{wildcards.velocity}")
+    return {"record": source}
+
+
+def pm_reuse_expect(wildcards):
+    import shlex
+
+    sets = _pm.stage_sets(PM, wildcards.stage) + PM_SETTINGS[wildcards.setting].run_sets()
+    return "--expect " + " ".join(shlex.quote(s) for s in sets)
 
 
 def pm_records_of(wildcards):

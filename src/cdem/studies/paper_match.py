@@ -196,6 +196,7 @@ def load_paper_match_config(path, study_velocities=None):
         "mesh",
         "s2_members",
         "s2_min_members",
+        "s2_reuse",
         "factors",
         "gate",
     }
@@ -277,6 +278,12 @@ def load_paper_match_config(path, study_velocities=None):
         raise EnsembleInputError(
             f"{path}: s2_min_members = {min_members!r}: must be an integer in [1, number of S2 members]"
         )
+    reuse = data.get("s2_reuse") or []
+    if not isinstance(reuse, list) or not all(r in REFINEMENT_STAGES for r in reuse):
+        raise EnsembleInputError(
+            f"{path}: s2_reuse = {reuse!r}: must list refinement stages ({', '.join(REFINEMENT_STAGES)}) whose "
+            "kept records an S2 member's run may stand on when it is the same run"
+        )
     factors = data.get("factors") or {}
     if not isinstance(factors, dict) or set(factors) != {
         "strain_rate_measure",
@@ -338,6 +345,7 @@ def load_paper_match_config(path, study_velocities=None):
         mesh=mesh,
         s2_members=members,
         s2_min_members=min_members,
+        s2_reuse=list(reuse),
         factors=out_factors,
         gate=gate,
     )
