@@ -342,7 +342,7 @@ rule paper_match_reuse:
     # (checked against the member's mesh, numerics and setting; its origin kept in
     # record_reused_from), kept like a record of the member's own run
     wildcard_constraints:
-        stage=_pm.S2_MEMBER_PREFIX + "[0-9]+",
+        stage=f"{_pm.S2_MEMBER_PREFIX}[0-9]+",
     input:
         unpack(pm_reuse_inputs),
     output:
