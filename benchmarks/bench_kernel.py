@@ -35,9 +35,10 @@ DIAMETER = 0.01  # m
 ADVANCE_STEPS = 300  # default steps into the impact before timing (--advance)
 REPS = 3
 
-# reference figures on the 2-core development machine (ns per tet-step)
-TARGET_NS = {1: 150.0, 2: 90.0}
-BARE_KERNEL_NS = {1: 85.0, 2: 48.0}
+# figures of the 2-core development machine of 2026-12-15 (ns per tet-step), kept in the
+# JSON for context only: machines differ by 2-3x, so the table compares each figure
+# with the bare kernel timed here, in this process, on the same mesh and thread count
+REFERENCE_MACHINE_NS = {"target": {1: 150.0, 2: 90.0}, "bare_kernel": {1: 85.0, 2: 48.0}}
 
 
 # ---------------------------------------------------------------------- helpers
@@ -136,6 +137,7 @@ def _fmt_time(s: float) -> str:
 def bench_size(target: int, steps: int, threads: list[int], advance: int = 300) -> dict:
     import numba
     import numpy as np
+    from bench_run import bare_kernel_ns  # beside this script (benchmarks/ is on sys.path)
 
     from cdem.mesh import sphere_mesh
     from cdem.sim.solver import Parameters, impact_simulation
@@ -184,7 +186,10 @@ def bench_size(target: int, steps: int, threads: list[int], advance: int = 300) 
         times = [_timed_run(copy.deepcopy(snapshot), chunks) for _ in range(REPS)]
         med = pystats.median(times)
         ns = med / (steps * n_tets) * 1e9
+        bare = bare_kernel_ns(points, tets)  # the floor of the data layout, this machine, nt threads
         res["threads"][str(nt)] = {
+            "bare_ns_per_tet_step": bare,
+            "times_bare": ns / bare,
             "ns_per_tet_step": ns,
             "best_ns_per_tet_step": min(times) / (steps * n_tets) * 1e9,
             "steps_per_s": steps / med,
@@ -271,19 +276,17 @@ def print_report(results: list[dict], comp: dict | None, threads: list[int], flu
         f"{REPS} x {results[0]['timed_steps'] if results else 0} steps after {ADVANCE_STEPS} steps of impact"
     )
     hdr = (
-        f"{'n_tets':>8} {'thr':>3} {'ns/tet-step':>12} {'(best)':>7} {'target':>7} {'bare':>6} {'steps/s':>9} "
+        f"{'n_tets':>8} {'thr':>3} {'ns/tet-step':>12} {'(best)':>7} {'bare here':>10} {'x bare':>7} {'steps/s':>9} "
         f"{'full run':>10}"
     )
     print(hdr)
     for r in results:
         for nt in threads:
             t = r["threads"][str(nt)]
-            tgt = f"{TARGET_NS[nt]:.0f}" if nt in TARGET_NS else "-"
-            bare = f"{BARE_KERNEL_NS[nt]:.0f}" if nt in BARE_KERNEL_NS else "-"
-            flag = "" if nt not in TARGET_NS else ("  ok" if t["ns_per_tet_step"] <= TARGET_NS[nt] else "  OVER")
             print(
-                f"{r['n_tets']:>8} {nt:>3} {t['ns_per_tet_step']:>12.1f} {t['best_ns_per_tet_step']:>7.1f} {tgt:>7} {bare:>6} "
-                f"{t['steps_per_s']:>9.1f} {_fmt_time(t['full_run_s']):>10}{flag}"
+                f"{r['n_tets']:>8} {nt:>3} {t['ns_per_tet_step']:>12.1f} {t['best_ns_per_tet_step']:>7.1f} "
+                f"{t['bare_ns_per_tet_step']:>10.1f} {t['times_bare']:>7.2f} "
+                f"{t['steps_per_s']:>9.1f} {_fmt_time(t['full_run_s']):>10}"
             )
         if len(threads) > 1 and "1" in r["threads"] and "2" in r["threads"]:
             sp = r["threads"]["1"]["ns_per_tet_step"] / r["threads"]["2"]["ns_per_tet_step"]
@@ -396,7 +399,7 @@ def main(argv=None) -> int:
                 loadavg_after=load1,
             ),
             code_version=code,
-            reference_ns=dict(target=TARGET_NS, bare_kernel=BARE_KERNEL_NS),
+            reference_machine_ns=REFERENCE_MACHINE_NS,
             duration_s=DURATION,
             output_interval_s=OUTPUT_INTERVAL,
             velocity=VELOCITY,
