@@ -1,6 +1,8 @@
 # Helpers of workflow/rules/paper_match.smk (the paper-match study): its config, paths
 # and input functions.  No rules in this file (lint: helpers and rules live apart).
 
+import functools
+
 import cdem.studies.ensemble
 import cdem.studies.paper_match as _pm
 import cdem.studies.records as _records
@@ -86,13 +88,28 @@ def pm_gate_inputs(wildcards):
     }
 
 
+def pm_run_settings(stage, setting):
+    """The section.key=value settings every run of ``setting`` in ``stage`` has: the
+    stage's mesh and numerics, then the setting's factors."""
+    return _pm.stage_sets(PM, stage) + PM_SETTINGS[setting].run_sets()
+
+
+def pm_expect_arg(stage, setting):
+    """``--expect`` with :func:`pm_run_settings`, for the commands that check records."""
+    import shlex
+
+    return "--expect " + " ".join(shlex.quote(s) for s in pm_run_settings(stage, setting))
+
+
+@functools.lru_cache(maxsize=None)
 def pm_reuse_source(stage, setting, velocity):
     """The kept record of a stage in ``s2_reuse`` that is the same run as S2 member
     ``stage``'s (setting, velocity): its run's config meets the member's mesh and numerics
-    and the setting's factors (cdem.studies.records.reusable), or None."""
+    and the setting's factors (cdem.studies.records.reusable), or None.  Cached: each
+    record is read once per DAG, however many inputs ask for it."""
     if not stage.startswith(_pm.S2_MEMBER_PREFIX) or setting not in PM_SETTINGS:
         return None
-    sets = _pm.stage_sets(PM, stage) + PM_SETTINGS[setting].run_sets()
+    sets = pm_run_settings(stage, setting)
     for source in PM["s2_reuse"]:
         if velocity not in pm_velocity_labels(source):
             continue
@@ -124,10 +141,7 @@ def pm_reuse_inputs(wildcards):
 
 
 def pm_reuse_expect(wildcards):
-    import shlex
-
-    sets = _pm.stage_sets(PM, wildcards.stage) + PM_SETTINGS[wildcards.setting].run_sets()
-    return "--expect " + " ".join(shlex.quote(s) for s in sets)
+    return pm_expect_arg(wildcards.stage, wildcards.setting)
 
 
 def pm_records_of(wildcards):
@@ -257,11 +271,8 @@ def pm_refinement_inputs(wildcards):
 def pm_expect(wildcards):
     """What every record of a summary must be (its stage's settings and the setting's
     factors; cdem study records-summary refuses a stale or misplaced kept record)."""
-    import shlex
-
-    sets = _pm.stage_sets(PM, wildcards.stage) + PM_SETTINGS[wildcards.setting].run_sets()
     return (
-        "--expect " + " ".join(shlex.quote(s) for s in sets)
+        pm_expect_arg(wildcards.stage, wildcards.setting)
         + f" --expect-key stage={wildcards.stage} --expect-key setting={wildcards.setting}"
         + " --velocities " + " ".join(f"{PM_VELOCITIES[v]!r}" for v in pm_velocity_labels(wildcards.stage))
     )

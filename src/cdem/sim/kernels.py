@@ -245,10 +245,10 @@ class SpringState(NamedTuple):
     peak_t: np.ndarray  # (S,) frozen peak tensile strength σt_peak, Pa (eq. 5)
     peak_c: np.ndarray  # (S,) frozen peak cohesion c_peak, Pa (eq. 5)
     broken: np.ndarray  # (S,) int8: 1 once σt or c reached zero (a contact from then on)
-    strength_t: (
-        np.ndarray
-    )  # (S,) σt of the elastic pass's check: the softened σt; while undamaged σt0 or a peak bound, Pa
-    strength_c: np.ndarray  # (S,) c of the elastic pass's check: the softened c; while undamaged c0 or a peak bound, Pa
+    # strength_t, strength_c: the elastic pass's σt and c (Pa): the softened ones once
+    # damaged; while undamaged σt0 and c0, or a lower bound on the peak of eq. (5)
+    strength_t: np.ndarray  # (S,) σt of the elastic pass's check, Pa
+    strength_c: np.ndarray  # (S,) c of the elastic pass's check, Pa
     rate_t: np.ndarray  # (S,) tensile strain rate of eq. (5) by the measure, current or running max, 1/s
     rate_c: np.ndarray  # (S,) shear strain rate of eq. (5), 1/s
     w_fracture: np.ndarray  # (S,) cumulative work of softening of the intact spring, J (eqs. 10-11)
@@ -294,7 +294,7 @@ class InterfaceLaw(NamedTuple):
     e_s: float  # rate exponent e1 of c (eq. 5)
     rate_scaled_gf: bool  # Gf scaled with the rate-enhanced peak (not the paper's choice)
     rate_from_state: bool  # eq. (5)'s rate from SpringState.rate_t/rate_c (False: the spring's own current rate)
-    monotone_rate: bool  # that rate is a running max (strain_rate_memory: max); used with rate_from_state only
+    monotone_rate: bool  # rate_from_state and that rate is a running max (strain_rate_memory: max)
 
 
 @nb.njit(inline="always", cache=True)
@@ -865,11 +865,11 @@ def spring_law(x, v, dt, normal, geom, st, law, active, skip_until, travel):
                     # nothing yields, so a spring below the bound would not yield in the law
                     if softening_t[s] != 0:
                         strength_t[s] = linear_softening(st_peak, gft, u_pn[s])[1]
-                    elif law.monotone_rate and law.rate_from_state:
+                    elif law.monotone_rate:
                         strength_t[s] = max(strength_t[s], st_peak * (1.0 - 1e-12))
                     if softening_c[s] != 0:
                         strength_c[s] = linear_softening(c_peak, gfs, u_ps[s])[1]
-                    elif law.monotone_rate and law.rate_from_state:
+                    elif law.monotone_rate:
                         strength_c[s] = max(strength_c[s], c_peak * (1.0 - 1e-12))
                     if broken[s] != 0:
                         # just broken: both strengths are zero (F_dt = F_dc = 1) and the

@@ -159,6 +159,7 @@ class Simulation:
         self.tan_phi = math.tan(math.radians(p.friction_angle))
         # the interface springs as three records (kernels.SpringGeometry, SpringState, InterfaceLaw)
         self.geometry = kernels.SpringGeometry(b.spring_a, b.spring_b, b.spring_area, b.spring_length, self.k_normal)
+        rate_from_state = not (p.strain_rate_measure == "spring" and p.strain_rate_memory == "current")
         self.law = kernels.InterfaceLaw(
             fracture=bool(p.fracture),
             shear_ratio=float(self.shear_ratio),
@@ -170,8 +171,8 @@ class Simulation:
             e_t=float(p.rate_exponent_tensile),
             e_s=float(p.rate_exponent_shear),
             rate_scaled_gf=bool(p.rate_scaled_fracture_energy),
-            rate_from_state=not (p.strain_rate_measure == "spring" and p.strain_rate_memory == "current"),
-            monotone_rate=p.strain_rate_memory == "max",
+            rate_from_state=rate_from_state,
+            monotone_rate=rate_from_state and p.strain_rate_memory == "max",
         )
         if p.strain_rate_measure not in kernels.RATE_MEASURES:
             raise ValueError(

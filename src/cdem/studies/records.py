@@ -214,31 +214,33 @@ def check_record(record, path, expect_sets=(), expect_keys=None):
             )
 
 
+def check_reusable(record, path, expect_sets):
+    """Refuse an earlier stage's record as the run of a place with the settings
+    ``expect_sets``: a diverged record (it keeps no config to compare), or one whose run's
+    config misses a setting (:func:`check_record`, naming the key)."""
+    if is_diverged(record):
+        raise RecordError(f"{path}: a diverged record keeps no config to compare: run the stage's own run")
+    check_record(record, path, expect_sets)
+
+
 def reusable(path, expect_sets) -> bool:
-    """Whether the kept record ``path`` of an earlier stage is the same run as the one a
-    place with the settings ``expect_sets`` stands for: it exists, did not diverge (a
-    diverged record keeps no config to compare) and its run's config meets every setting."""
+    """Whether the kept record ``path`` of an earlier stage exists and passes
+    :func:`check_reusable`."""
     if not Path(path).is_file():
         return False
     try:
-        record = read_record(path)
-        if is_diverged(record):
-            return False
-        check_record(record, path, expect_sets)
+        check_reusable(read_record(path), path, expect_sets)
     except (RecordError, ValueError, OSError):
         return False
     return True
 
 
 def reused_record(record, path, stage, expect_sets) -> xr.Dataset:
-    """An earlier stage's record (``path``) standing for the same run in ``stage``: checked
-    against the settings of the new place (:func:`check_record`, naming the key that
-    differs), its ``record_stage`` set to ``stage`` and its origin kept in
+    """An earlier stage's record (``path``) standing for the same run in ``stage``
+    (:func:`check_reusable`), its ``record_stage`` set to ``stage`` and its origin kept in
     ``record_reused_from``.  Runs are deterministic for a config, so the run it records is
     the one the new place would make."""
-    if is_diverged(record):
-        raise RecordError(f"{path}: a diverged record keeps no config to compare: run the stage's own run")
-    check_record(record, path, expect_sets)
+    check_reusable(record, path, expect_sets)
     out = record.copy()
     out.attrs["record_reused_from"] = f"{record.attrs.get('record_stage', '?')}: {Path(path).as_posix()}"
     out.attrs["record_stage"] = str(stage)
