@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics as pystats
 import sys
@@ -62,22 +63,34 @@ def _wrap_kernels(spent):
     return undo
 
 
-def bare_kernel_ns(points, tets, steps=200):
+def bare_kernel_ns(points, tets, steps=200, allocations=3, spread=None):
     """ns per tet-step of the three passes with nothing breaking: fracture off, no damping,
-    the sphere held above the plane (no contact)."""
+    the sphere held above the plane (no contact).
+
+    The best of ``allocations`` fresh models (each the median of 3 repetitions): at the
+    paper mesh the same passes on the same numbers ran 2-3x apart from one allocation of
+    the arrays to the next on the machine of 2026-12-21 (benchmarks/README.md), so one
+    allocation is not a floor.  ``spread`` (a list) receives every allocation's figure."""
     from cdem.sim.solver import Parameters, Simulation
     from cdem.sim.topology import build_blocks
 
     blocks = build_blocks(points, tets)
-    sim = Simulation(blocks, Parameters(fracture=False, local_damping=0.0), wall=False)
-    sim.v[2] = -1.0
-    sim.step(5)  # compiled and warm
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        sim.step(steps)
-        times.append(time.perf_counter() - t0)
-    return pystats.median(times) / (steps * blocks.n_tets) * 1e9
+    best = math.inf
+    for _ in range(allocations):
+        sim = Simulation(blocks, Parameters(fracture=False, local_damping=0.0), wall=False)
+        sim.v[2] = -1.0
+        sim.step(5)  # compiled and warm
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            sim.step(steps)
+            times.append(time.perf_counter() - t0)
+        ns = pystats.median(times) / (steps * blocks.n_tets) * 1e9
+        if spread is not None:
+            spread.append(ns)
+        best = min(best, ns)
+        del sim
+    return best
 
 
 def timed_run(cfg, points, tets, velocity):
@@ -91,6 +104,10 @@ def timed_run(cfg, points, tets, velocity):
     def progress(t, done, total, wall):
         marks.append((t, wall, done))
 
+    # Compile every kernel this model uses before the timers go in: a jitted kernel that
+    # calls another one resolves it from the module's globals when it is compiled, and
+    # would find the Python timer there instead (and compile time is not run time).
+    impact_simulation(points, tets, params, velocity).step(3)
     spent = {}
     undo = _wrap_kernels(spent)
     try:
@@ -149,7 +166,8 @@ def main(argv=None) -> int:
     print(f"mesh: {len(tets)} tets in {t_mesh:.1f} s; load average {os.getloadavg()[0]:.2f}", flush=True)
     for nt in args.threads:
         numba.set_num_threads(nt)
-        bare = bare_kernel_ns(points, tets)
+        spread = []
+        bare = bare_kernel_ns(points, tets, spread=spread)
         sim, wall, marks, spent = timed_run(cfg, points, tets, args.velocity)
         n = sim.blocks.n_tets
         total = 1e9 * wall / (sim.n_steps * n)
@@ -157,6 +175,7 @@ def main(argv=None) -> int:
         kernels = {k: 1e9 * v / (sim.n_steps * n) for k, v in sorted(spent.items(), key=lambda kv: -kv[1])}
         res = dict(
             bare_ns=bare,
+            bare_ns_allocations=spread,
             steps=int(sim.n_steps),
             dt=float(sim.dt),
             wall_s=wall,
@@ -171,6 +190,7 @@ def main(argv=None) -> int:
             f"\n{nt} thread(s): {sim.n_steps} steps of {sim.dt:.3e} s in {wall:.1f} s "
             f"({total:.1f} ns/tet-step = {total / bare:.2f} x bare {bare:.1f}); final D_f {res['fracture_degree']:.3f}"
         )
+        print("  bare kernel per allocation: " + ", ".join(f"{b:.1f}" for b in spread) + " ns/tet-step")
         for name, value in phases.items():
             print(f"  {name:<12} {value:8.1f} ns/tet-step  ({value / bare:.2f} x bare)")
         print("  kernels: " + ", ".join(f"{k} {v:.1f}" for k, v in kernels.items()), flush=True)
