@@ -111,6 +111,9 @@ def test_record_of_a_hand_made_summary():
     assert bk.record_row(summary, cfg, "coarse", 4)["broken"] is False
     del summary["t10"]
     assert math.isnan(bk.record_row(summary, cfg, "coarse", 4)["t10"])
+    # a batch worktree's non-editable install knows no commit: the sources' hash stands in
+    summary.attrs.update(git_commit="unknown", cdem_source_sha1="0123456789abcdef")
+    assert bk.record_row(summary, cfg, "coarse", 4)["code_version"] == "0.1.0+src.0123456789abcdef"
 
 
 def test_outputs_from_records(tmp_path):

@@ -201,8 +201,19 @@ def record_row(summary, cfg, resolution: str, member: int) -> dict:
         t10=value("t10"),
         n_steps=value("n_steps"),
         wall_time=value("wall_time"),
-        code_version=str(summary.attrs.get("cdem_version", "")) + "+" + str(summary.attrs.get("git_commit", "")),
+        code_version=record_code_version(summary.attrs),
     )
+
+
+def record_code_version(attrs) -> str:
+    """``<version>+<git commit>``, or ``<version>+src.<source sha1>`` where the commit is
+    unknown (the non-editable install of a batch worktree is not inside a checkout;
+    :func:`cdem.io.source_sha1` of ``src/cdem`` at a commit matches it to that commit)."""
+    version = str(attrs.get("cdem_version", ""))
+    commit = str(attrs.get("git_commit", "unknown"))
+    if commit and commit != "unknown":
+        return f"{version}+{commit}"
+    return f"{version}+src.{attrs.get('cdem_source_sha1', 'unknown')}"
 
 
 def record(run_path, fragments_path, cfg, resolution: str, diameter, member: int) -> pd.DataFrame:
