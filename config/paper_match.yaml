@@ -33,10 +33,29 @@ mesh:
            numerics.time_step_method: bound, numerics.time_step_factor: 0.8,
            numerics.mass_scaling_ratio: null, numerics.mass_scaling_dt: null}
 
+  # S2 (Amendment 5, 2026-12-21): the paper mesh with today's numerics, as ref80k; the
+  # members below set the mesh generator's seed and algorithm
+  s2: {mesh.target_tets: 79901, mesh.seed: 0, mesh.optimize: default,
+       numerics.time_step_method: bound, numerics.time_step_factor: 0.8,
+       numerics.mass_scaling_ratio: null, numerics.mass_scaling_dt: null}
+
+# S2 as amended (docs/paper_match.md, Amendment 5, 2026-12-21, before the ref80k table):
+# the 2 best of the ref80k table and today's model; members 1, 3 and 4 of
+# config/paper_match_s2_meshes.yaml (no Netgen member), a target met by the mean and
+# at least 2 of the 3; the candidates at the calibration velocities, then the winner at
+# the others for the held-out checks; today's model at all six on member 0 only.
+top_s2: 2
+s2_members:
+  - {mesh.algorithm: delaunay, mesh.gmsh_seed: 0, mesh.optimize: default}   # = ref80k's mesh
+  - {mesh.algorithm: hxt, mesh.gmsh_seed: 2, mesh.optimize: default}
+  - {mesh.algorithm: delaunay, mesh.gmsh_seed: 3, mesh.optimize: default}
+s2_min_members: 2
+s2_velocities: [25, 50, 100]
+s2_reference_members: [0]
 # s2_reuse: [ref80k] lets an S2 member whose mesh and numerics are a refinement stage's
 # take that stage's kept record of the same run (checked against the member's settings,
-# its origin kept in record_reused_from) instead of running it again; set in the
-# amendment before S2 (default: none).
+# its origin kept in record_reused_from) instead of running it again.
+s2_reuse: [ref80k]
 
 # Candidate factors of section 1: full factorial 4 x 2 x 7 x 2 = 112 candidates,
 # 56 run settings (the fragment rule is post-processing).

@@ -46,6 +46,21 @@ def summary(overrides=None, velocities=VELOCITIES, cfg=None, rule="any_spring_in
     )
 
 
+S2_KEYS = ("top_s2", "s2_members", "s2_min_members", "s2_velocities", "s2_reference_members", "s2_reuse")
+
+
+def study_text_without_s2(path=REPO / "config" / "paper_match.yaml"):
+    """The study config's text with its S2 settings (mesh.s2 and the s2 keys, Amendment 5)
+    taken out, for tests that set up an S2 of their own."""
+    import yaml
+
+    data = yaml.safe_load(Path(path).read_text())
+    data["mesh"].pop("s2", None)
+    for key in S2_KEYS:
+        data.pop(key, None)
+    return yaml.safe_dump(data, sort_keys=False)
+
+
 def passing_gates(levels=None):
     return {
         lv.name: {"damping_level": lv.name, "pass": True if levels is None else lv.name in levels}
@@ -691,7 +706,7 @@ def test_s2_member_stages_stack_the_member_keys():
     )
     assert pm.member_stages(study) == ["s2m0", "s2m1"]
     assert pm.stage_sets(study, "s2m1") == ["mesh.target_tets=79901", "mesh.gmsh_seed=1", 'mesh.algorithm="hxt"']
-    assert pm.base_stage("s2m1") == "s2" and pm.stage_velocities(study, "s2m0") == VELOCITIES
+    assert pm.base_stage("s2m1") == "s2" and pm.stage_velocities(study, "s2m0") == [25.0, 50.0, 100.0]  # Amendment 5
 
 
 def _clone_for_s2(tmp_path, s2_mesh, extra=""):
@@ -702,7 +717,7 @@ def _clone_for_s2(tmp_path, s2_mesh, extra=""):
 
     repo, kept = _clone_with_kept_gates(tmp_path)
     cfg = repo / "config" / "paper_match.yaml"
-    text = cfg.read_text().replace("mesh:\n", f"mesh:\n  s2: {s2_mesh}\n", 1)
+    text = study_text_without_s2(cfg).replace("mesh:\n", f"mesh:\n  s2: {s2_mesh}\n", 1)
     text += "s2_members:\n  - {mesh.gmsh_seed: 0}\n  - {mesh.gmsh_seed: 1, mesh.algorithm: hxt}\ns2_min_members: 2\n"
     cfg.write_text(text + extra)
     chosen = ["centroid-max-rel0.05-2of3", "face-max-cd0-all3"]
@@ -796,8 +811,7 @@ def test_write_table_groups_member_summaries_candidate_by_candidate(tmp_path):
         p.write_text(json.dumps({"damping_level": lv.name, "pass": True}))
         gates.append(str(p))
     cfg = tmp_path / "pm.yaml"
-    text = (REPO / "config" / "paper_match.yaml").read_text()
-    text = text.replace("mesh:\n", "mesh:\n  s2: {mesh.element_size: 3.0e-3}\n", 1)
+    text = study_text_without_s2().replace("mesh:\n", "mesh:\n  s2: {mesh.element_size: 3.0e-3}\n", 1)
     cfg.write_text(text + "s2_members:\n  - {mesh.gmsh_seed: 0}\n  - {mesh.gmsh_seed: 1}\ns2_min_members: 2\n")
     args = (str(cfg), [a.name, b.name], paths, gates, tmp_path / "s2.nc")
     t = pm.write_table(*args, today_path=str(REPO / "config" / "config.yaml"), stage="s2", members=2, a3_path=None)
@@ -837,8 +851,7 @@ def test_held_out_checks_wait_for_the_committed_s2_winner(tmp_path):
 
 
 def test_s2_members_from_the_mesh_ensemble_file(tmp_path):
-    text = (REPO / "config" / "paper_match.yaml").read_text()
-    text = text.replace("mesh:\n", "mesh:\n  s2: {mesh.target_tets: 79901}\n", 1)
+    text = study_text_without_s2().replace("mesh:\n", "mesh:\n  s2: {mesh.target_tets: 79901}\n", 1)
     (tmp_path / "config").mkdir()
     cfg = tmp_path / "config" / "paper_match.yaml"
     cfg.write_text(text + "s2_members: config/paper_match_s2_meshes.yaml\n")
@@ -850,3 +863,141 @@ def test_s2_members_from_the_mesh_ensemble_file(tmp_path):
     cfg.write_text(text + "s2_members: config/nothing.yaml\n")
     with pytest.raises(pm.EnsembleInputError, match="s2_members.*no such file"):
         pm.load_paper_match_config(cfg)
+
+
+# ---------------------------------------------------------------------------
+# Amendment 5: S2 at the calibration velocities, the winner's and today's held-out runs
+def _amended_study(tmp_path, extra):
+    cfg = tmp_path / "pm.yaml"
+    text = study_text_without_s2().replace("mesh:\n", "mesh:\n  s2: {mesh.element_size: 3.0e-3}\n", 1)
+    members = "s2_members:\n  - {mesh.gmsh_seed: 0}\n  - {mesh.gmsh_seed: 1}\n  - {mesh.gmsh_seed: 2}\n"
+    cfg.write_text(text + members + "s2_min_members: 2\n" + extra)
+    return cfg
+
+
+def test_s2_velocities_and_reference_members_are_checked(tmp_path):
+    study = pm.load_paper_match_config(
+        _amended_study(tmp_path, "s2_velocities: [100, 25, 50]\ns2_reference_members: [0]\n"), VELOCITIES
+    )
+    assert study["s2_velocities"] == [25.0, 50.0, 100.0]  # in the study's order
+    assert study["s2_reference_members"] == [0]
+    assert pm.stage_velocities(study, "s2") == pm.stage_velocities(study, "s2m2") == [25.0, 50.0, 100.0]
+    default = pm.load_paper_match_config(_amended_study(tmp_path, ""), VELOCITIES)
+    assert default["s2_velocities"] == VELOCITIES and default["s2_reference_members"] == [0, 1, 2]
+    for bad, key in (
+        ("s2_velocities: [25, 50]\n", "s2_velocities"),  # C6 needs 100 m/s
+        ("s2_velocities: [25, 50, 100, 110]\n", "s2_velocities"),  # not a velocity of the study
+        ("s2_reference_members: [3]\n", "s2_reference_members"),  # three members: 0, 1, 2
+        ("s2_reference_members: []\n", "s2_reference_members"),
+        ("s2_reference_members: [0, 0]\n", "s2_reference_members"),
+    ):
+        with pytest.raises(pm.EnsembleInputError, match=key):
+            pm.load_paper_match_config(_amended_study(tmp_path, bad), VELOCITIES)
+
+
+def test_setting_velocities_of_the_amended_s2(tmp_path):
+    study = pm.load_paper_match_config(
+        _amended_study(tmp_path, "s2_velocities: [25, 50, 100]\ns2_reference_members: [0]\n"), VELOCITIES
+    )
+    today = pm.today_candidate(study["factors"]).dynamic
+    calib = [25.0, 50.0, 100.0]
+    assert pm.setting_velocities(study, "s2m0", today) == VELOCITIES  # the reference member
+    assert pm.setting_velocities(study, "s2m1", today) == calib
+    assert pm.setting_velocities(study, "s2m1", "face-max-cd0") == calib  # a candidate before the table
+    assert pm.setting_velocities(study, "s2m1", "face-max-cd0", winner="face-max-cd0") == VELOCITIES
+    assert pm.setting_velocities(study, "s2m1", "centroid-max-rel0.05", winner="face-max-cd0") == calib
+    assert (
+        pm.setting_velocities(study, "ref80k", today) == calib
+        and pm.setting_velocities(study, "s1b", today) == VELOCITIES
+    )
+    assert pm.held_out_members(study, 0) == [0, 1, 2] and pm.held_out_members(study, 1) == [0]
+
+
+def test_s2_table_scores_only_the_s2_velocities(tmp_path):
+    """A member summary with more velocities (the winner's held-out runs, today's model on
+    the reference member) gives the same S2 table as the calibration velocities alone."""
+    from cdem.io import write_netcdf_atomic
+
+    cfg = _amended_study(tmp_path, "s2_velocities: [25, 50, 100]\n")
+    a = cand("face-max-rel0.02-all3")
+    gates = []
+    for lv in STUDY["factors"]["damping"]:
+        p = tmp_path / f"{lv.name}.json"
+        p.write_text(json.dumps({"damping_level": lv.name, "pass": True}))
+        gates.append(str(p))
+    tables = []
+    for label, first in (("all six", VELOCITIES), ("calibration", [25.0, 50.0, 100.0])):
+        paths = []
+        for k, x in enumerate((3.0, 3.2, 3.4)):
+            vels = first if k == 0 else [25.0, 50.0, 100.0]
+            ds = summary({("d50", 100.0): x * 1e-3}, velocities=vels, cfg=candidate_cfg(a))
+            paths.append(str(write_netcdf_atomic(ds, tmp_path / f"{label}-m{k}.nc")))
+        t = pm.write_table(
+            str(cfg),
+            [a.name],
+            paths,
+            gates,
+            tmp_path / f"{label}.nc",
+            today_path=str(REPO / "config" / "config.yaml"),
+            stage="s2",
+            members=3,
+        )
+        tables.append(t)
+    assert float(tables[0]["target_value"].sel(candidate=a.name, target="C6")) == pytest.approx(3.2e-3)
+    for var in ("target_value", "target_passed", "target_member_passes", "rank", "admissible"):
+        np.testing.assert_array_equal(tables[0][var].values, tables[1][var].values)
+
+
+def test_held_out_reads_today_on_the_reference_members_only(tmp_path):
+    import pandas as pd
+
+    from cdem.io import write_netcdf_atomic
+    from cdem.studies.held_out import write_held_out
+
+    w, today = cand("face-max-rel0.02-all3"), pm.today_candidate(STUDY["factors"])
+    table = tmp_path / "s2.csv"
+    pd.DataFrame({"candidate": [w.name, today.name], "rank": [1, 2]}).to_csv(table, index=False)
+    paths = [
+        str(write_netcdf_atomic(summary({("d50", 150.0): x * 1e-3}, cfg=candidate_cfg(c)), tmp_path / f"{n}.nc"))
+        for c, x, n in ((w, 0.84, "w0"), (w, 0.84, "w1"), (w, 1.5, "w2"), (today, 2.0, "t0"))
+    ]
+    args = (str(table), [w.name, today.name], paths, [], 3, tmp_path / "h.json", tmp_path / "h.md")
+    _, report = write_held_out(*args, reference_members=[0])
+    assert report[w.name]["H1"]["members_evaluated"] == 3
+    assert report[today.name]["H1"]["members_evaluated"] == 1
+    assert report[today.name]["H1"]["mean"] == pytest.approx(2.0e-3) and math.isnan(report[today.name]["H1"]["std"])
+    with pytest.raises(pm.EnsembleInputError, match="the others on members"):
+        write_held_out(*args)  # default: today's model on all three members, six summaries expected
+    with pytest.raises(pm.EnsembleInputError, match="reference members"):
+        write_held_out(*args, reference_members=[3])
+
+
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+def test_amended_s2_runs_the_calibration_velocities_then_the_winners_held_out_runs(tmp_path):
+    """Amendment 5: before the S2 table the candidates run at 25, 50, 100 m/s on every
+    member and today's model at all six on the reference member only; once a kept S2
+    table names a winner, its runs at the other velocities are scheduled on every member
+    (paper_match_s2 and the held-out checks), the other candidate's are not."""
+    import pandas as pd
+
+    extra = "s2_velocities: [25, 50, 100]\ns2_reference_members: [0]\n"
+    repo, kept, _ = _clone_for_s2(tmp_path, "{mesh.element_size: 3.0e-3}", extra)
+    proc, counts = clone_dry_run(repo, "paper_match_s2")
+    assert counts["paper_match_run"] == 2 * 2 * 3 + 6 + 3  # candidates; today on s2m0; today on s2m1
+    out = proc.stdout
+    assert "s2m0/runs/spring-current-cl0.05/v150.nc" in out and "s2m1/runs/spring-current-cl0.05/v150.nc" not in out
+    assert "s2m1/runs/spring-current-cl0.05/v100.nc" in out and "s2m0/runs/face-max-cd0/v75.nc" not in out
+
+    s2 = kept.parent / "s2"
+    s2.mkdir()
+    pd.DataFrame({"candidate": ["face-max-cd0-all3", "centroid-max-rel0.05-2of3"], "rank": [1, 2]}).to_csv(
+        s2 / "table.csv", index=False
+    )
+    proc, counts = clone_dry_run(repo, "paper_match_s2")
+    assert counts["paper_match_run"] == 2 * 6 + 2 * 3 + 6 + 3  # the winner at all six on both members
+    out = proc.stdout
+    assert "s2m1/runs/face-max-cd0/v150.nc" in out and "s2m1/runs/centroid-max-rel0.05/v150.nc" not in out
+    proc, counts = clone_dry_run(repo, "paper_match_held_out")
+    assert counts["paper_match_held_out"] == 1
+    assert counts["paper_match_run"] == 2 * 6 + 6  # the winner on both members, today's on s2m0
+    assert "--reference-members 0" in proc.stdout

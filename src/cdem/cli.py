@@ -466,7 +466,14 @@ def cmd_study_paper_match_held_out(args):
 
     _check_output(args.output)
     winner, _ = write_held_out(
-        args.table, args.candidates, args.summaries, args.records, args.members, args.output, args.markdown
+        args.table,
+        args.candidates,
+        args.summaries,
+        args.records,
+        args.members,
+        args.output,
+        args.markdown,
+        reference_members=args.reference_members,
     )
     print(f"held-out checks written for the S2 winner {winner}", file=sys.stderr)
 
@@ -618,7 +625,13 @@ def _add_study_parsers(sub):
     p = ss.add_parser("paper-match-held-out", help="held-out checks H1-H12 on the S2 runs (after the winner)")
     p.add_argument("--table", required=True, help="the committed S2 table (CSV; rank 1 is the winner)")
     p.add_argument("--candidates", nargs="+", required=True, help="the winner and today's model")
-    p.add_argument("--members", type=int, required=True)
+    p.add_argument("--members", type=int, required=True, help="number of S2 members (the winner runs on all)")
+    p.add_argument(
+        "--reference-members",
+        type=int,
+        nargs="+",
+        help="member indices (from 0) of today's model's runs at every velocity (default: all members)",
+    )
     p.add_argument("--summaries", nargs="+", required=True, help="member summaries, candidate by candidate")
     p.add_argument("--records", nargs="+", required=True, help="the members' run records (H12)")
     p.add_argument("-o", "--output", required=True, help="JSON")

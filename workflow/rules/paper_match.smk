@@ -121,6 +121,7 @@ rule paper_match_held_out:
         winner=lambda wildcards: pm_held_out_candidates()[0].name,
         doc="docs/paper_match.md",
         members=len(PM_MEMBER_STAGES),
+        reference=" ".join(str(k) for k in PM.get("s2_reference_members", [])),
         code=code_version("studies", "post"),
     threads: 1
     log:
@@ -134,7 +135,8 @@ rule paper_match_held_out:
         " {params.doc} && grep -q '{params.winner}' {params.doc} )"
         " || {{ echo 'commit the S2 table and the winner with its scores in {params.doc} (section 5) before the"
         " held-out checks' >&2; exit 1; }}; cdem study paper-match-held-out --table {input.table} --candidates {params.candidates}"
-        " --members {params.members} --summaries {input.summaries} --records {input.records}"
+        " --members {params.members} --reference-members {params.reference} --summaries {input.summaries}"
+        " --records {input.records}"
         " -o {output.json} --markdown {output.markdown} > {log} 2>&1"
 
 

@@ -59,9 +59,26 @@ PM_REFINEMENT_CSV = res("paper_match", "refinement.csv")
 PM_REFINEMENT_MARKDOWN = res("paper_match", "refinement.md")
 
 
-def pm_velocity_labels(stage):
-    """The velocity labels of a stage's runs (the refinement check: calibration velocities)."""
-    return [velocity_label(v) for v in _pm.stage_velocities(PM, stage)]
+def pm_velocity_labels(stage, setting=None):
+    """The velocity labels of a stage's runs (the refinement check and S2: calibration
+    velocities), or of one run setting's there (in S2 the winner, once the S2 table is
+    kept, and today's model on the reference members run at every velocity)."""
+    if setting is None:
+        return [velocity_label(v) for v in _pm.stage_velocities(PM, stage)]
+    return [velocity_label(v) for v in _pm.setting_velocities(PM, stage, setting, winner=pm_s2_winner_setting())]
+
+
+@functools.lru_cache(maxsize=1)
+def pm_s2_winner_setting():
+    """The run setting of the S2 winner (rank 1 of the kept S2 table), or None before it exists."""
+    import pandas as pd
+
+    kept = PM_TABLE_KEPT.format(stage="s2")
+    if not os.path.exists(kept):
+        return None
+    winner = list(pd.read_csv(kept).query("rank == 1")["candidate"])
+    known = {c.name: c for c in PM_CANDIDATES}
+    return known[winner[0]].dynamic if len(winner) == 1 and winner[0] in known else None
 
 
 def pm_stage_outputs(stage):
@@ -146,7 +163,8 @@ def pm_reuse_expect(wildcards):
 
 def pm_records_of(wildcards):
     """The records of one setting at every velocity (kept copy or job)."""
-    return [pm_record_file(wildcards.stage, wildcards.setting, v) for v in pm_velocity_labels(wildcards.stage)]
+    return [pm_record_file(wildcards.stage, wildcards.setting, v)
+            for v in pm_velocity_labels(wildcards.stage, wildcards.setting)]
 
 
 def pm_screened():
@@ -207,7 +225,7 @@ def pm_statuses(wildcards):
 
 def pm_stage_records(stage):
     settings = dict.fromkeys(c.dynamic for c in pm_candidates(stage))
-    return [pm_record_file(stage, s, v) for s in settings for v in pm_velocity_labels(stage)]
+    return [pm_record_file(stage, s, v) for s in settings for v in pm_velocity_labels(stage, s)]
 
 
 def pm_s2_inputs(wildcards):
@@ -250,14 +268,20 @@ def pm_held_out_candidates():
     return [known[winner[0]]] + ([today] if today.name != winner[0] else [])
 
 
+def pm_held_out_members(index):
+    """The member stages the held-out checks read for the index-th held-out candidate
+    (the winner: all; today's model: s2_reference_members, Amendment 5.4)."""
+    return [PM_MEMBER_STAGES[k] for k in _pm.held_out_members(PM, index)]
+
+
 def pm_held_out_inputs(wildcards):
     cands = pm_held_out_candidates()
     return {
         "table": PM_TABLE_KEPT.format(stage="s2"),
         "summaries": [PM_SUMMARY.format(stage=m, setting=c.dynamic, rule=c.fragment_rule)
-                      for c in cands for m in PM_MEMBER_STAGES],
-        "records": [pm_record_file(m, c.dynamic, v) for c in cands for m in PM_MEMBER_STAGES
-                    for v in pm_velocity_labels(m)],
+                      for i, c in enumerate(cands) for m in pm_held_out_members(i)],
+        "records": [pm_record_file(m, c.dynamic, v) for i, c in enumerate(cands) for m in pm_held_out_members(i)
+                    for v in pm_velocity_labels(m, c.dynamic)],
     }
 
 
@@ -274,7 +298,8 @@ def pm_expect(wildcards):
     return (
         pm_expect_arg(wildcards.stage, wildcards.setting)
         + f" --expect-key stage={wildcards.stage} --expect-key setting={wildcards.setting}"
-        + " --velocities " + " ".join(f"{PM_VELOCITIES[v]!r}" for v in pm_velocity_labels(wildcards.stage))
+        + " --velocities "
+        + " ".join(f"{PM_VELOCITIES[v]!r}" for v in pm_velocity_labels(wildcards.stage, wildcards.setting))
     )
 
 

@@ -93,11 +93,14 @@ def held_out_markdown(report: dict, winner: str) -> str:
     return "\n".join(lines)
 
 
-def write_held_out(table_csv, names, summary_paths, record_paths, members, out_json, out_markdown):
+def write_held_out(
+    table_csv, names, summary_paths, record_paths, members, out_json, out_markdown, reference_members=None
+):
     """``cdem study paper-match-held-out``: the winner is rank 1 of the committed S2 table;
     ``names``: candidates (the winner and today's model), ``summary_paths`` candidate by
-    candidate, ``members`` per candidate; ``record_paths``: the members' run records
-    (their histories give H12)."""
+    candidate, member by member: the winner on all ``members`` members, every later
+    candidate on ``reference_members`` (member indices; default all, Amendment 5.4);
+    ``record_paths``: the members' run records (their histories give H12)."""
     from pathlib import Path
 
     import pandas as pd
@@ -113,17 +116,25 @@ def write_held_out(table_csv, names, summary_paths, record_paths, members, out_j
         raise EnsembleInputError(f"{table_csv}: {len(winners)} candidates of rank 1; the S2 winner must be one")
     if not names or names[0] != winners[0]:
         raise EnsembleInputError(f"the first candidate must be the S2 winner {winners[0]} (rank 1 of {table_csv})")
-    if len(summary_paths) != len(names) * members:
-        raise EnsembleInputError(f"{len(summary_paths)} summaries for {len(names)} candidates x {members} members")
+    reference = list(range(members)) if reference_members is None else [int(k) for k in reference_members]
+    if not all(0 <= k < members for k in reference) or not reference:
+        raise EnsembleInputError(f"reference members {reference}: must be indices of the {members} S2 members")
+    per_candidate = [list(range(members)) if i == 0 else reference for i in range(len(names))]
+    if len(summary_paths) != sum(len(ks) for ks in per_candidate):
+        raise EnsembleInputError(
+            f"{len(summary_paths)} summaries for {len(names)} candidates: the winner on {members} members, "
+            f"the others on members {reference}"
+        )
     records = [read_record(p) for p in record_paths]
     by_member = {}
     for r in records:
         by_member.setdefault((str(r.attrs.get("record_stage")), str(r.attrs.get("record_setting"))), []).append(r)
     cands = {}
+    paths = iter(summary_paths)
     for i, name in enumerate(names):
         entries = []
-        for k in range(members):
-            path = summary_paths[i * members + k]
+        for k in per_candidate[i]:
+            path = next(paths)
             summary = None if Path(path).stat().st_size == 0 else open_cdem_dataset(path, "summary")
             stage = f"s2m{k}"
             entries.append((summary, histories(by_member.get((stage, name.rsplit("-", 1)[0]), []))))

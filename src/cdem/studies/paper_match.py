@@ -178,6 +178,22 @@ def _levels(path, factors, key, allowed):
     return list(values)
 
 
+def _calibration_subset(path, key, data, default, velocities):
+    """``data[key]`` (or ``default``) as floats: velocities of the study that include the
+    calibration targets' 25, 50 and 100 m/s, else an error naming the key."""
+    given = data.get(key, default)
+    if (
+        not isinstance(given, list)
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in given)
+        or not all(any(abs(float(v) - w) < 1e-9 for w in velocities) for v in given)
+        or not all(any(abs(float(v) - v0) < 1e-9 for v in given) for v0 in (25.0, 50.0, 100.0))
+    ):
+        raise EnsembleInputError(
+            f"{path}: {key} = {given!r}: must be velocities of the study and include 25, 50 and 100 m/s (targets C1-C6)"
+        )
+    return [float(v) for v in given]
+
+
 def load_paper_match_config(path, study_velocities=None):
     """Read config/paper_match.yaml; returns a dict with ``stage``, ``top_s1a``,
     ``threads_per_run``, ``velocities``, ``mesh`` ({stage: [--set overrides]}),
@@ -197,6 +213,8 @@ def load_paper_match_config(path, study_velocities=None):
         "s2_members",
         "s2_min_members",
         "s2_reuse",
+        "s2_velocities",
+        "s2_reference_members",
         "factors",
         "gate",
     }
@@ -233,17 +251,7 @@ def load_paper_match_config(path, study_velocities=None):
     for v in (25.0, 50.0, 100.0):  # the calibration targets need them
         if not any(abs(v - w) < 1e-9 for w in velocities):
             raise EnsembleInputError(f"{path}: velocities must include {v:g} m/s (targets C1-C6)")
-    refinement = data.get("refinement_velocities", list(REFINEMENT_VELOCITIES))
-    if (
-        not isinstance(refinement, list)
-        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in refinement)
-        or not all(any(abs(float(v) - w) < 1e-9 for w in velocities) for v in refinement)
-        or not all(any(abs(float(v) - v0) < 1e-9 for v in refinement) for v0 in (25.0, 50.0, 100.0))
-    ):
-        raise EnsembleInputError(
-            f"{path}: refinement_velocities = {refinement!r}: must be velocities of the study and include "
-            "25, 50 and 100 m/s (targets C1-C6)"
-        )
+    refinement = _calibration_subset(path, "refinement_velocities", data, list(REFINEMENT_VELOCITIES), velocities)
     mesh = data.get("mesh") or {}
     if not isinstance(mesh, dict) or "s1a" not in mesh or stage not in mesh:
         raise EnsembleInputError(
@@ -283,6 +291,18 @@ def load_paper_match_config(path, study_velocities=None):
         raise EnsembleInputError(
             f"{path}: s2_reuse = {reuse!r}: must list refinement stages ({', '.join(REFINEMENT_STAGES)}) whose "
             "kept records an S2 member's run may stand on when it is the same run"
+        )
+    s2_velocities = _calibration_subset(path, "s2_velocities", data, velocities, velocities)
+    reference = data.get("s2_reference_members", list(range(len(members))))
+    if (
+        not isinstance(reference, list)
+        or not all(isinstance(k, int) and not isinstance(k, bool) and 0 <= k < len(members) for k in reference)
+        or len(set(reference)) != len(reference)
+        or (members and not reference)
+    ):
+        raise EnsembleInputError(
+            f"{path}: s2_reference_members = {reference!r}: must list distinct indices (from 0) of S2 members, "
+            "at least one"
         )
     factors = data.get("factors") or {}
     if not isinstance(factors, dict) or set(factors) != {
@@ -341,11 +361,13 @@ def load_paper_match_config(path, study_velocities=None):
         **tops,
         threads_per_run=threads,
         velocities=velocities,
-        refinement_velocities=[float(v) for v in refinement],
+        refinement_velocities=refinement,
         mesh=mesh,
         s2_members=members,
         s2_min_members=min_members,
         s2_reuse=list(reuse),
+        s2_velocities=[v for v in velocities if any(abs(w - v) < 1e-9 for w in s2_velocities)],
+        s2_reference_members=sorted(reference),
         factors=out_factors,
         gate=gate,
     )
@@ -376,8 +398,38 @@ def stage_sets(study, stage):
 
 
 def stage_velocities(study, stage):
-    """The impact velocities of a stage's runs (the refinement check: calibration velocities only)."""
-    return list(study["refinement_velocities"]) if stage in REFINEMENT_STAGES else list(study["velocities"])
+    """The impact velocities a stage scores (the refinement check: calibration velocities
+    only; S2 and its members: ``s2_velocities``, Amendment 5)."""
+    if stage in REFINEMENT_STAGES:
+        return list(study["refinement_velocities"])
+    if base_stage(stage) == "s2":
+        return list(study.get("s2_velocities", study["velocities"]))
+    return list(study["velocities"])
+
+
+def setting_velocities(study, stage, setting, winner=None):
+    """The impact velocities of the runs of run setting ``setting`` (a dynamic name) in
+    ``stage``: the stage's (:func:`stage_velocities`), except in an S2 member stage, where
+    today's model on an ``s2_reference_members`` member and the S2 ``winner`` (its run
+    setting, once the S2 table is kept) run at every velocity of the study, for the
+    held-out checks (Amendment 5.3-5.4)."""
+    velocities = stage_velocities(study, stage)
+    if not stage.startswith(S2_MEMBER_PREFIX):
+        return velocities
+    k = int(stage[len(S2_MEMBER_PREFIX) :])
+    today = today_candidate(study["factors"]).dynamic
+    reference = k in study.get("s2_reference_members", range(len(study["s2_members"])))
+    if setting == winner or (setting == today and reference):
+        return list(study["velocities"])
+    return velocities
+
+
+def held_out_members(study, candidate_index):
+    """The S2 member indices whose runs the held-out checks read for the ``candidate_index``-th
+    candidate of the held-out report: every member for the winner (0), the
+    ``s2_reference_members`` for today's model (1)."""
+    n = len(study["s2_members"])
+    return list(range(n)) if candidate_index == 0 else list(study.get("s2_reference_members", range(n)))
 
 
 def best_per_pair(frame):
@@ -1294,6 +1346,14 @@ def table_markdown(table):
     return "\n".join(lines) + "\n"
 
 
+def restrict_velocities(summary, velocities):
+    """``summary`` at those of its impact velocities that are in ``velocities`` (None stays None)."""
+    if summary is None:
+        return None
+    keep = [i for i, v in enumerate(summary["impact_velocity"].values) if any(abs(v - w) < 1e-9 for w in velocities)]
+    return summary.isel(impact_velocity=keep)
+
+
 def write_table(
     study_path,
     names,
@@ -1329,6 +1389,8 @@ def write_table(
         raise EnsembleInputError(f"candidates {unknown} are not in {study_path}")
     gates = read_gates(gate_paths)
     opened = [None if Path(p).stat().st_size == 0 else open_cdem_dataset(p, "summary") for p in summary_paths]
+    if members:  # S2 scores its own velocities; the winner's and today's runs may have more (Amendment 5)
+        opened = [restrict_velocities(m, stage_velocities(study, "s2")) for m in opened]
     member_summaries = {n: opened[i * per : (i + 1) * per] for i, n in enumerate(names)} if members else None
     if members:
         summaries = {n: ensemble_mean_summary(m) for n, m in member_summaries.items()}
