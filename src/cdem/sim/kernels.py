@@ -934,6 +934,7 @@ def node_update(
     v_mid,
     record,
     v_ref,
+    ref_of_node,
 ):
     """Sum the forces on each node, add the rigid plane z = 0 and local damping, step.
 
@@ -942,7 +943,8 @@ def node_update(
     F_d = −c_d |F| sign(v − v_ref) per DOF, with ``v_ref`` (3, n_tets) the reference velocity
     of each node's block: zero for the classical form (``numerics.damping: local``), the
     block's mean velocity for the Galilean-invariant one (``local_relative``, see
-    :func:`block_mean_velocity`).  Semi-implicit Euler: v += a dt, x += v dt.
+    :func:`block_mean_velocity`); ``ref_of_node`` (n_nodes,) is each node's column of it
+    (a load instead of an integer division per node).  Semi-implicit Euler: v += a dt, x += v dt.
     With ``record`` the mid-step velocity (v_old + v_new)/2 is stored in ``v_mid``.
     """
     nn = mass.shape[0]
@@ -987,7 +989,7 @@ def node_update(
         fy += ty
         fz += fnw
         # local damping on the unbalanced force, against the velocity relative to v_ref
-        e = p % v_ref.shape[1]
+        e = ref_of_node[p]
         rx = vx - v_ref[0, e]
         ry = vy - v_ref[1, e]
         rz = vz - v_ref[2, e]

@@ -224,6 +224,8 @@ class Simulation:
         self.face_live = np.ones(b.n_faces, np.int8)
         # reference velocity of the local damping per block: 0 (classical) or the block's mean
         self.v_damping_ref = np.zeros((3, b.n_tets if p.damping == "local_relative" else 1))
+        # its column for each node: the node's block (node p is a corner of block p mod n_tets), or 0
+        self.node_damping_ref = (np.arange(nn) % self.v_damping_ref.shape[1]).astype(np.int32)
         self.wall_fn = np.zeros(nn)
         self.wall_ft = np.zeros((2, nn))
         self.w_wall_friction = np.zeros(nn)
@@ -293,6 +295,7 @@ class Simulation:
                 self.v_mid,
                 record,
                 self.v_damping_ref,
+                self.node_damping_ref,
             )
             kernels.chunk_max_speed2(self.v, self.chunk_speed2)
             self.travel += math.sqrt(self.chunk_speed2.max()) * self.dt
