@@ -218,11 +218,19 @@ def test_relative_local_damping_is_galilean_invariant():
         return 50.0 - (moving.v[2].mean() - rest.v[2].mean())
 
     rest, moving = vibrating_block_run("local_relative", 0.0), vibrating_block_run("local_relative", 50.0)
-    assert abs(drift_loss(rest, moving)) < 3.1e-13  # measured 2.06e-13 m/s (round-off of the means)
-    assert moving.w_damping.sum() == pytest.approx(rest.w_damping.sum(), rel=5.2e-4)  # measured 3.5e-4
     classic_rest, classic_moving = vibrating_block_run("local", 0.0), vibrating_block_run("local", 50.0)
-    assert drift_loss(classic_rest, classic_moving) > 4.1  # measured 6.2 m/s
+    classic_loss = drift_loss(classic_rest, classic_moving)
+    assert classic_loss > 4.1  # measured 6.2 m/s
     assert classic_moving.w_damping.sum() > 3.7 * classic_rest.w_damping.sum()  # measured 5.6
+    # In exact arithmetic the two relative runs are the same motion.  In floating point a
+    # relative velocity that passes zero can take the other sign in one of them, and that
+    # step kicks the node by 2 c_d |F| dt / m; how many such flips happen depends on the
+    # CPU's code (FMA, vector width), not on the law: the drift loss was 2.1e-13 m/s on the
+    # machine of 2026-12-14 and 6.4e-4 m/s on an AVX-512 one (2026-12-21), against the
+    # classical form's 6.2 m/s.  The bound is on the physics: at most 1 % of the classical
+    # brake, and the same damping work to 0.1 % (measured 3.5e-4 and 2.7e-4).
+    assert abs(drift_loss(rest, moving)) < 0.01 * classic_loss
+    assert moving.w_damping.sum() == pytest.approx(rest.w_damping.sum(), rel=1e-3)
 
 
 @pytest.mark.parametrize("measure", ["face", "principal", "centroid", "spring"])
