@@ -177,7 +177,8 @@ def test_the_stability_maps_sentence():
     (config/stability.yaml: 1,500 target tets, 5 us, fracturing with damping, dt = factor x
     the ``bound`` estimate, stopped by the blow-up and energy-residual checks) every factor
     <= 1 is stable; alpha = 1 diverges from 1.05 at 25 m/s and 1.1 at 150 m/s; alpha = 10
-    from 1.4 at 25 m/s (the residual check) and 2.0 at 150 m/s; alpha = 100 from 2.0.
+    from 1.4 at 25 m/s (the residual check) and 2.0 at 150 m/s; alpha = 100 from 2.0 (at
+    25 m/s 1.4 is the boundary and depends on the machine: its neighbours are checked).
     Recomputed here: the cells on both sides of each boundary."""
     stab = stability.load_stability_config(REPO / "config" / "stability.yaml")
     points, tets, _ = sphere_mesh(0.010, target_tets=stab["target_tets"])
@@ -187,7 +188,9 @@ def test_the_stability_maps_sentence():
         (1.0, 150.0): {1.0: 1, 1.05: 1, 1.1: 0},
         (10.0, 25.0): {1.0: 1, 1.2: 1, 1.4: 0},
         (10.0, 150.0): {1.0: 1, 1.4: 1, 2.0: 0},
-        (100.0, 25.0): {1.0: 1, 1.4: 1, 2.0: 0},
+        # 1.4 is the boundary at 25 m/s: stable on the machine of 2026-12-18, diverged
+        # after 0.61 us on the AVX-512 one of 2026-12-21 (docs/convergence.md)
+        (100.0, 25.0): {1.0: 1, 1.2: 1, 2.0: 0},
         (100.0, 150.0): {1.0: 1, 1.4: 1, 2.0: 0},
     }
     for (alpha, v), cells in expected.items():
