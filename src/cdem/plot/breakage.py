@@ -88,9 +88,12 @@ def make_breakage_figures(prob, fit_table, impacts, outputs):
         z = f.f_mat * d * impacts * np.maximum(p.specific_energy.to_numpy() - f.w_min, 0.0)
         zmax = max(zmax, float(z.max()))
         _points(ax, z, p, res, d, f, colours[d])
-    zz = np.linspace(0.0, max(zmax, 3.0) * 1.05, 300)
+    zz = np.concatenate([[0.0], np.geomspace(1e-3, max(zmax, 3.0) * 1.05, 300)])
     ax.plot(zz, -np.expm1(-zz), "k-", lw=1.2, label=r"$P_B = 1 - \exp(-z)$")
-    ax.set_xlabel(r"$z = f_\mathrm{Mat}\, x\, k\, (W_\mathrm{m,kin} - W_\mathrm{m,min})$ (1)")
+    # sharp transitions give large f_Mat, so z spans decades: linear below 0.1, logarithmic above
+    ax.set_xscale("symlog", linthresh=0.1, linscale=0.5)
+    ax.set_xlim(left=-0.01)
+    ax.set_xlabel(r"$z = f_\mathrm{Mat}\, x\, k\, (W_\mathrm{m,kin} - W_\mathrm{m,min})$ (1, linear below 0.1)")
     _finish(fig, ax, "Master curve: every size with its own fit", outputs["master_curve"])
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
