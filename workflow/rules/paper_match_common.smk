@@ -69,16 +69,22 @@ def pm_velocity_labels(stage, setting=None):
 
 
 @functools.lru_cache(maxsize=1)
-def pm_s2_winner_setting():
-    """The run setting of the S2 winner (rank 1 of the kept S2 table), or None before it exists."""
+def pm_s2_rank1():
+    """The candidates of rank 1 in the kept S2 table, or None before it exists (read once per DAG)."""
     import pandas as pd
 
     kept = PM_TABLE_KEPT.format(stage="s2")
     if not os.path.exists(kept):
         return None
-    winner = list(pd.read_csv(kept).query("rank == 1")["candidate"])
+    table = pd.read_csv(kept)
+    return list(table.loc[table["rank"] == 1, "candidate"])
+
+
+def pm_s2_winner_setting():
+    """The run setting of the S2 winner (rank 1 of the kept S2 table), or None before it exists."""
+    winner = pm_s2_rank1()
     known = {c.name: c for c in PM_CANDIDATES}
-    return known[winner[0]].dynamic if len(winner) == 1 and winner[0] in known else None
+    return known[winner[0]].dynamic if winner and len(winner) == 1 and winner[0] in known else None
 
 
 def pm_stage_outputs(stage):
@@ -254,13 +260,10 @@ PM_HELD_OUT_MARKDOWN = res("paper_match", "held_out.md")
 
 def pm_held_out_candidates():
     """The S2 winner (rank 1 of the kept, committed S2 table) and today's model."""
-    import pandas as pd
-
     kept = PM_TABLE_KEPT.format(stage="s2")
-    if not os.path.exists(kept):
+    winner = pm_s2_rank1()
+    if winner is None:
         raise WorkflowError(f"{kept} does not exist: run and commit S2 (its winner and scores) before the held-out checks")
-    table = pd.read_csv(kept)
-    winner = list(table.loc[table["rank"] == 1, "candidate"])
     if len(winner) != 1:
         raise WorkflowError(f"{kept}: {len(winner)} candidates of rank 1")
     known = {c.name: c for c in PM_CANDIDATES}
