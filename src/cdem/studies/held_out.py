@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from .paper_match import HELD_OUT, HELD_OUT_BAND, HELD_OUT_BANDS, ensemble_mean_summary, held_out
+from .paper_match import HELD_OUT, HELD_OUT_BAND, HELD_OUT_BANDS, candidate_members, ensemble_mean_summary, held_out
 
 
 def held_out_report(candidates: dict, band=HELD_OUT_BAND) -> dict:
@@ -116,14 +116,11 @@ def write_held_out(
         raise EnsembleInputError(f"{table_csv}: {len(winners)} candidates of rank 1; the S2 winner must be one")
     if not names or names[0] != winners[0]:
         raise EnsembleInputError(f"the first candidate must be the S2 winner {winners[0]} (rank 1 of {table_csv})")
-    reference = list(range(members)) if reference_members is None else [int(k) for k in reference_members]
-    if not all(0 <= k < members for k in reference) or not reference:
-        raise EnsembleInputError(f"reference members {reference}: must be indices of the {members} S2 members")
-    per_candidate = [list(range(members)) if i == 0 else reference for i in range(len(names))]
+    per_candidate = [candidate_members(i, members, reference_members) for i in range(len(names))]
     if len(summary_paths) != sum(len(ks) for ks in per_candidate):
         raise EnsembleInputError(
             f"{len(summary_paths)} summaries for {len(names)} candidates: the winner on {members} members, "
-            f"the others on members {reference}"
+            f"the others on members {candidate_members(1, members, reference_members)}"
         )
     records = [read_record(p) for p in record_paths]
     by_member = {}

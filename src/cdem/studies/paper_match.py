@@ -424,12 +424,19 @@ def setting_velocities(study, stage, setting, winner=None):
     return velocities
 
 
-def held_out_members(study, candidate_index):
+def candidate_members(candidate_index, members, reference_members=None):
     """The S2 member indices whose runs the held-out checks read for the ``candidate_index``-th
-    candidate of the held-out report: every member for the winner (0), the
-    ``s2_reference_members`` for today's model (1)."""
-    n = len(study["s2_members"])
-    return list(range(n)) if candidate_index == 0 else list(study.get("s2_reference_members", range(n)))
+    candidate of the held-out report (Amendment 5.4): all ``members`` for the winner (0),
+    ``reference_members`` (default all) for every later candidate."""
+    reference = list(range(members)) if reference_members is None else [int(k) for k in reference_members]
+    if not reference or not all(0 <= k < members for k in reference):
+        raise EnsembleInputError(f"reference members {reference}: must be indices of the {members} S2 members")
+    return list(range(members)) if candidate_index == 0 else reference
+
+
+def held_out_members(study, candidate_index):
+    """:func:`candidate_members` of the study's S2 members and ``s2_reference_members``."""
+    return candidate_members(candidate_index, len(study["s2_members"]), study.get("s2_reference_members"))
 
 
 def best_per_pair(frame):
