@@ -1,0 +1,81 @@
+#!/usr/bin/env python
+"""The bare kernel's spread from one allocation of the model's arrays to the next, with
+numpy's transparent-huge-page advice on or off.
+
+    python benchmarks/bench_allocations.py                      # paper mesh, advice on, 5 allocations
+    python benchmarks/bench_allocations.py --hugepages off --allocations 8
+
+numpy asks the kernel for transparent huge pages (``madvise(MADV_HUGEPAGE)``) on every
+array above 4 MiB; with ``/sys/kernel/mm/transparent_hugepage/enabled`` in ``madvise``
+mode that is the only way a run gets them.  ``--hugepages off`` switches the advice off
+for the whole process before any array exists.  Each allocation builds a fresh bare
+model (``bench_run.bare_kernel_ns``: fracture off, no damping, no contact), times it
+(median of three 200-step chunks) and prints the figure beside the process's
+``AnonHugePages``: the memory that huge pages actually back.  Run the two settings
+alternately, a few times, on a quiet machine: a drift that both share is the machine's,
+a gap between them is the pages'.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+from pathlib import Path
+
+
+def anon_huge_kib() -> int:
+    """The process's memory backed by transparent huge pages (kB), from smaps_rollup."""
+    try:
+        with open(f"/proc/{os.getpid()}/smaps_rollup") as f:
+            for line in f:
+                if line.startswith("AnonHugePages:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return -1
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--tets", type=int, default=79901, help="mesh.target_tets (default: the paper's 79,901)")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--allocations", type=int, default=5)
+    ap.add_argument("--hugepages", choices=("on", "off"), default="on", help="numpy's huge-page advice")
+    args = ap.parse_args(argv)
+
+    import numpy as np
+
+    np._core.multiarray._set_madvise_hugepage(args.hugepages == "on")  # before any large array
+
+    import numba
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from bench_run import bare_kernel_ns
+
+    from cdem.config import load_config
+    from cdem.mesh import mesh_from_config
+
+    numba.set_num_threads(args.threads)
+    points, tets, _ = mesh_from_config(load_config(None, [f"mesh.target_tets={args.tets}"]))
+    print(
+        f"{len(tets)} tets, {args.threads} threads, huge-page advice {args.hugepages}; "
+        f"load average {os.getloadavg()[0]:.2f}",
+        flush=True,
+    )
+    figures = []
+    for i in range(args.allocations):
+        spread = []
+        bare_kernel_ns(points, tets, allocations=1, spread=spread)
+        figures.append(spread[0])
+        print(f"  allocation {i}: {spread[0]:.1f} ns/tet-step, AnonHugePages {anon_huge_kib()} kB", flush=True)
+    print(
+        f"huge-page advice {args.hugepages}: min {min(figures):.1f}, median {statistics.median(figures):.1f}, "
+        f"max {max(figures):.1f} ns/tet-step"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
