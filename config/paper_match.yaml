@@ -43,7 +43,8 @@ mesh:
 # the 2 best of the ref80k table and today's model; members 1, 3 and 4 of
 # config/paper_match_s2_meshes.yaml (no Netgen member), a target met by the mean and
 # at least 2 of the 3; the candidates at the calibration velocities, then the winner at
-# the others for the held-out checks; today's model at all six on member 0 only.
+# the others for the held-out checks once the S2 winner is committed; today's model at
+# the calibration velocities on every member and at the other three on the first (s2m0) only.
 top_s2: 2
 s2_members:
   - {mesh.algorithm: delaunay, mesh.gmsh_seed: 0, mesh.optimize: default}   # = ref80k's mesh

@@ -5,6 +5,8 @@ stage table, the held-out checks, the A4 Galilean gate on a tiny mesh, dry runs.
 import json
 import math
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -315,6 +317,9 @@ def test_table(tmp_path):
     assert list(df["candidate"][:2]) == [good.name, close.name]
     md = pm.table_markdown(t)
     assert "| 1 * | face-max-rel0.02-all3 |" in md and "Excluded candidates" in md
+    assert t.attrs["selection_tie_at_cutoff"] == 0 and "tie in rank" not in md
+    t.attrs["selection_tie_at_cutoff"] = 1  # the markdown says how a tie at the cut-off was broken
+    assert "tie in rank at the cut-off of" in pm.table_markdown(t)
 
 
 def test_write_table_cli(tmp_path):
@@ -847,7 +852,7 @@ def test_held_out_checks_wait_for_the_committed_s2_winner(tmp_path):
     config = f"workflow={{results: {tmp_path}}}"
     proc = snakemake("-n", "--cores", "1", "paper_match_held_out", "--config", config, check=False)
     assert proc.returncode != 0
-    assert "run and commit S2" in proc.stdout + proc.stderr
+    assert "wait for the committed S2 winner" in proc.stdout + proc.stderr
 
 
 def test_s2_members_from_the_mesh_ensemble_file(tmp_path):
@@ -913,6 +918,30 @@ def test_setting_velocities_of_the_amended_s2(tmp_path):
     assert pm.held_out_members(study, 0) == [0, 1, 2] and pm.held_out_members(study, 1) == [0]
 
 
+def test_the_study_config_is_amendment_5():
+    """config/paper_match.yaml holds S2 as Amendment 5 fixed it: the 2 best, members 1, 3
+    and 4 of the mesh file, the mean and 2 of 3, the calibration velocities, today's model
+    at every velocity on member 1 only: 33 new runs (member 1's candidate runs are the kept
+    ref80k records)."""
+    import yaml
+
+    study = pm.load_paper_match_config(REPO / "config" / "paper_match.yaml")
+    assert (study["top_s2"], study["s2_min_members"], study["s2_reuse"]) == (2, 2, ["ref80k"])
+    assert study["s2_velocities"] == [25.0, 50.0, 100.0] and study["s2_reference_members"] == [0]
+    listed = yaml.safe_load((REPO / "config" / "paper_match_s2_meshes.yaml").read_text())["members"]
+    assert study["s2_members"] == [[f"{k}={json.dumps(v)}" for k, v in listed[i].items()] for i in (0, 2, 3)]
+    sets = lambda stage: dict(kv.split("=", 1) for kv in pm.stage_sets(study, stage))  # noqa: E731
+    assert sets("s2m0") == {**sets("ref80k"), "mesh.algorithm": '"delaunay"'}  # member 1: ref80k's mesh
+    members = pm.member_stages(study)
+    today = pm.today_candidate(study["factors"]).dynamic
+    calib = len(study["s2_velocities"])
+    candidates_new = study["top_s2"] * (len(members) - 1) * calib
+    today_runs = sum(len(pm.setting_velocities(study, m, today)) for m in members)
+    winner_extra = sum(len(pm.setting_velocities(study, m, "w", winner="w")) - calib for m in members)
+    assert (candidates_new, today_runs, winner_extra) == (12, 12, 9)
+    assert candidates_new + today_runs + winner_extra == 33
+
+
 def test_s2_table_scores_only_the_s2_velocities(tmp_path):
     """A member summary with more velocities (the winner's held-out runs, today's model on
     the reference member) gives the same S2 table as the calibration velocities alone."""
@@ -972,20 +1001,28 @@ def test_held_out_reads_today_on_the_reference_members_only(tmp_path):
         write_held_out(*args, reference_members=[3])
 
 
+def _commit_clone(repo):
+    """Make the fresh-clone copy a git repository with everything committed."""
+    git = ["git", "-c", "user.name=test", "-c", "user.email=test@example.org"]
+    subprocess.run(["git", "init", "-q"], cwd=repo, check=True)
+    subprocess.run(git + ["add", "-A"], cwd=repo, check=True)
+    subprocess.run(git + ["commit", "-q", "-m", "S2 table"], cwd=repo, check=True)
+
+
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
-def test_amended_s2_runs_the_calibration_velocities_then_the_winners_held_out_runs(tmp_path):
-    """Amendment 5: before the S2 table the candidates run at 25, 50, 100 m/s on every
-    member and today's model at all six on the reference member only; once a kept S2
-    table names a winner, its runs at the other velocities are scheduled on every member
-    (paper_match_s2 and the held-out checks), the other candidate's are not."""
+def test_amended_s2_runs_the_calibration_velocities_then_the_committed_winners_held_out_runs(tmp_path):
+    """Amendment 5: the S2 table needs only the calibration velocities (25, 50, 100 m/s) of
+    every candidate and of today's model on every member; the held-out runs (the winner's
+    other velocities on every member, today's on the reference member) start only once the
+    kept S2 table is committed with the winner named in docs/paper_match.md."""
     import pandas as pd
 
     extra = "s2_velocities: [25, 50, 100]\ns2_reference_members: [0]\n"
     repo, kept, _ = _clone_for_s2(tmp_path, "{mesh.element_size: 3.0e-3}", extra)
     proc, counts = clone_dry_run(repo, "paper_match_s2")
-    assert counts["paper_match_run"] == 2 * 2 * 3 + 6 + 3  # candidates; today on s2m0; today on s2m1
+    assert counts["paper_match_run"] == 2 * 2 * 3 + 2 * 3  # candidates and today's model, both members
     out = proc.stdout
-    assert "s2m0/runs/spring-current-cl0.05/v150.nc" in out and "s2m1/runs/spring-current-cl0.05/v150.nc" not in out
+    assert "s2m0/runs/spring-current-cl0.05/v100.nc" in out and "s2m0/runs/spring-current-cl0.05/v150.nc" not in out
     assert "s2m1/runs/spring-current-cl0.05/v100.nc" in out and "s2m0/runs/face-max-cd0/v75.nc" not in out
 
     s2 = kept.parent / "s2"
@@ -993,11 +1030,30 @@ def test_amended_s2_runs_the_calibration_velocities_then_the_winners_held_out_ru
     pd.DataFrame({"candidate": ["face-max-cd0-all3", "centroid-max-rel0.05-2of3"], "rank": [1, 2]}).to_csv(
         s2 / "table.csv", index=False
     )
-    proc, counts = clone_dry_run(repo, "paper_match_s2")
-    assert counts["paper_match_run"] == 2 * 6 + 2 * 3 + 6 + 3  # the winner at all six on both members
-    out = proc.stdout
-    assert "s2m1/runs/face-max-cd0/v150.nc" in out and "s2m1/runs/centroid-max-rel0.05/v150.nc" not in out
+    _, counts = clone_dry_run(repo, "paper_match_s2")
+    assert counts["paper_match_run"] == 2 * 2 * 3 + 2 * 3  # a kept table alone starts no held-out run
+    snakemake = Path(sys.executable).with_name("snakemake")
+    for step in ("table", "doc"):
+        if step == "doc":
+            _commit_clone(repo)  # committed, but the doc does not name the winner yet
+        proc = subprocess.run(
+            [str(snakemake), "-n", "paper_match_held_out", "--cores", "1"],
+            cwd=repo,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert proc.returncode != 0 and "wait for the committed S2 winner" in proc.stdout + proc.stderr
+    assert "S2 winner: `face-max-cd0-all3`" in proc.stdout + proc.stderr
+    doc = repo / "docs" / "paper_match.md"
+    doc.write_text(doc.read_text() + "\nS2 winner: `face-max-cd0-all3`\n")
+    _commit_clone(repo)
     proc, counts = clone_dry_run(repo, "paper_match_held_out")
-    assert counts["paper_match_held_out"] == 1
+    assert counts["paper_match_held_out"] == 1 and counts["paper_match_held_out_summary"] == 3
     assert counts["paper_match_run"] == 2 * 6 + 6  # the winner on both members, today's on s2m0
+    assert (
+        "s2m1/runs/face-max-cd0/v150.nc" in proc.stdout and "s2m1/runs/centroid-max-rel0.05/v150.nc" not in proc.stdout
+    )
     assert "--reference-members 0" in proc.stdout
+    _, counts = clone_dry_run(repo, "paper_match_s2")
+    assert counts["paper_match_run"] == 2 * 2 * 3 + 2 * 3  # the S2 table still needs only the calibration runs

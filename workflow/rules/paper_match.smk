@@ -110,7 +110,8 @@ rule paper_match_s2_table:
 
 rule paper_match_held_out:
     # section 5: the held-out checks H1-H12 on the S2 runs of the winner and of today's model,
-    # only once the S2 table (winner and scores) is kept under docs/ and committed
+    # only once the S2 table is kept under docs/ and committed with the winner and its
+    # scores in docs/paper_match.md (pm_s2_uncommitted: the DAG refuses before)
     input:
         unpack(pm_held_out_inputs),
     output:
@@ -118,8 +119,6 @@ rule paper_match_held_out:
         markdown=PM_HELD_OUT_MARKDOWN,
     params:
         candidates=lambda wildcards: " ".join(c.name for c in pm_held_out_candidates()),
-        winner=lambda wildcards: pm_held_out_candidates()[0].name,
-        doc="docs/paper_match.md",
         members=len(PM_MEMBER_STAGES),
         reference=" ".join(str(k) for k in PM.get("s2_reference_members", [])),
         code=code_version("studies", "post"),
@@ -131,10 +130,7 @@ rule paper_match_held_out:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "( git ls-files --error-unmatch {input.table} > /dev/null 2>&1 && git diff --quiet HEAD -- {input.table}"
-        " {params.doc} && grep -q '{params.winner}' {params.doc} )"
-        " || {{ echo 'commit the S2 table and the winner with its scores in {params.doc} (section 5) before the"
-        " held-out checks' >&2; exit 1; }}; cdem study paper-match-held-out --table {input.table} --candidates {params.candidates}"
+        "cdem study paper-match-held-out --table {input.table} --candidates {params.candidates}"
         " --members {params.members} --reference-members {params.reference} --summaries {input.summaries}"
         " --records {input.records}"
         " -o {output.json} --markdown {output.markdown} > {log} 2>&1"
@@ -384,6 +380,21 @@ rule paper_match_summary:
     shell:
         "cdem study records-summary --records {input.records} --rule {wildcards.rule} {params.expect}"
         " -o {output.summary} > {log} 2>&1"
+
+
+use rule paper_match_summary as paper_match_held_out_summary with:
+    # the same over every velocity the setting runs at (the held-out checks' input)
+    input:
+        records=pm_held_out_records_of,
+    output:
+        summary=PM_HELD_OUT_SUMMARY,
+    params:
+        expect=pm_held_out_expect,
+        code=code_version("post", "studies"),
+    log:
+        logfile("paper_match", "{stage}", "held_out_summaries", "{setting}", "{rule}.log"),
+    benchmark:
+        benchfile("paper_match", "{stage}", "held_out_summaries", "{setting}", "{rule}.tsv")
 
 
 checkpoint paper_match_table:

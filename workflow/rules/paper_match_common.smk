@@ -36,6 +36,8 @@ PM_RUN = res("paper_match", "{stage}", "runs", "{setting}", "v{velocity}.nc")
 PM_STATUS = res("paper_match", "{stage}", "runs", "{setting}", "v{velocity}.status.json")
 PM_FRAGMENTS = res("paper_match", "{stage}", "fragments", "{setting}", "{rule}", "v{velocity}.nc")
 PM_SUMMARY = res("paper_match", "{stage}", "summaries", "{setting}", "{rule}.nc")
+# the same over every velocity a setting runs at (S2 members: the held-out runs too)
+PM_HELD_OUT_SUMMARY = res("paper_match", "{stage}", "held_out_summaries", "{setting}", "{rule}.nc")
 PM_TABLE = res("paper_match", "{stage}.nc")
 PM_CSV = res("paper_match", "{stage}.csv")
 PM_MARKDOWN = res("paper_match", "{stage}.md")
@@ -47,6 +49,7 @@ PM_KEPT_DIR = os.path.join("docs", "paper_match", "records")
 PM_RECORD = res("paper_match", "records", "{stage}", "{setting}", "v{velocity}.nc")
 PM_KEPT = os.path.join(PM_KEPT_DIR, "{stage}", "{setting}", "v{velocity}.nc")
 PM_TABLE_KEPT = os.path.join(PM_KEPT_DIR, "{stage}", "table.csv")
+PM_DOC = os.path.join("docs", "paper_match.md")
 # an S2 member's record made from the kept record of the same run in an earlier stage
 # (config s2_reuse: the refinement stage whose mesh and numerics are the member's)
 PM_REUSED = res("paper_match", "reused", "{stage}", "{setting}", "v{velocity}.nc")
@@ -60,9 +63,10 @@ PM_REFINEMENT_MARKDOWN = res("paper_match", "refinement.md")
 
 
 def pm_velocity_labels(stage, setting=None):
-    """The velocity labels of a stage's runs (the refinement check and S2: calibration
-    velocities), or of one run setting's there (in S2 the winner, once the S2 table is
-    kept, and today's model on the reference members run at every velocity)."""
+    """The velocity labels a stage scores (the refinement check and S2: calibration
+    velocities), or every one a run setting runs at there (in S2 also the held-out
+    velocities of the winner, once committed, and of today's model on the reference
+    members)."""
     if setting is None:
         return [velocity_label(v) for v in _pm.stage_velocities(PM, stage)]
     return [velocity_label(v) for v in _pm.setting_velocities(PM, stage, setting, winner=pm_s2_winner_setting())]
@@ -80,11 +84,44 @@ def pm_s2_rank1():
     return list(table.loc[table["rank"] == 1, "candidate"])
 
 
-def pm_s2_winner_setting():
-    """The run setting of the S2 winner (rank 1 of the kept S2 table), or None before it exists."""
+def pm_s2_winner_marker(name):
+    """The line of docs/paper_match.md (section 5) that commits the S2 winner ``name``."""
+    return f"S2 winner: `{name}`"
+
+
+@functools.lru_cache(maxsize=1)
+def pm_s2_uncommitted():
+    """Why the S2 winner is not committed yet (a sentence), or None once it is: the kept
+    S2 table names one candidate of rank 1, git tracks the table, neither it nor
+    docs/paper_match.md differs from HEAD, and the doc names the winner with
+    :func:`pm_s2_winner_marker` (Amendment 5.3: no held-out run or check before that)."""
+    import subprocess
+
+    kept = PM_TABLE_KEPT.format(stage="s2")
     winner = pm_s2_rank1()
+    if winner is None:
+        return f"{kept} does not exist: run S2 and commit its table"
+    if len(winner) != 1:
+        return f"{kept}: {len(winner)} candidates of rank 1, no winner"
+
+    def git(*args):
+        return subprocess.run(["git", *args], capture_output=True).returncode == 0
+
+    if not git("ls-files", "--error-unmatch", kept) or not git("diff", "--quiet", "HEAD", "--", kept, PM_DOC):
+        return f"commit {kept} and {PM_DOC} (git tracks neither change yet)"
+    with open(PM_DOC, encoding="utf-8") as fh:
+        if pm_s2_winner_marker(winner[0]) not in fh.read():
+            return f"write the winner and its scores in {PM_DOC} (section 5), with the line '{pm_s2_winner_marker(winner[0])}', and commit"
+    return None
+
+
+def pm_s2_winner_setting():
+    """The run setting of the committed S2 winner (rank 1 of the kept S2 table), or None before."""
+    if pm_s2_uncommitted() is not None:
+        return None
     known = {c.name: c for c in PM_CANDIDATES}
-    return known[winner[0]].dynamic if winner and len(winner) == 1 and winner[0] in known else None
+    winner = pm_s2_rank1()[0]
+    return known[winner].dynamic if winner in known else None
 
 
 def pm_stage_outputs(stage):
@@ -168,7 +205,12 @@ def pm_reuse_expect(wildcards):
 
 
 def pm_records_of(wildcards):
-    """The records of one setting at every velocity (kept copy or job)."""
+    """The records of one setting at the velocities its stage scores (kept copy or job)."""
+    return [pm_record_file(wildcards.stage, wildcards.setting, v) for v in pm_velocity_labels(wildcards.stage)]
+
+
+def pm_held_out_records_of(wildcards):
+    """The records of one setting at every velocity it runs at (kept copy or job)."""
     return [pm_record_file(wildcards.stage, wildcards.setting, v)
             for v in pm_velocity_labels(wildcards.stage, wildcards.setting)]
 
@@ -230,8 +272,9 @@ def pm_statuses(wildcards):
 
 
 def pm_stage_records(stage):
+    """The records of a stage's settings at the velocities it scores."""
     settings = dict.fromkeys(c.dynamic for c in pm_candidates(stage))
-    return [pm_record_file(stage, s, v) for s in settings for v in pm_velocity_labels(stage, s)]
+    return [pm_record_file(stage, s, v) for s in settings for v in pm_velocity_labels(stage)]
 
 
 def pm_s2_inputs(wildcards):
@@ -260,12 +303,10 @@ PM_HELD_OUT_MARKDOWN = res("paper_match", "held_out.md")
 
 def pm_held_out_candidates():
     """The S2 winner (rank 1 of the kept, committed S2 table) and today's model."""
-    kept = PM_TABLE_KEPT.format(stage="s2")
+    problem = pm_s2_uncommitted()
+    if problem is not None:
+        raise WorkflowError(f"the held-out checks wait for the committed S2 winner: {problem}")
     winner = pm_s2_rank1()
-    if winner is None:
-        raise WorkflowError(f"{kept} does not exist: run and commit S2 (its winner and scores) before the held-out checks")
-    if len(winner) != 1:
-        raise WorkflowError(f"{kept}: {len(winner)} candidates of rank 1")
     known = {c.name: c for c in PM_CANDIDATES}
     today = _pm.today_candidate(PM["factors"])
     return [known[winner[0]]] + ([today] if today.name != winner[0] else [])
@@ -281,7 +322,7 @@ def pm_held_out_inputs(wildcards):
     cands = pm_held_out_candidates()
     return {
         "table": PM_TABLE_KEPT.format(stage="s2"),
-        "summaries": [PM_SUMMARY.format(stage=m, setting=c.dynamic, rule=c.fragment_rule)
+        "summaries": [PM_HELD_OUT_SUMMARY.format(stage=m, setting=c.dynamic, rule=c.fragment_rule)
                       for i, c in enumerate(cands) for m in pm_held_out_members(i)],
         "records": [pm_record_file(m, c.dynamic, v) for i, c in enumerate(cands) for m in pm_held_out_members(i)
                     for v in pm_velocity_labels(m, c.dynamic)],
@@ -295,15 +336,21 @@ def pm_refinement_inputs(wildcards):
     }
 
 
-def pm_expect(wildcards):
+def pm_expect(wildcards, every=False):
     """What every record of a summary must be (its stage's settings and the setting's
-    factors; cdem study records-summary refuses a stale or misplaced kept record)."""
+    factors; cdem study records-summary refuses a stale or misplaced kept record), at the
+    velocities the stage scores, or with ``every`` at all the setting's."""
+    labels = pm_velocity_labels(wildcards.stage, wildcards.setting if every else None)
     return (
         pm_expect_arg(wildcards.stage, wildcards.setting)
         + f" --expect-key stage={wildcards.stage} --expect-key setting={wildcards.setting}"
         + " --velocities "
-        + " ".join(f"{PM_VELOCITIES[v]!r}" for v in pm_velocity_labels(wildcards.stage, wildcards.setting))
+        + " ".join(f"{PM_VELOCITIES[v]!r}" for v in labels)
     )
+
+
+def pm_held_out_expect(wildcards):
+    return pm_expect(wildcards, every=True)
 
 
 def pm_run_sets(wildcards):

@@ -1335,7 +1335,12 @@ def table_markdown(table):
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
-        "\\* selected for the next stage",
+        "\\* selected for the next stage"
+        + (
+            f" (a tie in rank at the cut-off of {int(table.attrs.get('top', 0))}, broken by the candidates' names)"
+            if int(table.attrs.get("selection_tie_at_cutoff", 0))
+            else ""
+        ),
         "",
         "Excluded candidates",
         "",
