@@ -995,6 +995,8 @@ def test_held_out_reads_today_on_the_reference_members_only(tmp_path):
     assert report[w.name]["H1"]["members_evaluated"] == 3
     assert report[today.name]["H1"]["members_evaluated"] == 1
     assert report[today.name]["H1"]["mean"] == pytest.approx(2.0e-3) and math.isnan(report[today.name]["H1"]["std"])
+    md = (tmp_path / "h.md").read_text()
+    assert md.count("One mesh only") == 1 and (report[w.name]["members"], report[today.name]["members"]) == (3, 1)
     with pytest.raises(pm.EnsembleInputError, match="the others on members"):
         write_held_out(*args)  # default: today's model on all three members, six summaries expected
     with pytest.raises(pm.EnsembleInputError, match="reference members"):

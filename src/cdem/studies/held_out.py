@@ -20,7 +20,7 @@ def held_out_report(candidates: dict, band=HELD_OUT_BAND) -> dict:
     """``candidates``: {name: [(member summary, {velocity: history dataset}), ...]}.
 
     Returns {name: {id: dict(pass on the mean, members passing, members evaluated,
-    and for the band checks the value's mean, std, min, max)}}.
+    and for the band checks the value's mean, std, min, max), "members": count}}.
     """
     out = {}
     for name, members in candidates.items():
@@ -59,6 +59,7 @@ def held_out_report(candidates: dict, band=HELD_OUT_BAND) -> dict:
             section_4_1=on_mean["H7"]["section_4_1"],
             section_3_2=on_mean["H7"]["section_3_2"],
         )
+        rep["members"] = len(members)
         out[name] = rep
     return out
 
@@ -75,6 +76,8 @@ def held_out_markdown(report: dict, winner: str) -> str:
         if "error" in rep:
             lines += [rep["error"], ""]
             continue
+        if rep.get("members") == 1:
+            lines += ["One mesh only: no ensemble spread, the mean is that member's value (Amendment 5.4).", ""]
         lines += ["| check | on the mean | members passing | mean ± std (range) | paper |", "| --- " * 5 + "|"]
         for hid in HELD_OUT:
             r = rep[hid]
