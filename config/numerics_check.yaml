@@ -52,6 +52,25 @@ numerics:
     numerics.time_step_factor: 0.9
     mesh.optimize: netgen
     numerics.mass_scaling_ratio: 1.5
+  # Amendment 1 (2026-12-21): the separation check, pre-registered before any of its runs.
+  # Seen: the verdict on a and b (both fail criterion 1: 107 and 102 of 168
+  # comparisons, docs/numerics_check/verdict.md). a changed the mesh and the step
+  # together, so the verdict cannot say which of the two moved the answers. c and d
+  # change one each and are judged by the same criteria against the same 30 baseline
+  # records (60 new runs).
+  # Decision: a candidate that passes criteria 1-3 is adopted as the default for what
+  # it changes, after criterion 4:
+  #   c: numerics.time_step_method power, factor 0.9;
+  #   d: mesh.optimize netgen.
+  # If both pass, only the one with fewer mean steps is adopted: their combination is
+  # a, which failed. If neither passes, the defaults stay, and docs/stable_step.md says
+  # which change moves the answers more (comparisons passed, and the largest
+  # differences in units of the baseline spread).
+  c:                         # the step alone: power x 0.9 on the default gmsh mesh
+    numerics.time_step_method: power
+    numerics.time_step_factor: 0.9
+  d:                         # the mesh alone: today's step (bound x 0.8) on the Netgen-optimised mesh
+    mesh.optimize: netgen
 # Quantities compared (summary variables at 150.67 us) and their floors (same units).
 quantities:
   largest_fragment_mass_fraction: 0.01

@@ -99,7 +99,10 @@ def test_config_errors_name_the_key(tmp_path):
     with pytest.raises(EnsembleInputError, match="missing key 'velocities'"):
         nc.load_numerics_check_config(path)
     cfg = nc.load_numerics_check_config("config/numerics_check.yaml")
-    assert set(cfg["numerics"]) == {"baseline", "a", "b"} and len(cfg["members"]) == 5
+    assert set(cfg["numerics"]) == {"baseline", "a", "b", "c", "d"} and len(cfg["members"]) == 5
+    # Amendment 1: c and d each make one of a's two changes
+    a, c, d = (cfg["numerics"][k] for k in "acd")
+    assert {**c, **d} == a and not set(c) & set(d)
 
 
 def test_a_clone_schedules_only_the_runs_not_yet_recorded(tmp_path):
