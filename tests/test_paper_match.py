@@ -673,7 +673,9 @@ def test_refinement_check_runs_the_best_of_each_pair_at_the_calibration_velociti
     assert counts["paper_match_run"] == 27 and counts["paper_match_record"] == 27
     assert counts["paper_match_table"] == 3 and counts["paper_match_mesh"] == 3
     assert counts["paper_match_refinement"] == 1
+    assert counts["paper_match_crosscheck"] == 9  # the paper-mesh stage's runs only, kept with their records
     out = proc.stdout
+    assert "crosscheck/ref80k/face-max-cd0/v100.nc" in out and "crosscheck/ref11k" not in out
     assert "ref80k/runs/face-max-cd0/v100.nc" in out and "face-max-rel0.05" not in out
     assert "ref2k/runs/spring-current-rel0.05/v25.nc" in out and "spring-current-cl0.05" not in out
     assert "v75.nc" not in out and "v150.nc" not in out
@@ -1023,6 +1025,7 @@ def test_amended_s2_runs_the_calibration_velocities_then_the_committed_winners_h
     repo, kept, _ = _clone_for_s2(tmp_path, "{mesh.element_size: 3.0e-3}", extra)
     proc, counts = clone_dry_run(repo, "paper_match_s2")
     assert counts["paper_match_run"] == 2 * 2 * 3 + 2 * 3  # candidates and today's model, both members
+    assert counts["paper_match_crosscheck"] == counts["paper_match_run"]  # every S2 member is a paper mesh
     out = proc.stdout
     assert "s2m0/runs/spring-current-cl0.05/v100.nc" in out and "s2m0/runs/spring-current-cl0.05/v150.nc" not in out
     assert "s2m1/runs/spring-current-cl0.05/v100.nc" in out and "s2m0/runs/face-max-cd0/v75.nc" not in out

@@ -311,9 +311,7 @@ rule paper_match_fragments:
 rule paper_match_record:
     # the compact record of one run (Amendment 2.4), kept as a copy under docs/ (commit it)
     input:
-        run=PM_RUN,
-        status=PM_STATUS,
-        fragments=expand(PM_FRAGMENTS, rule=_pm.FRAGMENT_RULES, allow_missing=True),
+        unpack(pm_record_inputs),
     output:
         record=PM_RECORD,
     params:
@@ -333,6 +331,27 @@ rule paper_match_record:
         " --status {input.status} --key stage={wildcards.stage} --key setting={wildcards.setting}"
         " --key velocity={wildcards.velocity} -o {output.record} > {log} 2>&1"
         " && cdem study keep {output.record} {params.kept}"
+
+
+rule paper_match_crosscheck:
+    # a paper-mesh run's fragments under both connectivity rules and the kinematic
+    # definition (about 30 kB), kept under docs/ (commit it); empty for a diverged run
+    input:
+        run=PM_RUN,
+    output:
+        crosscheck=PM_CROSSCHECK,
+    params:
+        kept=lambda wildcards: PM_CROSSCHECK_KEPT.format(**wildcards),
+        code=code_version("post"),
+    priority: 50
+    threads: 1
+    log:
+        logfile("paper_match", "{stage}", "crosscheck", "{setting}", "v{velocity}.log"),
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "( if [ -s {input.run} ]; then cdem fragments-crosscheck {input.run} -o {output.crosscheck};"
+        " else : > {output.crosscheck}; fi ) > {log} 2>&1 && cdem study keep {output.crosscheck} {params.kept}"
 
 
 rule paper_match_reuse:

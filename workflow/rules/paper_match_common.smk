@@ -18,6 +18,7 @@ PM_CANDIDATES = _pm.candidates(PM["factors"])
 PM_SETTINGS = {c.dynamic: c for c in _pm.dynamic_candidates(PM["factors"])}
 PM_LEVELS = {lv.name: lv for lv in PM["factors"]["damping"]}
 PM_MEMBER_STAGES = _pm.member_stages(PM) if "s2" in PM["mesh"] else []
+PM_CROSSCHECK_STAGES = {_pm.REFINEMENT_STAGES[-1], *PM_MEMBER_STAGES}
 PM_STAGE_SETS = {
     stage: cdem.studies.ensemble.set_args(_pm.stage_sets(PM, stage))
     for stage in [s for s in PM["mesh"] if s != "s2"] + PM_MEMBER_STAGES
@@ -50,6 +51,12 @@ PM_RECORD = res("paper_match", "records", "{stage}", "{setting}", "v{velocity}.n
 PM_KEPT = os.path.join(PM_KEPT_DIR, "{stage}", "{setting}", "v{velocity}.nc")
 PM_TABLE_KEPT = os.path.join(PM_KEPT_DIR, "{stage}", "table.csv")
 PM_DOC = os.path.join("docs", "paper_match.md")
+# the kinematic cross-check of the fragment rules (cdem.post.kinematic) of every paper-mesh
+# run (the finest refinement stage and the S2 members), made while the run file exists and
+# kept beside the records: the fragment cross-check after S2 reads these, since the heavy
+# run files are not kept
+PM_CROSSCHECK = res("paper_match", "crosscheck", "{stage}", "{setting}", "v{velocity}.nc")
+PM_CROSSCHECK_KEPT = os.path.join("docs", "paper_match", "crosscheck", "{stage}", "{setting}", "v{velocity}.nc")
 # an S2 member's record made from the kept record of the same run in an earlier stage
 # (config s2_reuse: the refinement stage whose mesh and numerics are the member's)
 PM_REUSED = res("paper_match", "reused", "{stage}", "{setting}", "v{velocity}.nc")
@@ -189,6 +196,19 @@ def pm_record_file(stage, setting, velocity):
     if pm_reuse_source(stage, setting, velocity) is not None:
         return PM_REUSED.format(**keys)
     return PM_RECORD.format(**keys)
+
+
+def pm_record_inputs(wildcards):
+    """A record's run, status and fragments, and on the paper mesh its kinematic cross-check."""
+    keys = dict(wildcards)
+    inputs = {
+        "run": PM_RUN.format(**keys),
+        "status": PM_STATUS.format(**keys),
+        "fragments": [PM_FRAGMENTS.format(rule=r, **keys) for r in _pm.FRAGMENT_RULES],
+    }
+    if wildcards.stage in PM_CROSSCHECK_STAGES:
+        inputs["crosscheck"] = PM_CROSSCHECK.format(**keys)
+    return inputs
 
 
 def pm_reuse_inputs(wildcards):
