@@ -1037,19 +1037,23 @@ def test_amended_s2_runs_the_calibration_velocities_then_the_committed_winners_h
     )
     _, counts = clone_dry_run(repo, "paper_match_s2")
     assert counts["paper_match_run"] == 2 * 2 * 3 + 2 * 3  # a kept table alone starts no held-out run
-    snakemake = Path(sys.executable).with_name("snakemake")
-    for step in ("table", "doc"):
-        if step == "doc":
-            _commit_clone(repo)  # committed, but the doc does not name the winner yet
+
+    def held_out_refusal():
+        """The output of the held-out dry run, which must refuse before the winner is committed."""
         proc = subprocess.run(
-            [str(snakemake), "-n", "paper_match_held_out", "--cores", "1"],
+            [str(Path(sys.executable).with_name("snakemake")), "-n", "paper_match_held_out", "--cores", "1"],
             cwd=repo,
             capture_output=True,
             text=True,
             timeout=300,
         )
-        assert proc.returncode != 0 and "wait for the committed S2 winner" in proc.stdout + proc.stderr
-    assert "S2 winner: `face-max-cd0-all3`" in proc.stdout + proc.stderr
+        out = proc.stdout + proc.stderr
+        assert proc.returncode != 0 and "wait for the committed S2 winner" in out
+        return out
+
+    held_out_refusal()  # the table is kept but not committed
+    _commit_clone(repo)  # committed, but the doc does not name the winner yet
+    assert "S2 winner: `face-max-cd0-all3`" in held_out_refusal()
     doc = repo / "docs" / "paper_match.md"
     doc.write_text(doc.read_text() + "\nS2 winner: `face-max-cd0-all3`\n")
     _commit_clone(repo)

@@ -115,7 +115,7 @@ def pm_s2_uncommitted():
         return subprocess.run(["git", *args], capture_output=True).returncode == 0
 
     if not git("ls-files", "--error-unmatch", kept) or not git("diff", "--quiet", "HEAD", "--", kept, PM_DOC):
-        return f"commit {kept} and {PM_DOC} (git tracks neither change yet)"
+        return f"commit {kept} and {PM_DOC} (one is untracked or differs from HEAD)"
     with open(PM_DOC, encoding="utf-8") as fh:
         if pm_s2_winner_marker(winner[0]) not in fh.read():
             return f"write the winner and its scores in {PM_DOC} (section 5), with the line '{pm_s2_winner_marker(winner[0])}', and commit"
@@ -224,15 +224,15 @@ def pm_reuse_expect(wildcards):
     return pm_expect_arg(wildcards.stage, wildcards.setting)
 
 
-def pm_records_of(wildcards):
-    """The records of one setting at the velocities its stage scores (kept copy or job)."""
-    return [pm_record_file(wildcards.stage, wildcards.setting, v) for v in pm_velocity_labels(wildcards.stage)]
+def pm_records_of(wildcards, every=False):
+    """The records of one setting at the velocities its stage scores, or with ``every`` at
+    every velocity it runs at (kept copy or job)."""
+    labels = pm_velocity_labels(wildcards.stage, wildcards.setting if every else None)
+    return [pm_record_file(wildcards.stage, wildcards.setting, v) for v in labels]
 
 
 def pm_held_out_records_of(wildcards):
-    """The records of one setting at every velocity it runs at (kept copy or job)."""
-    return [pm_record_file(wildcards.stage, wildcards.setting, v)
-            for v in pm_velocity_labels(wildcards.stage, wildcards.setting)]
+    return pm_records_of(wildcards, every=True)
 
 
 def pm_screened():
