@@ -71,6 +71,40 @@ numerics:
     numerics.time_step_factor: 0.9
   d:                         # the mesh alone: today's step (bound x 0.8) on the Netgen-optimised mesh
     mesh.optimize: netgen
+# Amendment 2 (2026-12-21): a replication of c on new meshes, judged by a calibrated
+# test; pre-registered after the verdict on a-d, before any of its runs.
+# Seen: the verdict (docs/numerics_check/verdict.md): c fails criterion 1 in 4 of 168
+# comparisons, by 1.09-1.56 tolerances; d fails 60 (up to 8.3); a 61; b 66.  Seen too,
+# after the verdict: criterion 1 rejects identical numerics.  Two 5-member ensembles of
+# one distribution fail "|difference of means| <= baseline sample std" with probability
+# 0.19 per comparison whose spread is above its floor.  There are 44 such comparisons
+# here (distinct), so about 8 failures are expected with no effect, and all pass with
+# probability ~1e-4.  Before writing this amendment the permutation test below was run
+# on members 0-4 (a check that it can fail): c S = 4, p = 0.74; a, b, d p = 1e-4 (the
+# smallest possible).
+# Design: baseline and c again on five new meshes of the default resolution (gmsh seeds
+# 5-9, members 5-9 in the paths), both models, the three velocities: 60 new runs.
+# Statistic: criterion 1's failure count S over members 5-9 only.  Null: the numerics
+# do not change the answers.  Then the baseline and c runs of one mesh, model and
+# velocity are exchangeable; c does not change the mesh.  p = the share of `permutations`
+# random label exchanges within each (mesh, model, velocity) whose S is >= the
+# observed one (seeded, exact).
+# Decision: c passes if p >= alpha and criteria 2-3 hold on the 60 new runs.  It is then
+# adopted as the default after criterion 4: numerics.time_step_method power,
+# numerics.time_step_factor 0.9.  Else the defaults stay.  What the test cannot say: it
+# detects a change that moves many answers (as d's mesh does) or a few by far more than
+# the scatter; a shift of about one spread in a single quantity passes.
+replication:
+  members:
+    - {mesh.gmsh_seed: 5}
+    - {mesh.gmsh_seed: 6}
+    - {mesh.gmsh_seed: 7}
+    - {mesh.gmsh_seed: 8}
+    - {mesh.gmsh_seed: 9}
+  numerics: [baseline, c]
+  permutations: 10000
+  seed: 20261221
+  alpha: 0.05
 # Quantities compared (summary variables at 150.67 us) and their floors (same units).
 quantities:
   largest_fragment_mass_fraction: 0.01

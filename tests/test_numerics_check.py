@@ -103,6 +103,20 @@ def test_config_errors_name_the_key(tmp_path):
     # Amendment 1: c and d each make one of a's two changes
     a, c, d = (cfg["numerics"][k] for k in "acd")
     assert {**c, **d} == a and not set(c) & set(d)
+    # Amendment 2: c and the baseline again on five new meshes
+    assert cfg["replication"]["numerics"] == ["baseline", "c"]
+    assert [m["mesh.gmsh_seed"] for m in cfg["replication"]["members"]] == [5, 6, 7, 8, 9]
+    assert len(nc.runs(cfg)) * len(cfg["velocities"]) == 150 + 60
+    assert nc.run_sets(cfg, "today", "c", 7)["mesh.gmsh_seed"] == 7
+    text = open("config/numerics_check.yaml").read()
+    for old, new, message in (
+        ("permutations: 10000", "permutations: 10", "replication.permutations"),
+        ("numerics: [baseline, c]", "numerics: [baseline, d]", "must not change the mesh"),
+        ("numerics: [baseline, c]", "numerics: [baseline, e]", "'e' is not one of numerics"),
+    ):
+        path.write_text(text.replace(old, new))
+        with pytest.raises(EnsembleInputError, match=message):
+            nc.load_numerics_check_config(path)
 
 
 def test_a_clone_schedules_only_the_runs_not_yet_recorded(tmp_path):
@@ -114,18 +128,110 @@ def test_a_clone_schedules_only_the_runs_not_yet_recorded(tmp_path):
     repo = fresh_clone(tmp_path, "docs/numerics_check/records")
     cfg = nc.load_numerics_check_config(repo / "config" / "numerics_check.yaml")
     missing = {("leader", "b", 4, "150"), ("today", "baseline", 0, "25")}
-    for model in cfg["models"]:
-        for numerics in cfg["numerics"]:
-            for member in range(len(cfg["members"])):
-                for v in ("25", "100", "150"):
-                    if (model, numerics, member, v) in missing:
-                        continue
-                    path = repo / "docs" / "numerics_check" / "records" / model / numerics / f"m{member}" / f"v{v}.csv"
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    path.write_text("model\n" + model + "\n")
+    missing.add(("today", "c", 7, "100"))  # one of Amendment 2's replication runs
+    for model, numerics, member in nc.runs(cfg):
+        for v in ("25", "100", "150"):
+            if (model, numerics, member, v) in missing:
+                continue
+            path = repo / "docs" / "numerics_check" / "records" / model / numerics / f"m{member}" / f"v{v}.csv"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text("model\n" + model + "\n")
     proc, counts = clone_dry_run(repo, "numerics_check")
-    assert counts["numerics_check_run"] == 2
-    assert counts["numerics_check_record"] == 2
-    assert counts["numerics_check_fragments"] == 4  # two rules each
+    assert counts["numerics_check_run"] == 3
+    assert counts["numerics_check_record"] == 3
+    assert counts["numerics_check_fragments"] == 6  # two rules each
     assert counts["numerics_check_table"] == 1
     assert "leader/b/m4/runs/v150.nc" in proc.stdout and "today/baseline/m0/runs/v25.nc" in proc.stdout
+    # the replication member's mesh is gmsh seed 7, on the default mesh (c keeps gmsh's)
+    assert "today/c/m7/runs/v100.nc" in proc.stdout and "meshes/default/m7.nc" in proc.stdout
+    assert "mesh.gmsh_seed=7" in proc.stdout
+
+
+def paired_records(effect=0.0, members=5, seed=0, spread=1e-3):
+    """Baseline and candidate runs on the same meshes, two models x two velocities: d50
+    and D_f drawn from one normal distribution per (model, velocity), the candidate's
+    shifted by ``effect`` spreads."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for model in ("today", "leader"):
+        for velocity in (100.0, 150.0):
+            for numerics, shift in (("baseline", 0.0), ("a", effect)):
+                for m in range(members):
+                    rows.append(
+                        dict(
+                            model=model,
+                            numerics=numerics,
+                            member=m,
+                            fragment_rule="any_spring_intact",
+                            velocity=velocity,
+                            d50=5e-3 + spread * (rng.standard_normal() + shift),
+                            fracture_degree=0.5 + 0.01 * (rng.standard_normal() + shift),
+                            max_abs_energy_residual_fraction=1e-4,
+                            n_steps=100,
+                            wall_time=1.0,
+                        )
+                    )
+    return pd.DataFrame(rows)
+
+
+PCFG = dict(CFG, models={"today": {}, "leader": {}}, velocities=[100.0, 150.0])
+
+
+def test_permutation_statistic_is_criterion_1s_failure_count():
+    rec = paired_records(effect=1.0, seed=3)
+    test = nc.permutation_test(rec, PCFG, "a", range(5), 200, seed=1)
+    comp = nc.compare(rec, PCFG)
+    assert test["statistic"] == int((~comp.passed).sum())
+    assert test["comparisons"] == len(comp) == 8
+    # seeded: the same records give the same p
+    assert nc.permutation_test(rec, PCFG, "a", range(5), 200, seed=1)["p_value"] == test["p_value"]
+
+
+def test_permutation_test_rejects_a_large_shift_and_keeps_its_level_without_one():
+    """A shift of four spreads in every quantity is found (p at its smallest); with no
+    shift the test rejects at alpha = 0.05 in at most about 5 % of independent data sets
+    (the level it claims), where criterion 1 as written rejects nearly every one."""
+    big = nc.permutation_test(paired_records(effect=4.0, seed=5), PCFG, "a", range(5), 500, seed=2)
+    assert big["p_value"] == pytest.approx(1 / 501)
+    rejections = criterion_1_rejections = 0
+    trials = 200
+    for k in range(trials):
+        rec = paired_records(effect=0.0, seed=100 + k)
+        test = nc.permutation_test(rec, PCFG, "a", range(5), 200, seed=k)
+        rejections += test["p_value"] < 0.05
+        criterion_1_rejections += test["statistic"] > 0
+    # binomial(200, 0.05): mean 10, sd 3.1; 20 is three sd above
+    assert rejections <= 20
+    assert criterion_1_rejections > 0.4 * trials  # 8 comparisons at ~0.19 each: ~0.8 of the sets
+
+
+def test_replication_verdict_needs_every_record_and_passes_identical_numerics():
+    cfg = dict(
+        PCFG,
+        numerics={"baseline": {}, "a": {"numerics.time_step_factor": 0.9}},
+        replication=dict(
+            members=[{"mesh.gmsh_seed": 5 + i} for i in range(5)],
+            numerics=["baseline", "a"],
+            permutations=200,
+            seed=0,
+            alpha=0.05,
+        ),
+    )
+    rec = paired_records(effect=0.0, seed=11)
+    rep = rec.copy()
+    rep["member"] += 5
+    same = rep.copy()
+    same.loc[same.numerics == "a", ["d50", "fracture_degree"]] = same[same.numerics == "baseline"][
+        ["d50", "fracture_degree"]
+    ].to_numpy()  # identical answers: no comparison fails
+    v = nc.replication_verdict(pd.concat([rec, same]), cfg)["a"]
+    assert v["passed"] and v["test"]["statistic"] == 0 and v["test"]["p_value"] == 1.0
+    v = nc.replication_verdict(pd.concat([rec, same.iloc[:-1]]), cfg)["a"]
+    assert not v["passed"] and "replication records present" in v["failures"][0]
+    shifted = rep.copy()
+    shifted.loc[shifted.numerics == "a", "d50"] += 5e-3
+    shifted.loc[shifted.numerics == "a", "fracture_degree"] += 0.05
+    v = nc.replication_verdict(pd.concat([rec, shifted]), cfg)["a"]
+    assert not v["passed"] and "permutation test" in v["failures"][0]
+    text = nc.verdict_markdown(pd.concat([rec, shifted]), nc.compare(pd.concat([rec, shifted]), cfg), cfg)
+    assert "## Replication (Amendment 2)" in text and "**fail**" in text

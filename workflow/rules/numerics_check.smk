@@ -58,7 +58,7 @@ rule numerics_check_mesh:
         mesh=NC_MESH,
     params:
         sets=lambda wildcards: nc_sets(
-            {**NC["members"][int(wildcards.member)], **({"mesh.optimize": "netgen"} if wildcards.meshing == "netgen" else {})}
+            {**_nc.member_settings(NC, int(wildcards.member)), **({"mesh.optimize": "netgen"} if wildcards.meshing == "netgen" else {})}
         ),
         code=code_version("mesh"),
     threads: 1

@@ -7,7 +7,6 @@ import cdem.studies.numerics_check as _nc
 NC_CONFIG_FILE = "config/numerics_check.yaml"
 NC = _nc.load_numerics_check_config(NC_CONFIG_FILE)
 NC_VELOCITIES = {velocity_label(v): v for v in NC["velocities"]}
-NC_MEMBERS = [str(i) for i in range(len(NC["members"]))]
 # one mesh per (mesh options, member): the numerics that share mesh keys share the mesh
 NC_MESHINGS = {n: "netgen" if s.get("mesh.optimize") == "netgen" else "default" for n, s in NC["numerics"].items()}
 
@@ -37,10 +36,8 @@ def nc_records(wildcards):
     """Every record of the check: the kept copy where there is one (a source file, no job),
     else the record a job writes."""
     paths = []
-    for model in NC["models"]:
-        for numerics in NC["numerics"]:
-            for member in NC_MEMBERS:
-                for velocity in NC_VELOCITIES:
-                    keys = dict(model=model, numerics=numerics, member=member, velocity=velocity)
-                    paths.append(kept_or(NC_KEPT.format(**keys), NC_RECORD.format(**keys)))
+    for model, numerics, member in _nc.runs(NC):  # the design's and Amendment 2's replication
+        for velocity in NC_VELOCITIES:
+            keys = dict(model=model, numerics=numerics, member=member, velocity=velocity)
+            paths.append(kept_or(NC_KEPT.format(**keys), NC_RECORD.format(**keys)))
     return paths

@@ -8,7 +8,10 @@ rows of CSV, committed under ``docs/numerics_check/records/`` as runs finish, so
 fresh clone schedules only the runs not yet recorded), :func:`collect` stacks them, :func:`compare` tests the pre-registered criterion of
 ``config/numerics_check.yaml`` (the difference of ensemble means within the baseline
 ensemble's standard deviation, or a floor) and :func:`verdict_markdown` writes the
-result.
+result.  Amendment 2's replication (``replication`` in the config) reruns chosen numerics
+on new meshes and judges them by :func:`permutation_test`: the failure count of
+criterion 1 against its own distribution when the numerics' labels are exchanged within
+each mesh, so that identical numerics pass with probability 1 - alpha.
 """
 
 from __future__ import annotations
@@ -31,6 +34,9 @@ KEYS = (
     "max_energy_residual",
     "threads_per_run",
 )
+#: Optional keys (Amendment 2).
+OPTIONAL_KEYS = ("replication",)
+REPLICATION_KEYS = ("members", "numerics", "permutations", "seed", "alpha")
 BASELINE = "baseline"
 #: Per-run columns carried beside the compared quantities.
 RUN_COLUMNS = ("n_steps", "time_step", "wall_time", "n_tets", "max_abs_energy_residual_fraction")
@@ -40,7 +46,7 @@ def load_numerics_check_config(path) -> dict:
     """Read and check ``config/numerics_check.yaml`` (the message names the bad key)."""
     cfg = read_yaml(path)
     missing = [k for k in KEYS if k not in cfg]
-    unknown = [k for k in cfg if k not in KEYS]
+    unknown = [k for k in cfg if k not in KEYS + OPTIONAL_KEYS]
     if missing or unknown:
         raise EnsembleInputError(
             f"{path}: " + "; ".join([f"missing key {k!r}" for k in missing] + [f"unknown key {k!r}" for k in unknown])
@@ -61,12 +67,68 @@ def load_numerics_check_config(path) -> dict:
         if not (isinstance(floor, int | float) and floor >= 0):
             raise EnsembleInputError(f"{path}: quantities.{q} = {floor!r}: the floor must be a number >= 0")
     cfg["velocities"] = [float(v) for v in cfg["velocities"]]
+    if "replication" in cfg:
+        _check_replication(path, cfg)
     return cfg
+
+
+def _check_replication(path, cfg):
+    rep = cfg["replication"]
+    if not isinstance(rep, dict):
+        raise EnsembleInputError(f"{path}: replication must be a mapping")
+    bad = [f"missing key 'replication.{k}'" for k in REPLICATION_KEYS if k not in rep]
+    bad += [f"unknown key 'replication.{k}'" for k in rep if k not in REPLICATION_KEYS]
+    if bad:
+        raise EnsembleInputError(f"{path}: " + "; ".join(bad))
+    if len(rep["members"]) < 2:
+        raise EnsembleInputError(f"{path}: replication.members: at least two meshes are needed")
+    for name in rep["numerics"]:
+        if name not in cfg["numerics"]:
+            raise EnsembleInputError(f"{path}: replication.numerics: {name!r} is not one of numerics")
+    if BASELINE not in rep["numerics"] or len(rep["numerics"]) < 2:
+        raise EnsembleInputError(f"{path}: replication.numerics must hold {BASELINE!r} and a candidate")
+    if any(k.startswith("mesh.") for name in rep["numerics"] for k in cfg["numerics"][name]):
+        raise EnsembleInputError(
+            f"{path}: replication.numerics: the permutation is within a mesh, so a replicated "
+            "candidate must not change the mesh"
+        )
+    if not (isinstance(rep["permutations"], int) and rep["permutations"] >= 100):
+        raise EnsembleInputError(f"{path}: replication.permutations must be an integer >= 100")
+    if not (isinstance(rep["alpha"], float) and 0 < rep["alpha"] < 1):
+        raise EnsembleInputError(f"{path}: replication.alpha must be in (0, 1)")
+
+
+def design_members(cfg) -> list[int]:
+    """Member indices of the original design (``members``)."""
+    return list(range(len(cfg["members"])))
+
+
+def replication_members(cfg) -> list[int]:
+    """Member indices of Amendment 2's replication: numbered after the design's."""
+    rep = cfg.get("replication")
+    return [len(cfg["members"]) + i for i in range(len(rep["members"]))] if rep else []
+
+
+def member_settings(cfg, member: int) -> dict:
+    """The cdem settings of mesh ``member`` (design members first, then the replication's)."""
+    if member < len(cfg["members"]):
+        return dict(cfg["members"][member])
+    return dict(cfg["replication"]["members"][member - len(cfg["members"])])
+
+
+def runs(cfg):
+    """Every (model, numerics, member) of the check, the replication's included."""
+    out = [(m, n, i) for m in cfg["models"] for n in cfg["numerics"] for i in design_members(cfg)]
+    if cfg.get("replication"):
+        out += [
+            (m, n, i) for m in cfg["models"] for n in cfg["replication"]["numerics"] for i in replication_members(cfg)
+        ]
+    return out
 
 
 def mesh_sets(cfg, numerics: str, member: int) -> dict:
     """The mesh settings of one (numerics, member): the member's and the numerics' mesh keys."""
-    sets = {k: v for k, v in cfg["members"][member].items()}
+    sets = member_settings(cfg, member)
     sets.update({k: v for k, v in cfg["numerics"][numerics].items() if k.startswith("mesh.")})
     return sets
 
@@ -115,13 +177,16 @@ def collect(paths) -> pd.DataFrame:
     )
 
 
-def compare(records: pd.DataFrame, cfg) -> pd.DataFrame:
+def compare(records: pd.DataFrame, cfg, members=None, candidates=None) -> pd.DataFrame:
     """Criterion 1 of the config: per (model, candidate, rule, velocity, quantity) the
-    difference of the ensemble means against max(baseline std, floor)."""
+    difference of the ensemble means against max(baseline std, floor), over the design
+    members unless ``members`` says otherwise."""
+    members = design_members(cfg) if members is None else list(members)
+    records = records[records.member.isin(members)]
     out = []
     keys = ["model", "fragment_rule", "velocity"]
     base = records[records.numerics == BASELINE]
-    for cand in [n for n in cfg["numerics"] if n != BASELINE]:
+    for cand in candidates or [n for n in cfg["numerics"] if n != BASELINE]:
         cand_rows = records[records.numerics == cand]
         for key, b in base.groupby(keys):
             c = cand_rows.set_index(keys).loc[[key]] if key in cand_rows.set_index(keys).index else None
@@ -149,8 +214,10 @@ def compare(records: pd.DataFrame, cfg) -> pd.DataFrame:
 
 
 def verdict(records: pd.DataFrame, comparison: pd.DataFrame, cfg) -> dict:
-    """Criteria 1-3 per candidate: {candidate: {"passed": bool, "failures": [str, ...], ...}}."""
+    """Criteria 1-3 per candidate: {candidate: {"passed": bool, "failures": [str, ...], ...}},
+    over the design members."""
     expected = len(cfg["members"]) * len(cfg["velocities"]) * len(cfg["models"]) * len(cfg["fragment_rules"])
+    records = records[records.member.isin(design_members(cfg))]
     result = {}
     for cand in [n for n in cfg["numerics"] if n != BASELINE]:
         failures = []
@@ -183,6 +250,150 @@ def verdict(records: pd.DataFrame, comparison: pd.DataFrame, cfg) -> dict:
     return result
 
 
+def _paired_values(records, cfg, candidate, members):
+    """Array (cell, member, 2, rule x quantity) of the compared quantities: per (model,
+    velocity) cell and mesh member, the baseline run's values [.., 0, :] and the
+    candidate's [.., 1, :]; and the floors (rule x quantity).  A missing run raises."""
+    quantities = list(cfg["quantities"])
+    rules = list(cfg["fragment_rules"])
+    index = records.set_index(["model", "velocity", "member", "numerics", "fragment_rule"])
+    cells = [(m, v) for m in cfg["models"] for v in cfg["velocities"]]
+    values = np.full((len(cells), len(members), 2, len(rules) * len(quantities)), np.nan)
+    for c, (model, velocity) in enumerate(cells):
+        for j, member in enumerate(members):
+            for side, numerics in enumerate((BASELINE, candidate)):
+                for r, rule in enumerate(rules):
+                    key = (model, float(velocity), member, numerics, rule)
+                    if key not in index.index:
+                        raise EnsembleInputError(
+                            f"permutation test: no record of {numerics} {model} member {member} {velocity:g} m/s ({rule})"
+                        )
+                    row = index.loc[[key]].iloc[0]
+                    values[c, j, side, r * len(quantities) : (r + 1) * len(quantities)] = row[quantities].to_numpy(
+                        float
+                    )
+    floors = np.tile(np.array([float(cfg["quantities"][q]) for q in quantities]), len(rules))
+    return values, floors
+
+
+def failure_count(values, floors):
+    """Criterion 1's failure count for labelled runs ``values`` (..., cell, member, 2, K):
+    comparisons with |mean(candidate) - mean(baseline)| > max(baseline sample std, floor)
+    (a non-finite difference fails, as in :func:`compare`)."""
+    base = values[..., 0, :]
+    cand = values[..., 1, :]
+    diff = cand.mean(axis=-2) - base.mean(axis=-2)
+    tol = np.maximum(base.std(axis=-2, ddof=1), floors)
+    passed = np.abs(diff) <= tol  # False for NaN
+    return (~passed).sum(axis=(-1, -2))
+
+
+def permutation_test(records, cfg, candidate, members, permutations, seed):
+    """Criterion 1's failure count S of ``candidate`` over ``members`` and its p-value
+    under exchange of the numerics' labels within each mesh: every (model, velocity, mesh)
+    pair of runs (baseline, candidate) is swapped or not with probability 1/2
+    independently, both fragment rules of a run together.  If the numerics do not
+    change the answers the observed labelling is one of these equally likely ones, so
+    p = (1 + #{S_perm >= S}) / (1 + permutations) is exact (not asymptotic).  Seeded:
+    the same records give the same p."""
+    values, floors = _paired_values(records, cfg, candidate, list(members))
+    observed = int(failure_count(values, floors))
+    rng = np.random.default_rng(seed)
+    null = np.empty(permutations, dtype=np.int64)
+    chunk = 500
+    for start in range(0, permutations, chunk):
+        n = min(chunk, permutations - start)
+        swap = rng.random((n, *values.shape[:2])) < 0.5
+        permuted = np.where(swap[..., None, None], values[None, :, :, ::-1, :], values[None])
+        null[start : start + n] = failure_count(permuted, floors)
+    p = (1 + int(np.sum(null >= observed))) / (1 + permutations)
+    return dict(
+        candidate=candidate,
+        members=list(members),
+        statistic=observed,
+        comparisons=int(values.shape[0] * values.shape[-1]),
+        null_mean=float(null.mean()),
+        null_q95=float(np.quantile(null, 0.95)),
+        p_value=float(p),
+    )
+
+
+def replication_verdict(records, cfg) -> dict:
+    """Amendment 2: per replicated candidate, the permutation test over the replication's
+    members (pass: p >= alpha) and criteria 2-3 on its new runs."""
+    rep = cfg["replication"]
+    members = replication_members(cfg)
+    rows = records[records.member.isin(members)]
+    expected = len(members) * len(cfg["velocities"]) * len(cfg["models"]) * len(cfg["fragment_rules"])
+    out = {}
+    for cand in [n for n in rep["numerics"] if n != BASELINE]:
+        failures = []
+        for name in (BASELINE, cand):
+            mine = rows[rows.numerics == name]
+            if len(mine) < expected:
+                failures.append(f"{name}: {len(mine)} of {expected} replication records present (missing or diverged)")
+            for _, r in mine[~(mine.max_abs_energy_residual_fraction.abs() <= cfg["max_energy_residual"])].iterrows():
+                failures.append(
+                    f"{name} {r.model} member {r.member} {r.velocity:g} m/s: |energy residual| "
+                    f"{r.max_abs_energy_residual_fraction:.3g} of E0 > {cfg['max_energy_residual']}"
+                )
+        test = None
+        if not failures:
+            test = permutation_test(records, cfg, cand, members, rep["permutations"], rep["seed"])
+            if test["p_value"] < rep["alpha"]:
+                failures.append(
+                    f"permutation test: {test['statistic']} failed comparisons, p = {test['p_value']:.4f} < {rep['alpha']}"
+                )
+        out[cand] = dict(passed=not failures, failures=failures, test=test)
+    return out
+
+
+def _replication_markdown(records, cfg) -> list[str]:
+    rep = cfg["replication"]
+    members = replication_members(cfg)
+    lines = [
+        "",
+        "## Replication (Amendment 2): new meshes, permutation test",
+        "",
+        f"Members {members[0]}-{members[-1]} ("
+        + ", ".join(", ".join(f"{k} {v}" for k, v in member_settings(cfg, m).items()) for m in members)
+        + f"); statistic: criterion 1's failure count over these members; p from {rep['permutations']} "
+        f"exchanges of the numerics' labels within each mesh (seed {rep['seed']}); pass if p >= {rep['alpha']} "
+        "and criteria 2-3 hold on the new runs.",
+        "",
+        "| candidate | failed comparisons | null mean | null 95th percentile | p | verdict |",
+        "| --- | ---: | ---: | ---: | ---: | --- |",
+    ]
+    for cand, r in replication_verdict(records, cfg).items():
+        t = r["test"]
+        if t is None:
+            lines.append(
+                f"| {cand} | – | – | – | – | **{'fail' if r['failures'] else 'pass'}** ({'; '.join(r['failures'])}) |"
+            )
+        else:
+            lines.append(
+                f"| {cand} | {t['statistic']} / {t['comparisons']} | {t['null_mean']:.1f} | {t['null_q95']:.0f} | "
+                f"{t['p_value']:.4f} | **{'pass' if r['passed'] else 'fail'}** |"
+            )
+    lines += [
+        "",
+        "The same test on the design members (seen before Amendment 2 was written; not a criterion):",
+        "",
+        "| candidate | failed comparisons | null mean | null 95th percentile | p |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for cand in [n for n in cfg["numerics"] if n != BASELINE]:
+        try:
+            t = permutation_test(records, cfg, cand, design_members(cfg), rep["permutations"], rep["seed"])
+        except EnsembleInputError as err:
+            lines.append(f"| {cand} | {err} | | | |")
+            continue
+        lines.append(
+            f"| {cand} | {t['statistic']} / {t['comparisons']} | {t['null_mean']:.1f} | {t['null_q95']:.0f} | {t['p_value']:.4f} |"
+        )
+    return lines
+
+
 def _fmt(x):
     return "nan" if not math.isfinite(x) else f"{x:.4g}"
 
@@ -199,8 +410,9 @@ def verdict_markdown(records: pd.DataFrame, comparison: pd.DataFrame, cfg) -> st
         "| numerics | settings | runs | mean steps | mean wall time per run (s) | comparisons passed | verdict |",
         "| --- | --- | ---: | ---: | ---: | ---: | --- |",
     ]
+    design = records[records.member.isin(design_members(cfg))]
     for name, sets in cfg["numerics"].items():
-        rows = records[(records.numerics == name) & (records.fragment_rule == cfg["fragment_rules"][0])]
+        rows = design[(design.numerics == name) & (design.fragment_rule == cfg["fragment_rules"][0])]
         settings = ", ".join(f"`{k}: {val}`" for k, val in sets.items()) or "today's"
         if name == BASELINE:
             verdict_text, passed = "reference", ""
@@ -214,6 +426,8 @@ def verdict_markdown(records: pd.DataFrame, comparison: pd.DataFrame, cfg) -> st
     for cand, r in v.items():
         if r["failures"]:
             lines += ["", f"Failures of {cand}:", ""] + [f"- {f}" for f in r["failures"]]
+    if cfg.get("replication"):
+        lines += _replication_markdown(records, cfg)
     lines += [
         "",
         "## Comparisons (mean ± std over the members)",
