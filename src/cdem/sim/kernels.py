@@ -516,7 +516,8 @@ def velocity_gradient(x, v, grad, e, n):
 @nb.njit(**JIT)
 def block_velocity_gradients(x, v, grad, block_faces, face_live, grad_v):
     """L = Ḟ F⁻¹ (:func:`velocity_gradient`) of every block, once per step, into
-    ``grad_v`` (9, n_tets), for the interface pass to gather.  Blocks none of whose
+    ``grad_v`` (n_tets, 9), block-major so that a face's gather of one block's L
+    reads one or two cache lines, for the interface pass to gather.  Blocks none of whose
     interfaces is live (``face_live``: some spring of the face has not started softening,
     :func:`interface_strain_rates`) are skipped: no rate of theirs is used any more."""
     n = grad.shape[1]
@@ -528,15 +529,15 @@ def block_velocity_gradients(x, v, grad, block_faces, face_live, grad_v):
                 live = True
         if live:
             l00, l01, l02, l10, l11, l12, l20, l21, l22 = velocity_gradient(x, v, grad, e, n)
-            grad_v[0, e] = l00
-            grad_v[1, e] = l01
-            grad_v[2, e] = l02
-            grad_v[3, e] = l10
-            grad_v[4, e] = l11
-            grad_v[5, e] = l12
-            grad_v[6, e] = l20
-            grad_v[7, e] = l21
-            grad_v[8, e] = l22
+            grad_v[e, 0] = l00
+            grad_v[e, 1] = l01
+            grad_v[e, 2] = l02
+            grad_v[e, 3] = l10
+            grad_v[e, 4] = l11
+            grad_v[e, 5] = l12
+            grad_v[e, 6] = l20
+            grad_v[e, 7] = l21
+            grad_v[e, 8] = l22
 
 
 @nb.njit(inline="always", cache=True)
@@ -545,26 +546,26 @@ def mean_block_gradient(grad_v, ea, eb):
     (three components xy, xz, yz) of L̄ = (L_A + L_B) / 2 of blocks ``ea``, ``eb``, from
     their velocity gradients stored by :func:`block_velocity_gradients`."""
     a00, a01, a02, a10, a11, a12, a20, a21, a22 = (
-        grad_v[0, ea],
-        grad_v[1, ea],
-        grad_v[2, ea],
-        grad_v[3, ea],
-        grad_v[4, ea],
-        grad_v[5, ea],
-        grad_v[6, ea],
-        grad_v[7, ea],
-        grad_v[8, ea],
+        grad_v[ea, 0],
+        grad_v[ea, 1],
+        grad_v[ea, 2],
+        grad_v[ea, 3],
+        grad_v[ea, 4],
+        grad_v[ea, 5],
+        grad_v[ea, 6],
+        grad_v[ea, 7],
+        grad_v[ea, 8],
     )
     b00, b01, b02, b10, b11, b12, b20, b21, b22 = (
-        grad_v[0, eb],
-        grad_v[1, eb],
-        grad_v[2, eb],
-        grad_v[3, eb],
-        grad_v[4, eb],
-        grad_v[5, eb],
-        grad_v[6, eb],
-        grad_v[7, eb],
-        grad_v[8, eb],
+        grad_v[eb, 0],
+        grad_v[eb, 1],
+        grad_v[eb, 2],
+        grad_v[eb, 3],
+        grad_v[eb, 4],
+        grad_v[eb, 5],
+        grad_v[eb, 6],
+        grad_v[eb, 7],
+        grad_v[eb, 8],
     )
     return (
         0.5 * (a00 + b00),

@@ -220,7 +220,7 @@ class Simulation:
         self.skip_idle_pairs = True  # False: every broken pair through the full law (same results, slower)
         self.chunk_speed2 = np.zeros(CHUNKS)
         # rate measures from the blocks' velocity gradients: L of each block once per step
-        self.grad_v = np.zeros((9, b.n_tets))
+        self.grad_v = np.zeros((b.n_tets, 9))  # block-major: one block's L is contiguous
         self.face_live = np.ones(b.n_faces, np.int8)
         # reference velocity of the local damping per block: 0 (classical) or the block's mean
         self.v_damping_ref = np.zeros((3, b.n_tets if p.damping == "local_relative" else 1))
