@@ -492,11 +492,11 @@ def cmd_study_numerics_check_record(args):
 
 
 def cmd_study_numerics_check(args):
-    from .studies.numerics_check import load_numerics_check_config, verdict_markdown, write_outputs
+    from .studies.numerics_check import load_numerics_check_config, write_outputs
 
     cfg = load_numerics_check_config(args.config)
-    records, comparison = write_outputs(args.records, cfg, args.output, args.comparison, args.markdown)
-    print(verdict_markdown(records, comparison, cfg), file=sys.stderr)
+    _records, _comparison, text = write_outputs(args.records, cfg, args.output, args.comparison, args.markdown)
+    print(text, file=sys.stderr)
 
 
 def cmd_study_breakage_record(args):

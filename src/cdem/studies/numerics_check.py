@@ -213,6 +213,20 @@ def compare(records: pd.DataFrame, cfg, members=None, candidates=None) -> pd.Dat
     return pd.DataFrame(out)
 
 
+def run_failures(rows, name: str, expected: int, cfg, kind: str) -> list[str]:
+    """Criteria 2-3 for the records ``rows`` of numerics ``name``: all ``expected`` records
+    present (a diverged run leaves none) and every |energy residual| within the limit."""
+    failures = []
+    if len(rows) < expected:
+        failures.append(f"{name}: {len(rows)} of {expected} {kind} records present (missing or diverged)")
+    for _, r in rows[~(rows.max_abs_energy_residual_fraction.abs() <= cfg["max_energy_residual"])].iterrows():
+        failures.append(
+            f"{name} {r.model} member {r.member} {r.velocity:g} m/s: |energy residual| "
+            f"{r.max_abs_energy_residual_fraction:.3g} of E0 > {cfg['max_energy_residual']}"
+        )
+    return failures
+
+
 def verdict(records: pd.DataFrame, comparison: pd.DataFrame, cfg) -> dict:
     """Criteria 1-3 per candidate: {candidate: {"passed": bool, "failures": [str, ...], ...}},
     over the design members."""
@@ -228,15 +242,7 @@ def verdict(records: pd.DataFrame, comparison: pd.DataFrame, cfg) -> dict:
                 f"> tolerance {r.tolerance:.4g}"
             )
         for name in (BASELINE, cand):
-            rows = records[records.numerics == name]
-            if len(rows) < expected:
-                failures.append(f"{name}: {len(rows)} of {expected} run records present (missing or diverged)")
-            bad = rows[~(rows.max_abs_energy_residual_fraction.abs() <= cfg["max_energy_residual"])]
-            for _, r in bad.iterrows():
-                failures.append(
-                    f"{name} {r.model} member {r.member} {r.velocity:g} m/s: |energy residual| "
-                    f"{r.max_abs_energy_residual_fraction:.3g} of E0 > {cfg['max_energy_residual']}"
-                )
+            failures += run_failures(records[records.numerics == name], name, expected, cfg, "run")
         steps = records[records.numerics == cand].n_steps.mean()
         base_steps = records[records.numerics == BASELINE].n_steps.mean()
         result[cand] = dict(
@@ -329,14 +335,7 @@ def replication_verdict(records, cfg) -> dict:
     for cand in [n for n in rep["numerics"] if n != BASELINE]:
         failures = []
         for name in (BASELINE, cand):
-            mine = rows[rows.numerics == name]
-            if len(mine) < expected:
-                failures.append(f"{name}: {len(mine)} of {expected} replication records present (missing or diverged)")
-            for _, r in mine[~(mine.max_abs_energy_residual_fraction.abs() <= cfg["max_energy_residual"])].iterrows():
-                failures.append(
-                    f"{name} {r.model} member {r.member} {r.velocity:g} m/s: |energy residual| "
-                    f"{r.max_abs_energy_residual_fraction:.3g} of E0 > {cfg['max_energy_residual']}"
-                )
+            failures += run_failures(rows[rows.numerics == name], name, expected, cfg, "replication")
         test = None
         if not failures:
             test = permutation_test(records, cfg, cand, members, rep["permutations"], rep["seed"])
@@ -458,12 +457,14 @@ def verdict_markdown(records: pd.DataFrame, comparison: pd.DataFrame, cfg) -> st
 
 
 def write_outputs(paths, cfg, records_csv, comparison_csv, markdown):
-    """Collect the records, compare and write the three outputs (atomically)."""
+    """Collect the records, compare and write the three outputs (atomically); returns the
+    records, the comparison and the markdown."""
     from cdem.io import write_text_atomic
 
     records = collect(paths)
     comparison = compare(records, cfg)
     write_text_atomic(records.to_csv(index=False, float_format="%.6g"), records_csv)
     write_text_atomic(comparison.to_csv(index=False, float_format="%.6g"), comparison_csv)
-    write_text_atomic(verdict_markdown(records, comparison, cfg), markdown)
-    return records, comparison
+    text = verdict_markdown(records, comparison, cfg)  # the permutation tests run here, once
+    write_text_atomic(text, markdown)
+    return records, comparison, text
