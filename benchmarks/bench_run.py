@@ -194,9 +194,9 @@ def main(argv=None) -> int:
         for name, value in phases.items():
             print(f"  {name:<12} {value:8.1f} ns/tet-step  ({value / bare:.2f} x bare)")
         print("  kernels: " + ", ".join(f"{k} {v:.1f}" for k, v in kernels.items()), flush=True)
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(results, fh, indent=1)
+        if args.json:  # after every thread count: a long sitting cut short keeps what it measured
+            with open(args.json, "w") as fh:
+                json.dump(results, fh, indent=1)
     return 0
 
 
