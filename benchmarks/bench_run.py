@@ -5,6 +5,7 @@ a bare kernel timed in the same process.
     python benchmarks/bench_run.py                         # paper mesh (79,901 target tets), 1 and 2 threads
     python benchmarks/bench_run.py --tets 11422 --threads 2
     python benchmarks/bench_run.py --set numerics.time_step_method=power --set mesh.optimize=netgen
+    python benchmarks/bench_run.py --config config/config.yaml   # the default study's numerics (bound x 0.8)
 
 For each thread count it runs the impact over the whole ``--duration`` (default the
 paper's 150.67 µs) exactly as ``cdem run`` does (statistics every output interval), with
@@ -142,6 +143,7 @@ def main(argv=None) -> int:
     ap.add_argument("--velocity", type=float, default=150.0)
     ap.add_argument("--duration", type=float, default=150.67e-6)
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--config", help="a config file (default: the schema's defaults, as `cdem run` without --config)")
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="config override")
     ap.add_argument("--json", help="also write the results as JSON")
     args = ap.parse_args(argv)
@@ -149,13 +151,16 @@ def main(argv=None) -> int:
     import numba
 
     from cdem.config import load_config
+    from cdem.io import code_version
     from cdem.mesh import mesh_from_config
 
-    cfg = load_config(None, [f"mesh.target_tets={args.tets}", f"scene.duration={args.duration}", *args.set])
+    cfg = load_config(args.config, [f"mesh.target_tets={args.tets}", f"scene.duration={args.duration}", *args.set])
     t0 = time.perf_counter()
     points, tets, _ = mesh_from_config(cfg)
     t_mesh = time.perf_counter() - t0
     results = {
+        "code_version": code_version("sim"),
+        "config": args.config,
         "config_overrides": args.set,
         "n_tets": int(len(tets)),
         "mesh_s": t_mesh,
