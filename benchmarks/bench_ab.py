@@ -80,18 +80,16 @@ def main(argv=None) -> int:
             rows.append(got)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
-    def ratios(key):
-        return [row["new"][key] / row["old"][key] for row in rows]
+    def show(label, get):
+        """new / old of ``get(result)`` in every round, and their median."""
+        per = [get(row["new"]) / get(row["old"]) for row in rows]
+        print(f"  {label} {', '.join(f'{x:.3f}' for x in per)}  (median {statistics.median(per):.3f})")
 
-    whole = ratios("ns_per_tet_step")
     print("\nnew / old, per round:")
-    print(f"  whole step {', '.join(f'{x:.3f}' for x in whole)}  (median {statistics.median(whole):.3f})")
-    bare = ratios("bare_ns")
-    print(f"  bare kernel {', '.join(f'{x:.3f}' for x in bare)}  (median {statistics.median(bare):.3f})")
-    names = sorted(set(rows[0]["old"]["kernels_ns"]) & set(rows[0]["new"]["kernels_ns"]))
-    for name in names:
-        per = [row["new"]["kernels_ns"][name] / row["old"]["kernels_ns"][name] for row in rows]
-        print(f"  {name} {', '.join(f'{x:.3f}' for x in per)}  (median {statistics.median(per):.3f})")
+    show("whole step", lambda res: res["ns_per_tet_step"])
+    show("bare kernel", lambda res: res["bare_ns"])
+    for name in sorted(set(rows[0]["old"]["kernels_ns"]) & set(rows[0]["new"]["kernels_ns"])):
+        show(name, lambda res, name=name: res["kernels_ns"][name])
     if args.json:
         Path(args.json).write_text(
             json.dumps({"args": vars(args) | {"old": str(args.old), "new": str(args.new)}, "rounds": rows}, indent=1)
