@@ -19,7 +19,9 @@ every numba kernel wrapped by a timer, and reports:
   elastic springs, node update) on the same mesh with nothing that breaks (fracture
   off, no damping, no plane contact), timed in the same process right before the run.
   The bare kernel is the floor of the present data layout; "x bare" is how far the
-  full physics is from it.
+  full physics is from it;
+* the bare kernel's own time in each kernel, so that a kernel that costs more in the
+  run than in the bare kernel shows where the difference is.
 
 Wall times depend on the machine and on what else runs on it: the load average at the
 start is printed beside the numbers.
@@ -64,14 +66,17 @@ def _wrap_kernels(spent):
     return undo
 
 
-def bare_kernel_ns(points, tets, steps=200, allocations=3, spread=None):
+def bare_kernel_ns(points, tets, steps=200, allocations=3, spread=None, per_kernel=None):
     """ns per tet-step of the three passes with nothing breaking: fracture off, no damping,
     the sphere held above the plane (no contact).
 
     The best of ``allocations`` fresh models (each the median of 3 repetitions): at the
     paper mesh the same passes on the same numbers ran 2-3x apart from one allocation of
     the arrays to the next on the machine of 2026-12-21 (benchmarks/README.md), so one
-    allocation is not a floor.  ``spread`` (a list) receives every allocation's figure."""
+    allocation is not a floor.  ``spread`` (a list) receives every allocation's figure;
+    ``per_kernel`` (a dict) the best allocation's ns per tet-step in each kernel, from one
+    more repetition with the kernel timers in (apart from the figure returned, which
+    has none)."""
     from cdem.sim.solver import Parameters, Simulation
     from cdem.sim.topology import build_blocks
 
@@ -89,6 +94,17 @@ def bare_kernel_ns(points, tets, steps=200, allocations=3, spread=None):
         ns = pystats.median(times) / (steps * blocks.n_tets) * 1e9
         if spread is not None:
             spread.append(ns)
+        if ns < best and per_kernel is not None:
+            spent = {}
+            undo = _wrap_kernels(spent)
+            try:
+                sim.step(steps)
+            finally:
+                undo()
+            per_kernel.clear()
+            per_kernel.update(
+                {k: 1e9 * v / (steps * blocks.n_tets) for k, v in sorted(spent.items(), key=lambda kv: -kv[1])}
+            )
         best = min(best, ns)
         del sim
     return best
@@ -171,8 +187,8 @@ def main(argv=None) -> int:
     print(f"mesh: {len(tets)} tets in {t_mesh:.1f} s; load average {os.getloadavg()[0]:.2f}", flush=True)
     for nt in args.threads:
         numba.set_num_threads(nt)
-        spread = []
-        bare = bare_kernel_ns(points, tets, spread=spread)
+        spread, bare_kernels = [], {}
+        bare = bare_kernel_ns(points, tets, spread=spread, per_kernel=bare_kernels)
         sim, wall, marks, spent = timed_run(cfg, points, tets, args.velocity)
         n = sim.blocks.n_tets
         total = 1e9 * wall / (sim.n_steps * n)
@@ -181,6 +197,7 @@ def main(argv=None) -> int:
         res = dict(
             bare_ns=bare,
             bare_ns_allocations=spread,
+            bare_kernels_ns=bare_kernels,
             steps=int(sim.n_steps),
             dt=float(sim.dt),
             wall_s=wall,
@@ -198,7 +215,8 @@ def main(argv=None) -> int:
         print("  bare kernel per allocation: " + ", ".join(f"{b:.1f}" for b in spread) + " ns/tet-step")
         for name, value in phases.items():
             print(f"  {name:<12} {value:8.1f} ns/tet-step  ({value / bare:.2f} x bare)")
-        print("  kernels: " + ", ".join(f"{k} {v:.1f}" for k, v in kernels.items()), flush=True)
+        print("  kernels: " + ", ".join(f"{k} {v:.1f}" for k, v in kernels.items()))
+        print("  bare kernel's kernels: " + ", ".join(f"{k} {v:.1f}" for k, v in bare_kernels.items()), flush=True)
         if args.json:  # after every thread count: a long sitting cut short keeps what it measured
             with open(args.json, "w") as fh:
                 json.dump(results, fh, indent=1)
