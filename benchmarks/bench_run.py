@@ -66,6 +66,11 @@ def _wrap_kernels(spent):
     return undo
 
 
+def per_tet_step(spent, steps, n_tets):
+    """Seconds per kernel (from :func:`_wrap_kernels`) as ns per tet-step, largest first."""
+    return {k: 1e9 * v / (steps * n_tets) for k, v in sorted(spent.items(), key=lambda kv: -kv[1])}
+
+
 def bare_kernel_ns(points, tets, steps=200, allocations=3, spread=None, per_kernel=None):
     """ns per tet-step of the three passes with nothing breaking: fracture off, no damping,
     the sphere held above the plane (no contact).
@@ -102,9 +107,7 @@ def bare_kernel_ns(points, tets, steps=200, allocations=3, spread=None, per_kern
             finally:
                 undo()
             per_kernel.clear()
-            per_kernel.update(
-                {k: 1e9 * v / (steps * blocks.n_tets) for k, v in sorted(spent.items(), key=lambda kv: -kv[1])}
-            )
+            per_kernel.update(per_tet_step(spent, steps, blocks.n_tets))
         best = min(best, ns)
         del sim
     return best
@@ -193,7 +196,7 @@ def main(argv=None) -> int:
         n = sim.blocks.n_tets
         total = 1e9 * wall / (sim.n_steps * n)
         phases = phase_split(marks, n)
-        kernels = {k: 1e9 * v / (sim.n_steps * n) for k, v in sorted(spent.items(), key=lambda kv: -kv[1])}
+        kernels = per_tet_step(spent, sim.n_steps, n)
         res = dict(
             bare_ns=bare,
             bare_ns_allocations=spread,
