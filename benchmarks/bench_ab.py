@@ -88,11 +88,9 @@ def main(argv=None) -> int:
     print("\nnew / old, per round:")
     show("whole step", lambda res: res["ns_per_tet_step"])
     show("bare kernel", lambda res: res["bare_ns"])
-    for name in sorted(set(rows[0]["old"]["kernels_ns"]) & set(rows[0]["new"]["kernels_ns"])):
-        show(name, lambda res, name=name: res["kernels_ns"][name])
-    bare_names = set(rows[0]["old"].get("bare_kernels_ns", {})) & set(rows[0]["new"].get("bare_kernels_ns", {}))
-    for name in sorted(bare_names):
-        show(f"bare {name}", lambda res, name=name: res["bare_kernels_ns"][name])
+    for key, prefix in (("kernels_ns", ""), ("bare_kernels_ns", "bare ")):  # the run's kernels, the bare kernel's
+        for name in sorted(set(rows[0]["old"].get(key, {})) & set(rows[0]["new"].get(key, {}))):
+            show(prefix + name, lambda res, key=key, name=name: res[key][name])
     if args.json:
         Path(args.json).write_text(
             json.dumps({"args": vars(args) | {"old": str(args.old), "new": str(args.new)}, "rounds": rows}, indent=1)
