@@ -77,8 +77,9 @@ def bare_kernel_ns(points, tets, steps=200, allocations=3, spread=None, per_kern
 
     The best of ``allocations`` fresh models (each the median of 3 repetitions): at the
     paper mesh the same passes on the same numbers ran 2-3x apart from one allocation of
-    the arrays to the next on the machine of 2026-12-21 (benchmarks/README.md), so one
-    allocation is not a floor.  ``spread`` (a list) receives every allocation's figure;
+    the arrays to the next on the machine of 2026-12-21, and on 2026-12-22 as far apart
+    between repetitions of one allocation (benchmarks/README.md): the machine's memory
+    bandwidth drifts, so one timing is not a floor.  ``spread`` (a list) receives every allocation's figure;
     ``per_kernel`` (a dict) the best allocation's ns per tet-step in each kernel, from one
     more repetition with the kernel timers in (apart from the figure returned, which
     has none)."""
