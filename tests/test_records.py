@@ -241,3 +241,30 @@ def test_a_record_reused_in_another_stage_is_checked_and_says_where_it_came_from
     assert main(["study", "record-reuse", "--record", str(path), "--stage", "s2m1", *bad]) != 0
     assert "mesh.element_size = 0.0006" in capsys.readouterr().err
     assert not (tmp_path / "bad.nc").exists()
+
+
+def test_harvest_copies_new_records_skips_equal_ones_and_refuses_a_different_one(tmp_path, capsys):
+    """A batch checkout's kept records come into this checkout file by file; one that differs
+    from a kept one stops the harvest by name before anything is copied."""
+    from cdem.cli import main
+
+    batch, kept = tmp_path / "batch" / "docs" / "paper_match", tmp_path / "docs" / "paper_match"
+    for rel, text in {"records/ref80k/a/v25.nc": "a25", "crosscheck/ref80k/a/v25.nc": "x25"}.items():
+        (batch / rel).parent.mkdir(parents=True, exist_ok=True)
+        (batch / rel).write_text(text)
+    (batch / "records/ref80k/a/.v50.nc.tmp-1").write_text("half")  # another writer's temporary
+    (kept / "records/ref80k/a").mkdir(parents=True)
+    (kept / "records/ref80k/a/v25.nc").write_text("a25")  # kept before, the same
+    assert main(["study", "harvest", str(batch), str(kept)]) == 0
+    assert (kept / "crosscheck/ref80k/a/v25.nc").read_text() == "x25"
+    assert not (kept / "records/ref80k/a/.v50.nc.tmp-1").exists()
+    assert "1 new, 1 already kept" in capsys.readouterr().out
+
+    (batch / "records/ref80k/a/v100.nc").write_text("a100")
+    (batch / "records/ref80k/a/v25.nc").write_text("rerun")  # differs from the kept record
+    with pytest.raises(SystemExit, match=r"differ from the kept ones.*records/ref80k/a/v25.nc"):
+        main(["study", "harvest", str(batch), str(kept)])
+    assert (kept / "records/ref80k/a/v25.nc").read_text() == "a25"
+    assert not (kept / "records/ref80k/a/v100.nc").exists()  # nothing copied
+    with pytest.raises(SystemExit, match="no such directory"):
+        main(["study", "harvest", str(tmp_path / "nowhere"), str(kept)])

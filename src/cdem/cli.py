@@ -433,6 +433,35 @@ def cmd_study_keep(args):
         shutil.copyfile(src, tmp)
 
 
+def cmd_study_harvest(args):
+    """Copy the records a batch checkout kept (its docs/<study>/) into this checkout's, file by
+    file: new files are copied atomically, equal ones skipped, and a file that differs from the
+    one already here is refused by name before anything is copied (kept records stand). Hidden
+    files (another writer's temporaries) and ``.new`` copies are not records."""
+    import filecmp
+    import shutil
+    from pathlib import Path
+
+    from .io import atomic_output
+
+    src, dst = Path(args.source), Path(args.kept)
+    if not src.is_dir():
+        raise SystemExit(f"cdem study harvest: {src}: no such directory")
+    files = sorted(p.relative_to(src) for p in src.rglob("*") if p.is_file() and not p.name.startswith(".") and not p.name.endswith(".new"))
+    differ = [f for f in files if (dst / f).exists() and not filecmp.cmp(src / f, dst / f, shallow=False)]
+    if differ:
+        raise SystemExit(
+            f"cdem study harvest: {len(differ)} file(s) of {src} differ from the kept ones in {dst}, nothing copied: "
+            + ", ".join(str(f) for f in differ)
+        )
+    new = [f for f in files if not (dst / f).exists()]
+    for f in new:
+        with atomic_output(dst / f) as tmp:
+            shutil.copyfile(src / f, tmp)
+        print(f"harvested {dst / f}")
+    print(f"cdem study harvest: {len(new)} new, {len(files) - len(new)} already kept")
+
+
 def cmd_study_records_summary(args):
     from .io import write_netcdf_atomic, write_text_atomic
     from .studies import records
@@ -656,6 +685,10 @@ def _add_study_parsers(sub):
     p.add_argument("kept")
     p.add_argument("--refuse-different", action="store_true", help="fail if a different kept copy exists")
     p.set_defaults(func=cmd_study_keep)
+    p = ss.add_parser("harvest", help="copy the records a batch checkout kept into this one (refuses differing ones)")
+    p.add_argument("source", help="the batch checkout's kept directory, e.g. ../batch/docs/paper_match")
+    p.add_argument("kept", help="this checkout's kept directory, e.g. docs/paper_match")
+    p.set_defaults(func=cmd_study_harvest)
     p = ss.add_parser("records-summary", help="the summary over velocity rebuilt from run records (one rule)")
     p.add_argument("--records", nargs="+", required=True, help="record files of one setting")
     p.add_argument("--rule", required=True, help="fragment rule")
