@@ -447,7 +447,11 @@ def cmd_study_harvest(args):
     src, dst = Path(args.source), Path(args.kept)
     if not src.is_dir():
         raise SystemExit(f"cdem study harvest: {src}: no such directory")
-    files = sorted(p.relative_to(src) for p in src.rglob("*") if p.is_file() and not p.name.startswith(".") and not p.name.endswith(".new"))
+    files = sorted(
+        p.relative_to(src)
+        for p in src.rglob("*")
+        if p.is_file() and not p.name.startswith(".") and not p.name.endswith(".new")
+    )
     differ = [f for f in files if (dst / f).exists() and not filecmp.cmp(src / f, dst / f, shallow=False)]
     if differ:
         raise SystemExit(
