@@ -612,43 +612,96 @@ def _record(stage, setting, velocity, n_tets, gain):
     )
 
 
-def test_refinement_table_recovers_the_gain_exponent():
-    """Gains made to grow as h^-s with h ~ n_tets^(-1/3): the table's exponent is s; a
-    constant gain has s = 0; scores per stage come from the stage tables."""
+def test_refinement_table_recovers_the_gain_exponent(tmp_path):
+    """Gains made to grow as h^-s with h ~ n_tets^(-1/3), a different s at each velocity:
+    the table's exponent is that s; a constant gain has s = 0.  Scores, ranks and the
+    ref80k selection (top_s2 = 2 of 3 scored) come from the stage tables; a candidate whose
+    run diverged at one stage keeps its other runs' gains and is shown as excluded."""
     from cdem.studies.refinement import refinement_markdown, refinement_table
 
     drifting, steady = cand("face-max-rel0.02-all3"), cand("centroid-max-cd0-2of3")
+    weak, lost = cand("spring-current-cd0-all3"), cand("principal-max-rel0.05-2of3")
     tets = {"ref2k": 2600, "ref11k": 11400, "ref80k": 79900}
+    exponent = {25.0: 0.1, 50.0: 0.25, 100.0: 0.4}
+    cal = [25.0, 50.0, 100.0]
     tables, records = {}, []
     for st, n in tets.items():
         summaries = {
-            drifting.name: summary(cfg=candidate_cfg(drifting), velocities=[25.0, 50.0, 100.0]),
+            drifting.name: summary(cfg=candidate_cfg(drifting), velocities=cal),
             steady.name: summary(
-                {("d50", 100.0): 5e-3},
-                cfg=candidate_cfg(steady),
-                velocities=[25.0, 50.0, 100.0],
-                rule="two_of_three_broken",
+                {("d50", 100.0): 5e-3}, cfg=candidate_cfg(steady), velocities=cal, rule="two_of_three_broken"
             ),
+            weak.name: summary(  # misses C6 by more than steady: ranked last
+                {("d50", 100.0): 7e-3}, cfg=candidate_cfg(weak), velocities=cal
+            ),
+            lost.name: None
+            if st == "ref80k"
+            else summary(cfg=candidate_cfg(lost), velocities=cal, rule="two_of_three_broken"),
         }
-        tables[st] = pm.build_table(STUDY, summaries, passing_gates(), A3_ALL, today_cfg(), stage=st)
-        for v in (25.0, 50.0, 100.0):
-            h = n ** (-1 / 3)
-            records.append(_record(st, drifting.dynamic, v, n, 1.5 * (h / 2600 ** (-1 / 3)) ** -0.4))
+        statuses = (
+            [{"setting": lost.dynamic, "velocity": 50.0, "diverged": True, "message": "run diverged at 9 us"}]
+            if st == "ref80k"
+            else []
+        )
+        tables[st] = pm.build_table(STUDY, summaries, passing_gates(), A3_ALL, today_cfg(), stage=st, statuses=statuses)
+        h = n ** (-1 / 3) / 2600 ** (-1 / 3)
+        for v in cal:
+            records.append(_record(st, drifting.dynamic, v, n, 1.5 * h ** -exponent[v]))
             records.append(_record(st, steady.dynamic, v, n, 1.2))
+            records.append(_record(st, weak.dynamic, v, n, 1.0 + v / 100))
+            if not (st == "ref80k" and v == 50.0):
+                records.append(_record(st, lost.dynamic, v, n, 2.0))
     t = refinement_table(tables, records)
     assert list(t["stage"].values) == ["ref2k", "ref11k", "ref80k"]
     np.testing.assert_array_equal(t["n_tets"].values, [2600, 11400, 79900])
+    np.testing.assert_array_equal(t["velocity"].values, cal)
     s = t["peak_tensile_gain_median_exponent"]
-    np.testing.assert_allclose(s.sel(candidate=drifting.name).values, 0.4, rtol=1e-9)
+    np.testing.assert_allclose(s.sel(candidate=drifting.name).values, [0.1, 0.25, 0.4], rtol=1e-9)
     np.testing.assert_allclose(s.sel(candidate=steady.name).values, 0.0, atol=1e-12)
+    np.testing.assert_allclose(t["peak_tensile_gain_p90_exponent"].sel(candidate=drifting.name), [0.1, 0.25, 0.4])
+    np.testing.assert_allclose(t["peak_cohesion_gain_median_exponent"].values, 0.0, atol=1e-12)
+    np.testing.assert_allclose(t["peak_tensile_gain_median"].sel(candidate=weak.name, stage="ref80k"), [1.25, 1.5, 2])
     assert (t["targets_passed"].sel(candidate=drifting.name).values == 6).all()
     assert (t["targets_passed"].sel(candidate=steady.name).values == 5).all()  # C6 missed
-    assert int(tables["ref80k"]["selected"].sel(candidate=drifting.name)) == 1  # top_s2
+    np.testing.assert_array_equal(
+        t["rank"].sel(stage="ref80k", candidate=[drifting.name, steady.name, weak.name]), [1, 2, 3]
+    )
+    # the ref80k table alone selects, the best two of the three scored (top_s2)
+    sel = tables["ref80k"]["selected"]
+    assert {str(c) for c in sel["candidate"].values[sel.values == 1]} == {drifting.name, steady.name}
     assert int(tables["ref2k"]["selected"].sum()) == 0  # the coarser meshes select none
+    # diverged at ref80k: no scores there, its other velocities' gains kept, shown as excluded
+    lost_80k = t.sel(candidate=lost.name, stage="ref80k")
+    assert int(lost_80k["targets_passed"]) == -1 and (lost_80k["target_passed"].values == -1).all()
+    np.testing.assert_array_equal(lost_80k["peak_tensile_gain_median"].values, [2.0, np.nan, 2.0])
+    assert "A2" in str(lost_80k["exclusion_reasons"].values)
+    assert np.isfinite(t["peak_tensile_gain_median_exponent"].sel(candidate=lost.name, velocity=50.0))  # 2 stages
     md = refinement_markdown(t)
-    assert "| face-max-rel0.02-all3 | 100 | 1.5 |" in md and "| 0.4 |" in md
+    assert "| face-max-rel0.02-all3 | #1, 6, 3.19 | #1, 6, 3.19 | #1, 6, 3.19 |" in md
+    # 4th where the one that diverges at ref80k is still ranked (2nd: one factor more), 3rd at ref80k
+    assert "| spring-current-cd0-all3 | #4, 5, 7 | #4, 5, 7 | #3, 5, 7 |" in md
+    assert "| principal-max-rel0.05-2of3 | #2, 6, 3.19 | #2, 6, 3.19 | excluded (A2 [diverged: 50 m/s" in md
+    assert "| face-max-rel0.02-all3 | 100 | 1.5 |" in md and "| 0.40 |" in md and "79,900 tets" in md
+    assert md.count("exponent s (g ~ h^-s)") == 3  # median and p90 tensile, median cohesion
+    # the files the rule writes: the CSV has a row per candidate, stage and velocity with the exponents
+    import pandas as pd
+
+    from cdem.io import write_netcdf_atomic
+    from cdem.studies.records import write_record
+    from cdem.studies.refinement import write_refinement
+
+    table_paths = [write_netcdf_atomic(tb, tmp_path / f"{st}.nc") for st, tb in tables.items()]
+    record_paths = [tmp_path / f"r{i}.nc" for i in range(len(records))]
+    for r, path in zip(records, record_paths):
+        write_record(r, path)
+    write_refinement(table_paths, record_paths, tmp_path / "ref.nc", tmp_path / "ref.csv", tmp_path / "ref.md")
+    df = pd.read_csv(tmp_path / "ref.csv")
+    assert len(df) == 4 * 3 * 3 and {"n_tets", "peak_tensile_gain_median_exponent"} <= set(df.columns)
+    row = df[(df.candidate == drifting.name) & (df.stage == "ref80k") & (df.velocity == 100.0)]
+    assert float(row["peak_tensile_gain_median_exponent"].iloc[0]) == pytest.approx(0.4)
+    assert (tmp_path / "ref.md").read_text() == md
     records[0] = _record("ref2k", drifting.dynamic, 25.0, 2700, 1.5)  # a stale record on another mesh
-    with pytest.raises(ValueError, match="ref2k: records on meshes of 2700 and 2600 tets"):
+    with pytest.raises(ValueError, match="ref2k: records on meshes of (2700 and 2600|2600 and 2700) tets"):
         refinement_table(tables, records)
 
 

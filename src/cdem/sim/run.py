@@ -225,8 +225,11 @@ def snapshot_variables(sim) -> dict:
 
 def peak_strength_gains(sim) -> dict:
     """How much eq. (5) raised the strengths that were reached: σt_peak/σt0 and c_peak/c0
-    (median, mean, 90th percentile) over the springs whose softening started, and the
-    share of springs that started softening.  A rate law whose gains grow without bound
+    (median, mean, 90th percentile) over the springs whose softening in that mode started,
+    and the share of springs that started softening.  A spring that breaks starts softening
+    in both modes at once (kernels.spring_law), so the other mode's peak is the eq. (5)
+    strength of the breaking step: the statistics are over the springs that softened in
+    that mode or broke.  A rate law whose gains grow without bound
     under mesh refinement is not a material property (docs/paper_match.md, Amendment 2.3).
     Returns the dataset scalars (NaN where no spring softened)."""
     p = sim.params
@@ -243,7 +246,7 @@ def peak_strength_gains(sim) -> dict:
             out[f"peak_{key}_gain_{stat}"] = (
                 float(value),
                 "1",
-                f"{label} over the springs that started softening of the frozen peak {word} (eq. 5)",
+                f"{label} over the springs that started softening in this mode or broke of the frozen peak {word} (eq. 5)",
             )
         out[f"softened_{key}_fraction"] = (
             float(np.count_nonzero(soft)) / n,

@@ -69,6 +69,8 @@ def refinement_table(tables: dict, records: list) -> xr.Dataset:
     passed = np.full((nc, ns, nt), -1, np.int8)
     n_passed = np.full((nc, ns), -1, np.int64)
     distance = np.full((nc, ns), np.nan)
+    rank = np.zeros((nc, ns), np.int64)
+    reasons = np.full((nc, ns), "", object)
     n_tets = np.full(ns, np.nan)
     gains = {g: np.full((nc, ns, nv), np.nan) for g in GAINS}
     for j, st in enumerate(stages):
@@ -78,9 +80,12 @@ def refinement_table(tables: dict, records: list) -> xr.Dataset:
                 continue
             row = t.sel(candidate=c)
             value[i, j] = row["target_value"].values
-            passed[i, j] = row["target_passed"].values
             n_passed[i, j] = int(row["targets_passed"])
+            if n_passed[i, j] >= 0:  # a candidate kept for its gains only (A2) has no scores
+                passed[i, j] = row["target_passed"].values
             distance[i, j] = float(row["distance"])
+            rank[i, j] = int(row["rank"])
+            reasons[i, j] = str(row["exclusion_reasons"].values)
             setting = c.rsplit("-", 1)[0]
             for k, v in enumerate(velocities):
                 r = by_key.get((st, setting, v))
@@ -110,10 +115,20 @@ def refinement_table(tables: dict, records: list) -> xr.Dataset:
             {"units": "1", "long_name": "1 if met, 0 if not, -1 if not scored at that stage"},
         ),
         "targets_passed": xr.Variable(
-            ("candidate", "stage"), n_passed, {"units": "1", "long_name": "calibration targets met (-1: not run)"}
+            ("candidate", "stage"),
+            n_passed,
+            {"units": "1", "long_name": "calibration targets met (-1: not run, or not scored because a run diverged)"},
         ),
         "distance": xr.Variable(
             ("candidate", "stage"), distance, {"units": "1", "long_name": "normalised distance d (section 3.3)"}
+        ),
+        "rank": xr.Variable(
+            ("candidate", "stage"),
+            rank,
+            {"units": "1", "long_name": "rank in the stage's table among its admissible candidates (0: not ranked)"},
+        ),
+        "exclusion_reasons": xr.Variable(
+            ("candidate", "stage"), reasons, {"long_name": "failed gates in the stage's table (empty: admissible)"}
         ),
     }
     words = {
@@ -123,7 +138,9 @@ def refinement_table(tables: dict, records: list) -> xr.Dataset:
     }
     for g in GAINS:
         data[g] = xr.Variable(
-            dims3, gains[g], {"units": "1", "long_name": f"{words[g]} over the springs that softened (eq. 5)"}
+            dims3,
+            gains[g],
+            {"units": "1", "long_name": f"{words[g]} over the springs that softened in that mode or broke (eq. 5)"},
         )
         data[f"{g}_exponent"] = xr.Variable(
             ("candidate", "velocity"),
@@ -154,41 +171,66 @@ def _fmt(x, digits=3):
     return "—" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
 
 
+def _fmt_exponent(s):
+    """An exponent to two decimals ('0.00' for a fit that is flat to round-off)."""
+    return "—" if not np.isfinite(s) else f"{abs(s) if abs(s) < 5e-3 else s:.2f}"
+
+
+def _score_cell(table, i, j, c6):
+    """'rank, targets met, D50(100)' of one candidate at one stage; why it is unranked."""
+    n, r = int(table["targets_passed"].values[i, j]), int(table["rank"].values[i, j])
+    why = str(table["exclusion_reasons"].values[i, j])
+    if n < 0:
+        return f"excluded ({why})" if why else "—"
+    cell = f"{'#' + str(r) if r > 0 else 'unranked'}, {n}, {_fmt(1e3 * table['target_value'].values[i, j, c6])}"
+    return cell + (f" (excluded: {why})" if why else "")
+
+
+GAIN_TITLES = {
+    "peak_tensile_gain_median": "Median frozen tensile peak gain sigma_t_peak / sigma_t0",
+    "peak_tensile_gain_p90": "90th percentile of the frozen tensile peak gain sigma_t_peak / sigma_t0",
+    "peak_cohesion_gain_median": "Median frozen cohesion peak gain c_peak / c0",
+}
+
+
 def refinement_markdown(table) -> str:
-    """Per candidate: targets met and D50(100) per resolution; the median tensile gain per
-    velocity and resolution with its exponent s."""
+    """Per candidate and resolution: its rank in the stage's table, the targets met and
+    D50(100) (or why it was excluded); each frozen peak gain per velocity and resolution
+    with its exponent s."""
     stages = [str(s) for s in table["stage"].values]
-    tets = [_fmt(x, 3) for x in table["n_tets"].values]
-    head = "| candidate | " + " | ".join(f"{s} ({n} tets): passed, D50(100) mm" for s, n in zip(stages, tets)) + " |"
-    lines = ["Calibration targets under refinement", "", head, "| --- " * (len(stages) + 1) + "|"]
+    tets = [f"{x:,.0f}" if np.isfinite(x) else "—" for x in table["n_tets"].values]
+    head = "| candidate | " + " | ".join(f"{s} ({n} tets)" for s, n in zip(stages, tets)) + " |"
+    lines = [
+        "Calibration targets under refinement: rank in the stage's table, targets met (of 6), D50(100) in mm",
+        "",
+        head,
+        "| --- " * (len(stages) + 1) + "|",
+    ]
     c6 = [t.id for t in TARGETS].index("C6")
     for i, c in enumerate(table["candidate"].values):
-        cells = []
-        for j in range(len(stages)):
-            n = int(table["targets_passed"].values[i, j])
-            cells.append("—" if n < 0 else f"{n}, {_fmt(1e3 * table['target_value'].values[i, j, c6])}")
-        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+        lines.append(f"| {c} | " + " | ".join(_score_cell(table, i, j, c6) for j in range(len(stages))) + " |")
     vel = [float(v) for v in table["velocity"].values]
-    lines += [
-        "",
-        "Median frozen tensile peak gain sigma_t_peak / sigma_t0 (eq. 5) and its refinement exponent s (g ~ h^-s)",
-        "",
-        "| candidate | v m/s | " + " | ".join(stages) + " | s |",
-        "| --- " * (len(stages) + 3) + "|",
-    ]
-    g = table["peak_tensile_gain_median"].values
-    s = table["peak_tensile_gain_median_exponent"].values
-    for i, c in enumerate(table["candidate"].values):
-        for k, v in enumerate(vel):
-            lines.append(f"| {c} | {v:g} | " + " | ".join(_fmt(x) for x in g[i, :, k]) + f" | {_fmt(s[i, k], 2)} |")
+    for g in GAINS:
+        lines += [
+            "",
+            f"{GAIN_TITLES[g]} (eq. 5; over the springs that softened in that mode or broke) and its refinement "
+            "exponent s (g ~ h^-s)",
+            "",
+            "| candidate | v m/s | " + " | ".join(stages) + " | s |",
+            "| --- " * (len(stages) + 3) + "|",
+        ]
+        gain, s = table[g].values, table[f"{g}_exponent"].values
+        for i, c in enumerate(table["candidate"].values):
+            for k, v in enumerate(vel):
+                lines.append(
+                    f"| {c} | {v:g} | " + " | ".join(_fmt(x) for x in gain[i, :, k]) + f" | {_fmt_exponent(s[i, k])} |"
+                )
     return "\n".join(lines) + "\n"
 
 
 def write_refinement(table_paths, record_paths, out_path, csv_path=None, markdown_path=None):
     """``cdem study paper-match-refinement``: read the stage tables and records, write the table."""
-    from pathlib import Path
-
-    from cdem.io import open_cdem_dataset, write_netcdf_atomic
+    from cdem.io import open_cdem_dataset, write_netcdf_atomic, write_text_atomic
 
     from .records import read_record
 
@@ -200,8 +242,9 @@ def write_refinement(table_paths, record_paths, out_path, csv_path=None, markdow
     table = refinement_table(tables, records)
     write_netcdf_atomic(table, out_path)
     if csv_path:
-        df = table[[g for g in GAINS]].to_dataframe().reset_index()
-        df.to_csv(csv_path, index=False, float_format="%.6g")
+        # one row per candidate, stage and velocity: the gains, with their exponents beside
+        df = table[["n_tets", *GAINS, *(f"{g}_exponent" for g in GAINS)]].to_dataframe().reset_index()
+        write_text_atomic(df.to_csv(index=False, float_format="%.6g"), csv_path)
     if markdown_path:
-        Path(markdown_path).write_text(refinement_markdown(table))
+        write_text_atomic(refinement_markdown(table), markdown_path)
     return table
