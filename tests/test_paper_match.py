@@ -700,6 +700,15 @@ def test_refinement_table_recovers_the_gain_exponent(tmp_path):
     row = df[(df.candidate == drifting.name) & (df.stage == "ref80k") & (df.velocity == 100.0)]
     assert float(row["peak_tensile_gain_median_exponent"].iloc[0]) == pytest.approx(0.4)
     assert (tmp_path / "ref.md").read_text() == md
+    # the stage table refuses summaries from two meshes (one stage is one mesh)
+    on = {
+        drifting.name: summary(cfg=candidate_cfg(drifting), velocities=cal).assign(
+            n_tets=("impact_velocity", [79900.0] * 3)
+        ),
+        weak.name: summary(cfg=candidate_cfg(weak), velocities=cal).assign(n_tets=("impact_velocity", [79901.0] * 3)),
+    }
+    with pytest.raises(ValueError, match="ref80k: the summaries are on meshes of different sizes"):
+        pm.build_table(STUDY, on, passing_gates(), A3_ALL, today_cfg(), stage="ref80k")
     records[0] = _record("ref2k", drifting.dynamic, 25.0, 2700, 1.5)  # a stale record on another mesh
     with pytest.raises(ValueError, match="ref2k: records on meshes of (2700 and 2600|2600 and 2700) tets"):
         refinement_table(tables, records)

@@ -102,6 +102,10 @@ def test_records_that_cannot_make_one_summary_are_refused(study, tmp_path):
         rec.summary_from_records([records[0], odd], RULES[0], paths=["first.nc", "odd.nc"])
     with pytest.raises(rec.RecordError, match="fragments made with rule"):
         rec.run_record(runs[25.0], {RULES[1]: frags[25.0][RULES[0]]}, dict(setting="x"))
+    moved = records[1].copy()
+    moved["n_tets"] = moved["n_tets"] + 7  # a record of the same setting from another mesh
+    with pytest.raises(rec.RecordError, match=r"moved.nc: a run on \d+ tets, first.nc on \d+"):
+        rec.summary_from_records([records[0], moved], RULES[0], paths=["first.nc", "moved.nc"])
 
 
 def test_cli_record_and_summary(study, tmp_path):

@@ -1016,6 +1016,18 @@ def build_table(study, summaries, gates, a3=None, today_cfg=None, stage=None, st
     for st in statuses:
         if st.get("diverged"):
             diverged.setdefault(st["setting"], []).append(f"{st['velocity']:g} m/s: {st.get('message', '')}")
+    if member_summaries is None:  # one stage, one mesh: a record from another mesh is stale
+        meshes = {}
+        for name, ds in summaries.items():
+            if ds is not None and "n_tets" in ds:
+                for n in np.unique(np.asarray(ds["n_tets"].values, float)):
+                    meshes.setdefault(float(n), name)
+        if len(meshes) > 1:
+            raise ValueError(
+                f"stage {stage}: the summaries are on meshes of different sizes ("
+                + ", ".join(f"{n:g} tets: {name}" for n, name in sorted(meshes.items()))
+                + "): a stale record?"
+            )
     scores, adm = {}, {}
     for c in cands:
         ds = summaries.get(c.name)

@@ -252,8 +252,8 @@ def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
     one fragment rule; None when a run diverged.  Config keys added to cdem after a record
     was written are filled with their defaults, as :func:`cdem.post.summary.build_summary`
     does (named in ``config_filled_defaults``).  Raises :class:`RecordError` when two
-    records share a velocity, a record lacks the rule, or the records' configs differ in
-    more than the velocity."""
+    records share a velocity, a record lacks the rule, the records' configs differ in
+    more than the velocity, or their meshes differ in size."""
     from cdem.io import provenance_attrs
     from cdem.post.summary import _config, _config_differences, _without_velocities
 
@@ -276,6 +276,10 @@ def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
         diff = _config_differences(_without_velocities(cfg0), _without_velocities(cfg))
         if diff:
             raise RecordError(f"{path}: config differs from {paths[0]} in more than the velocity: " + "; ".join(diff))
+        if "n_tets" in r and "n_tets" in records[0]:
+            n, n0 = float(np.ravel(r["n_tets"].values)[0]), float(np.ravel(records[0]["n_tets"].values)[0])
+            if n != n0:
+                raise RecordError(f"{path}: a run on {n:g} tets, {paths[0]} on {n0:g}: the same mesh expected")
         one = r.sel(fragment_rule=rule).drop_vars("fragment_rule")
         rows.append(one[[n for n in one.data_vars if "time" not in one[n].dims]])
     order = np.argsort(velocities)
