@@ -138,7 +138,7 @@ rule paper_match_held_out:
 
 rule paper_match_refinement:
     # the refinement check (Amendment 2.3): the three refinement stages' tables side by side
-    # with the peak-strength gains of their runs
+    # with the peak-strength gains of their runs; its CSV and markdown are kept under docs/
     input:
         unpack(pm_refinement_inputs),
     output:
@@ -147,6 +147,8 @@ rule paper_match_refinement:
         markdown=PM_REFINEMENT_MARKDOWN,
     params:
         code=code_version("studies"),
+        kept_csv=os.path.join("docs", "paper_match", "refinement.csv"),  # a report, derived from kept records
+        kept_markdown=os.path.join("docs", "paper_match", "refinement.md"),
     threads: 1
     log:
         logfile("paper_match", "refinement.log"),
@@ -157,6 +159,7 @@ rule paper_match_refinement:
     shell:
         "cdem study paper-match-refinement --tables {input.tables} --records {input.records}"
         " -o {output.table} --csv {output.csv} --markdown {output.markdown} > {log} 2>&1"
+        " && cdem study keep {output.csv} {params.kept_csv} && cdem study keep {output.markdown} {params.kept_markdown}"
 
 
 rule paper_match_warmup:
