@@ -717,7 +717,8 @@ def test_refinement_table_recovers_the_gain_exponent(tmp_path):
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 def test_refinement_check_runs_the_best_of_each_pair_at_the_calibration_velocities(tmp_path):
     """The refinement stages take the best admissible candidate of each measure x memory
-    pair from the kept S1a table (and today's model), at 25, 50 and 100 m/s only."""
+    pair from the kept S1a table (no run of today's model, Amendment 3.2), at 25, 50 and
+    100 m/s only."""
     import pandas as pd
 
     repo, kept = _clone_with_kept_gates(tmp_path)  # config/paper_match.yaml sets the meshes (Amendment 4)
