@@ -714,6 +714,31 @@ def test_refinement_table_recovers_the_gain_exponent(tmp_path):
         refinement_table(tables, records)
 
 
+def test_a_tie_at_the_s2_cut_off_is_broken_by_name_and_said():
+    """Two candidates equal on every criterion of §3.3 (the same summary, the same number of
+    factors changed) share rank 2 behind a better one; top_s2 = 2 takes the first by name,
+    and the table says the cut-off fell in a tie (Amendment 5, second correction)."""
+    best, b, a = cand("principal-max-rel0.02-all3"), cand("face-max-rel0.02-all3"), cand("centroid-max-rel0.02-all3")
+    assert a.factors_changed() == b.factors_changed()
+    cal = [25.0, 50.0, 100.0]
+    summaries = {best.name: summary(cfg=candidate_cfg(best), velocities=cal)}
+    for c in (a, b):
+        summaries[c.name] = summary({("d50", 100.0): 5e-3}, cfg=candidate_cfg(c), velocities=cal)
+    t = pm.build_table(STUDY, summaries, passing_gates(), A3_ALL, today_cfg(), stage="ref80k")
+    at = lambda var, name: t[var].sel(candidate=name).values.item()  # noqa: E731
+    assert [at("rank", c.name) for c in (best, a, b)] == [1, 2, 2]
+    assert [at("selected", c.name) for c in (best, a, b)] == [1, 1, 0]  # 'centroid...' before 'face...'
+    assert t.attrs["selection_tie_at_cutoff"] == 1
+    assert "tie in rank at the cut-off of" in pm.table_markdown(t)
+    del summaries[b.name]  # no tie: the flag stays down
+    assert (
+        pm.build_table(STUDY, summaries, passing_gates(), A3_ALL, today_cfg(), stage="ref80k").attrs[
+            "selection_tie_at_cutoff"
+        ]
+        == 0
+    )
+
+
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 def test_refinement_check_runs_the_best_of_each_pair_at_the_calibration_velocities(tmp_path):
     """The refinement stages take the best admissible candidate of each measure x memory
