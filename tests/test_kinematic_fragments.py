@@ -204,3 +204,60 @@ def test_the_command_on_a_real_run_agrees_with_cdem_fragments(tmp_path, capsys):
         rc = exc.code
     assert rc == 2 and "mesh.nc" in capsys.readouterr().err
     assert not (tmp_path / "bad.nc").exists()
+
+
+def _crosscheck_like(velocity, d50_any, d50_two, d50_kin, largest=(0.9, 0.8, 0.7)):
+    """A dataset shaped like :func:`crosscheck`'s (the two rules, kinematic at 0.01)."""
+    import xarray as xr
+
+    names = ["any_spring_intact", "two_of_three_broken", "kinematic_0.01"]
+    return xr.Dataset(
+        {
+            "largest_fragment_mass_fraction": ("definition", np.array(largest)),
+            "d50": ("definition", np.array([d50_any, d50_two, d50_kin])),
+            "identical_mass_fraction": ("definition", np.array([0.5, 0.75, 1.0])),
+        },
+        coords={"definition": ("definition", np.array(names, dtype=object))},
+        attrs={"impact_velocity": velocity, "reference_velocity_tolerance": 0.01},
+    )
+
+
+def test_crosscheck_overview_says_which_rule_the_kinematics_support():
+    """Per rule: the median of |D50_rule - D50_kin| / D50_kin over the runs, and in how many
+    runs its D50 is the closer one. Run a: 2-of-3 closer (10 % against 50 %); run b: 'any'
+    closer (0 % against 20 %); run c: both equal (25 %), counted for neither."""
+    from cdem.post.kinematic import crosscheck_overview
+
+    runs = [
+        _crosscheck_like(100.0, 3e-3, 2.2e-3, 2e-3),
+        _crosscheck_like(50.0, 5e-3, 6e-3, 5e-3),
+        _crosscheck_like(25.0, 5e-3, 3e-3, 4e-3),
+    ]
+    md = crosscheck_overview(runs, ["a", "b", "c"])
+    assert "| a | 100 | 90.0 | 3.00 | 80.0 | 2.20 | 70.0 | 2.00 | 50.0 | 75.0 |" in md
+    assert md.index("| a | 100 |") < md.index("| b | 50 |") < md.index("| c | 25 |")
+    assert "| any_spring_intact | 25.0 | 1 of 3 |" in md  # median of 50, 0, 25 %
+    assert "| two_of_three_broken | 20.0 | 1 of 3 |" in md  # median of 10, 20, 25 %
+    runs.append(_crosscheck_like(25.0, 10e-3, 10e-3, 10e-3, largest=(1.0, 1.0, 0.995)))  # intact: not counted
+    md = crosscheck_overview(runs, ["a", "b", "c", "d"])
+    assert "Over the 3 of 4 runs" in md and "| two_of_three_broken | 20.0 | 1 of 3 |" in md
+
+
+def test_crosscheck_report_cli_lists_diverged_runs_and_refuses_other_files(tmp_path, capsys):
+    from cdem.cli import main
+
+    (tmp_path / "s1").mkdir()
+    (tmp_path / "s2").mkdir()
+    _crosscheck_like(100.0, 3e-3, 2.2e-3, 2e-3).to_netcdf(tmp_path / "s1" / "v100.nc")
+    (tmp_path / "s2" / "v50.nc").write_bytes(b"")  # a diverged run's placeholder
+    out = tmp_path / "report.md"
+    assert (
+        main(["fragments-crosscheck-report", str(tmp_path / "s1/v100.nc"), str(tmp_path / "s2/v50.nc"), "-o", str(out)])
+        == 0
+    )
+    text = out.read_text()
+    assert "| s1 | 100 |" in text and "Not shown (the run diverged" in text and "s2/v50.nc" in text
+    (tmp_path / "other.nc").write_text("not netcdf")
+    with pytest.raises(SystemExit, match="other.nc: not a readable netCDF"):
+        main(["fragments-crosscheck-report", str(tmp_path / "other.nc"), "-o", str(tmp_path / "x.md")])
+    assert not (tmp_path / "x.md").exists()

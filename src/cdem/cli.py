@@ -115,6 +115,37 @@ def cmd_fragments_crosscheck(args):
     print(crosscheck_table(ds), end="")
 
 
+def cmd_fragments_crosscheck_report(args):
+    """The cross-checks of many runs side by side (the label of a file is its folder's name)."""
+    from pathlib import Path
+
+    import xarray as xr
+
+    from .io import write_text_atomic
+    from .post.kinematic import crosscheck_overview
+
+    paths, empty, datasets = [Path(p) for p in args.crosschecks], [], []
+    for p in paths:  # every file checked before anything is written
+        if not p.is_file():
+            raise SystemExit(f"cdem fragments-crosscheck-report: {p}: no such file")
+        if p.stat().st_size == 0:
+            empty.append(p)
+            continue
+        try:
+            ds = xr.load_dataset(p)
+        except Exception as exc:
+            raise SystemExit(f"cdem fragments-crosscheck-report: {p}: not a readable netCDF file ({exc})") from exc
+        if "definition" not in ds.coords or "reference_velocity_tolerance" not in ds.attrs:
+            raise SystemExit(f"cdem fragments-crosscheck-report: {p}: not a cross-check (cdem fragments-crosscheck)")
+        datasets.append((p, ds))
+    text = crosscheck_overview([ds for _, ds in datasets], [p.parent.name for p, _ in datasets])
+    if empty:
+        text += f"\nNot shown (the run diverged, empty cross-check): {', '.join(map(str, empty))}\n"
+    if args.output:
+        write_text_atomic(text, args.output)
+    print(text, end="")
+
+
 def cmd_summary(args):
     from .post.summary import write_summary
 
@@ -784,6 +815,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gap-tolerance", type=float, help="closed pair: distance over the face size (default 0.02)")
     p.add_argument("-o", "--output", help="also write the table as netCDF")
     p.set_defaults(func=cmd_fragments_crosscheck)
+
+    p = sub.add_parser(
+        "fragments-crosscheck-report",
+        help="many runs' cross-checks side by side, and which connectivity rule the kinematics support",
+    )
+    p.add_argument("crosschecks", nargs="+", help="cross-check files (each labelled by its folder's name)")
+    p.add_argument("-o", "--output", help="also write the markdown here")
+    p.set_defaults(func=cmd_fragments_crosscheck_report)
 
     p = sub.add_parser("summary", help="one dataset over impact velocity from runs and fragments")
     p.add_argument("--runs", nargs="+", required=True)

@@ -252,3 +252,61 @@ def crosscheck_table(ds):
             f"{100 * r['identical_mass_fraction']:.1f} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def crosscheck_overview(datasets, labels, broken_below=0.99) -> str:
+    """Markdown over many runs' :func:`crosscheck` datasets: per run (``labels``, e.g. the
+    setting) and impact velocity, the largest fragment and D50 under both connectivity rules
+    and the kinematic definition at the reference tolerance, and each rule's agreement with
+    it; then per rule, over the runs that broke (some definition's largest fragment below
+    ``broken_below`` of the mass: an intact sphere has the same D50 under every definition),
+    the median relative D50 difference from the kinematic D50 and the number of runs in
+    which that rule's D50 is the closer one (ties counted for neither)."""
+    rules = list(FRAGMENT_RULES)
+    lines = [
+        "| run | v (m/s) | "
+        + " | ".join(f"largest {r} (%) | D50 {r} (mm)" for r in (*rules, "kinematic"))
+        + " | "
+        + " | ".join(f"agreement {r} (%)" for r in rules)
+        + " |",
+        "| --- " * (2 + 2 * (len(rules) + 1) + len(rules)) + "|",
+    ]
+    rel = {r: [] for r in rules}
+    closer = dict.fromkeys(rules, 0)
+    rows = sorted(zip(labels, datasets), key=lambda lv: (str(lv[0]), float(lv[1].attrs["impact_velocity"])))
+    for label, ds in rows:
+        names = [str(n) for n in ds["definition"].values]
+        kin = f"kinematic_{float(ds.attrs['reference_velocity_tolerance']):g}"
+        at = {n: i for i, n in enumerate(names)}
+
+        def get(var, name, ds=ds, at=at):
+            return float(ds[var].values[at[name]])
+
+        cells = []
+        for name in (*rules, kin):
+            cells += [f"{100 * get('largest_fragment_mass_fraction', name):.1f}", f"{1e3 * get('d50', name):.2f}"]
+        cells += [f"{100 * get('identical_mass_fraction', r):.1f}" for r in rules]
+        lines.append(f"| {label} | {float(ds.attrs['impact_velocity']):g} | " + " | ".join(cells) + " |")
+        if min(get("largest_fragment_mass_fraction", n) for n in (*rules, kin)) >= broken_below:
+            continue
+        d_kin = get("d50", kin)
+        diff = {r: abs(get("d50", r) - d_kin) / d_kin for r in rules}
+        for r in rules:
+            rel[r].append(diff[r])
+        best = min(diff.values())
+        winners = [r for r in rules if diff[r] == best]
+        if len(winners) == 1:
+            closer[winners[0]] += 1
+    n_broken = len(rel[rules[0]])
+    lines += [
+        "",
+        f"Over the {n_broken} of {len(rows)} runs in which some definition's largest fragment is below "
+        f"{100 * broken_below:g} % of the mass:",
+        "",
+        "| rule | median abs. D50 difference from kinematic (%) | runs where its D50 is closer |",
+        "| --- | ---: | ---: |",
+    ]
+    for r in rules:
+        median = 100 * float(np.median(rel[r])) if n_broken else float("nan")
+        lines.append(f"| {r} | {median:.1f} | {closer[r]} of {n_broken} |")
+    return "\n".join(lines) + "\n"
