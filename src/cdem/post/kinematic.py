@@ -275,9 +275,8 @@ def crosscheck_overview(datasets, labels, broken_below=0.99) -> str:
     closer = dict.fromkeys(rules, 0)
     rows = sorted(zip(labels, datasets), key=lambda lv: (str(lv[0]), float(lv[1].attrs["impact_velocity"])))
     for label, ds in rows:
-        names = [str(n) for n in ds["definition"].values]
         kin = f"kinematic_{float(ds.attrs['reference_velocity_tolerance']):g}"
-        at = {n: i for i, n in enumerate(names)}
+        at = {str(n): i for i, n in enumerate(ds["definition"].values)}
 
         def get(var, name, ds=ds, at=at):
             return float(ds[var].values[at[name]])

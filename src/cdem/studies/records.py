@@ -247,6 +247,11 @@ def reused_record(record, path, stage, expect_sets) -> xr.Dataset:
     return out
 
 
+def _n_tets(record):
+    """The number of tets of a record's mesh (None for a record without it)."""
+    return float(np.ravel(record["n_tets"].values)[0]) if "n_tets" in record else None
+
+
 def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
     """The summary dataset over impact velocity (sorted) of one setting's records under
     one fragment rule; None when a run diverged.  Config keys added to cdem after a record
@@ -269,17 +274,16 @@ def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
         if any(abs(v - w) < 1e-6 for w in velocities[:i]):
             raise RecordError(f"{paths[i]}: a second record at {v:g} m/s")
     rows = []
-    cfg0 = configs[0]
+    cfg0, n0 = configs[0], _n_tets(records[0])
     for path, r, cfg in zip(paths, records, configs):
         if rule not in list(r["fragment_rule"].values):
             raise RecordError(f"{path}: no values for fragment rule {rule!r} (has {list(r['fragment_rule'].values)})")
         diff = _config_differences(_without_velocities(cfg0), _without_velocities(cfg))
         if diff:
             raise RecordError(f"{path}: config differs from {paths[0]} in more than the velocity: " + "; ".join(diff))
-        if "n_tets" in r and "n_tets" in records[0]:
-            n, n0 = float(np.ravel(r["n_tets"].values)[0]), float(np.ravel(records[0]["n_tets"].values)[0])
-            if n != n0:
-                raise RecordError(f"{path}: a run on {n:g} tets, {paths[0]} on {n0:g}: the same mesh expected")
+        n = _n_tets(r)
+        if n is not None and n0 is not None and n != n0:
+            raise RecordError(f"{path}: a run on {n:g} tets, {paths[0]} on {n0:g}: the same mesh expected")
         one = r.sel(fragment_rule=rule).drop_vars("fragment_rule")
         rows.append(one[[n for n in one.data_vars if "time" not in one[n].dims]])
     order = np.argsort(velocities)
