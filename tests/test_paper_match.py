@@ -890,6 +890,30 @@ def test_s2_reuses_the_kept_refinement_records_of_the_same_run(tmp_path):
         assert f"s2m0/runs/centroid-max-rel0.05/v{v}.nc" not in out
     assert "s2m0/runs/face-max-cd0/v25.nc" in out and "s2m0/runs/face-max-cd0/v50.nc" in out
 
+    # section 5's cross-check of the committed winner reads a reused run's kept ref80k
+    # cross-check and schedules the cross-checks of the winner's other runs only
+    import pandas as pd
+
+    for v in (25, 50, 100):
+        crosscheck = repo / "docs" / "paper_match" / "crosscheck" / "ref80k" / "centroid-max-rel0.05" / f"v{v}.nc"
+        crosscheck.parent.mkdir(parents=True, exist_ok=True)
+        crosscheck.write_bytes(b"")
+    (kept.parent / "s2").mkdir()
+    pd.DataFrame({"candidate": ["centroid-max-rel0.05-2of3", "face-max-cd0-all3"], "rank": [1, 2]}).to_csv(
+        kept.parent / "s2" / "table.csv", index=False
+    )
+    doc = repo / "docs" / "paper_match.md"
+    doc.write_text(doc.read_text() + "\nS2 winner: `centroid-max-rel0.05-2of3`\n")
+    _commit_clone(repo)
+    proc, counts = clone_dry_run(repo, "paper_match_crosscheck_winner")
+    assert counts["paper_match_crosscheck_winner"] == 1
+    assert counts["paper_match_crosscheck"] == 3 + 6  # s2m0 at 75, 125, 150 m/s; s2m1 at all six
+    out = proc.stdout
+    assert "docs/paper_match/crosscheck/ref80k/centroid-max-rel0.05/v25.nc" in out
+    assert "crosscheck/s2m0/centroid-max-rel0.05/v25.nc" not in out
+    assert "crosscheck/s2m0/centroid-max-rel0.05/v150.nc" in out and "crosscheck/s2m1/face-max-cd0" not in out
+    assert "--labels " + " ".join(["s2m0"] * 6 + ["s2m1"] * 6) in out
+
 
 def test_write_table_groups_member_summaries_candidate_by_candidate(tmp_path):
     from cdem.io import write_netcdf_atomic
@@ -1126,10 +1150,10 @@ def test_amended_s2_runs_the_calibration_velocities_then_the_committed_winners_h
     _, counts = clone_dry_run(repo, "paper_match_s2")
     assert counts["paper_match_run"] == 2 * 2 * 3 + 2 * 3  # a kept table alone starts no held-out run
 
-    def held_out_refusal():
-        """The output of the held-out dry run, which must refuse before the winner is committed."""
+    def held_out_refusal(target="paper_match_held_out"):
+        """The output of a section-5 dry run, which must refuse before the winner is committed."""
         proc = subprocess.run(
-            [str(Path(sys.executable).with_name("snakemake")), "-n", "paper_match_held_out", "--cores", "1"],
+            [str(Path(sys.executable).with_name("snakemake")), "-n", target, "--cores", "1"],
             cwd=repo,
             capture_output=True,
             text=True,
@@ -1140,6 +1164,7 @@ def test_amended_s2_runs_the_calibration_velocities_then_the_committed_winners_h
         return out
 
     held_out_refusal()  # the table is kept but not committed
+    held_out_refusal("paper_match_crosscheck_winner")  # nor the winner's cross-check
     _commit_clone(repo)  # committed, but the doc does not name the winner yet
     assert "S2 winner: `face-max-cd0-all3`" in held_out_refusal()
     doc = repo / "docs" / "paper_match.md"

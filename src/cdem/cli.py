@@ -116,7 +116,7 @@ def cmd_fragments_crosscheck(args):
 
 
 def cmd_fragments_crosscheck_report(args):
-    """The cross-checks of many runs side by side (the label of a file is its folder's name)."""
+    """The cross-checks of many runs side by side (a file's label: ``--labels``, else its folder's name)."""
     from pathlib import Path
 
     import xarray as xr
@@ -125,7 +125,10 @@ def cmd_fragments_crosscheck_report(args):
     from .post.kinematic import crosscheck_overview
 
     paths, empty, datasets = [Path(p) for p in args.crosschecks], [], []
-    for p in paths:  # every file checked before anything is written
+    labels = args.labels or [p.parent.name for p in paths]
+    if len(labels) != len(paths):
+        raise SystemExit(f"cdem fragments-crosscheck-report: {len(labels)} --labels for {len(paths)} files")
+    for p, label in zip(paths, labels):  # every file checked before anything is written
         if not p.is_file():
             raise SystemExit(f"cdem fragments-crosscheck-report: {p}: no such file")
         if p.stat().st_size == 0:
@@ -137,8 +140,8 @@ def cmd_fragments_crosscheck_report(args):
             raise SystemExit(f"cdem fragments-crosscheck-report: {p}: not a readable netCDF file ({exc})") from exc
         if "definition" not in ds.coords or "reference_velocity_tolerance" not in ds.attrs:
             raise SystemExit(f"cdem fragments-crosscheck-report: {p}: not a cross-check (cdem fragments-crosscheck)")
-        datasets.append((p, ds))
-    text = crosscheck_overview([ds for _, ds in datasets], [p.parent.name for p, _ in datasets])
+        datasets.append((label, ds))
+    text = crosscheck_overview([ds for _, ds in datasets], [label for label, _ in datasets])
     if empty:
         text += f"\nNot shown (the run diverged, empty cross-check): {', '.join(map(str, empty))}\n"
     if args.output:
@@ -821,6 +824,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="many runs' cross-checks side by side, and which connectivity rule the kinematics support",
     )
     p.add_argument("crosschecks", nargs="+", help="cross-check files (each labelled by its folder's name)")
+    p.add_argument("--labels", nargs="+", help="one label per file instead (e.g. the mesh member)")
     p.add_argument("-o", "--output", help="also write the markdown here")
     p.set_defaults(func=cmd_fragments_crosscheck_report)
 

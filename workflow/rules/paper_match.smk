@@ -16,6 +16,10 @@
 #                                           # velocities), then the gains side by side
 #   snakemake paper_match_s2 --cores 2      # S2: the ref80k table's selection and today's
 #                                           # model on each member mesh (mesh.s2 + s2_members)
+#   snakemake paper_match_held_out --cores 2   # section 5, once the S2 winner is committed:
+#                                           # the held-out checks H1-H12
+#   snakemake paper_match_crosscheck_winner --cores 2   # and the winner's runs under both
+#                                           # connectivity rules against the kinematic fragments
 #   snakemake paper_match --cores 2         # the stage of config/paper_match.yaml
 #
 # The gates are Snakemake checkpoints: the DAG of the runs is built from their results,
@@ -134,6 +138,29 @@ rule paper_match_held_out:
         " --members {params.members} --reference-members {params.reference} --summaries {input.summaries}"
         " --records {input.records}"
         " -o {output.json} --markdown {output.markdown} > {log} 2>&1"
+
+
+rule paper_match_crosscheck_winner:
+    # section 5's fragment-definition cross-check (a report, not a selection criterion):
+    # the S2 winner's runs on every member at every velocity, both connectivity rules
+    # against the kinematic fragments; waits for the committed winner like the held-out
+    # checks, and its markdown is kept under docs/
+    input:
+        lambda wildcards: [path for _, path in pm_winner_crosschecks()],
+    output:
+        markdown=PM_CROSSCHECK_WINNER,
+    params:
+        labels=lambda wildcards: " ".join(member for member, _ in pm_winner_crosschecks()),
+        kept=PM_CROSSCHECK_WINNER_KEPT,
+        code=code_version("post"),
+    threads: 1
+    log:
+        logfile("paper_match", "crosscheck_winner.log"),
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem fragments-crosscheck-report {input} --labels {params.labels} -o {output.markdown} > {log} 2>&1"
+        " && cdem study keep {output.markdown} {params.kept}"
 
 
 rule paper_match_refinement:

@@ -169,21 +169,26 @@ def pm_expect_arg(stage, setting):
 
 
 @functools.lru_cache(maxsize=None)
-def pm_reuse_source(stage, setting, velocity):
-    """The kept record of a stage in ``s2_reuse`` that is the same run as S2 member
-    ``stage``'s (setting, velocity): its run's config meets the member's mesh and numerics
-    and the setting's factors (cdem.studies.records.reusable), or None.  Cached: each
-    record is read once per DAG, however many inputs ask for it."""
+def pm_reuse_stage(stage, setting, velocity):
+    """The stage in ``s2_reuse`` whose kept record is the same run as S2 member ``stage``'s
+    (setting, velocity): its run's config meets the member's mesh and numerics and the
+    setting's factors (cdem.studies.records.reusable), or None.  Cached: each record is
+    read once per DAG, however many inputs ask for it."""
     if not stage.startswith(_pm.S2_MEMBER_PREFIX) or setting not in PM_SETTINGS:
         return None
     sets = pm_run_settings(stage, setting)
     for source in PM["s2_reuse"]:
         if velocity not in pm_velocity_labels(source):
             continue
-        path = PM_KEPT.format(stage=source, setting=setting, velocity=velocity)
-        if _records.reusable(path, sets):
-            return path
+        if _records.reusable(PM_KEPT.format(stage=source, setting=setting, velocity=velocity), sets):
+            return source
     return None
+
+
+def pm_reuse_source(stage, setting, velocity):
+    """The kept record that :func:`pm_reuse_stage` found, or None."""
+    source = pm_reuse_stage(stage, setting, velocity)
+    return None if source is None else PM_KEPT.format(stage=source, setting=setting, velocity=velocity)
 
 
 def pm_record_file(stage, setting, velocity):
@@ -209,6 +214,27 @@ def pm_record_inputs(wildcards):
     if wildcards.stage in PM_CROSSCHECK_STAGES:
         inputs["crosscheck"] = PM_CROSSCHECK.format(**keys)
     return inputs
+
+
+def pm_crosscheck_file(stage, setting, velocity):
+    """The kinematic cross-check of one paper-mesh run: its kept copy, else the kept one of
+    the run its record is reused from (s2_reuse), else the file its job writes."""
+    keys = dict(stage=stage, setting=setting, velocity=velocity)
+    kept = PM_CROSSCHECK_KEPT.format(**keys)
+    if os.path.exists(kept):
+        return kept
+    source = pm_reuse_stage(stage, setting, velocity)
+    if source is not None:
+        return PM_CROSSCHECK_KEPT.format(stage=source, setting=setting, velocity=velocity)
+    return PM_CROSSCHECK.format(**keys)
+
+
+def pm_winner_crosschecks():
+    """(member stage, cross-check file) of every run of the committed S2 winner: every
+    member at every velocity it runs at (S2 and held-out; section 5's cross-check)."""
+    winner = pm_held_out_candidates()[0].dynamic
+    return [(m, pm_crosscheck_file(m, winner, v)) for m in pm_held_out_members(0)
+            for v in pm_velocity_labels(m, winner)]
 
 
 def pm_reuse_inputs(wildcards):
@@ -319,13 +345,16 @@ def pm_s2_candidates(wildcards):
 
 PM_HELD_OUT_JSON = res("paper_match", "held_out.json")
 PM_HELD_OUT_MARKDOWN = res("paper_match", "held_out.md")
+PM_CROSSCHECK_WINNER = res("paper_match", "crosscheck_winner.md")
+PM_CROSSCHECK_WINNER_KEPT = os.path.join("docs", "paper_match", "crosscheck_winner.md")
 
 
 def pm_held_out_candidates():
     """The S2 winner (rank 1 of the kept, committed S2 table) and today's model."""
     problem = pm_s2_uncommitted()
     if problem is not None:
-        raise WorkflowError(f"the held-out checks wait for the committed S2 winner: {problem}")
+        raise WorkflowError(
+            f"the held-out checks and the winner's cross-check wait for the committed S2 winner: {problem}")
     winner = pm_s2_rank1()
     known = {c.name: c for c in PM_CANDIDATES}
     today = _pm.today_candidate(PM["factors"])
