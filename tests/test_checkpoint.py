@@ -137,3 +137,36 @@ def test_snapshots_at_requested_times_survive_a_resume(case, tmp_path):
     assert ck.path.exists()
     resumed = run_impact(snap_cfg, points, tets, 150.0, checkpoint=ck)
     assert_same_data(ref, resumed)
+
+
+def test_progress_of_a_run_in_progress_from_its_checkpoint(case, tmp_path, capsys):
+    """``cdem progress``: a run stopped after its 4 us save (of 8 us) is at half its
+    simulated time, step count x time step, with as much solver time left as spent at
+    that rate; an unreadable checkpoint is listed as such, a folder without any says so."""
+    from cdem.inspect import checkpoint_progress, progress_report
+
+    d, cfg = case
+    points, tets, _ = read_mesh(d / "mesh.nc")
+    short = {**cfg, "scene": {**cfg["scene"], "duration": 8e-6}}
+    ck = checkpoint_for(short, points, tets, 150.0, tmp_path / "runs" / "v150.nc")
+    ck.path.parent.mkdir()
+    ck.interval = 4e-6
+    sim = impact_simulation(points, tets, Parameters.from_config(short), 150.0)
+    sim.run(4.2e-6, 1e-6, checkpoint=ck)  # stands for a run killed after its 4 us save
+    p = checkpoint_progress(ck.path, duration=8e-6)
+    assert p["run"] == str(tmp_path / "runs" / "v150.nc")
+    assert p["time"] == pytest.approx(4e-6, abs=0.5e-6) and p["time"] < sim.time
+    assert p["n_steps"] * sim.dt == pytest.approx(p["time"], rel=1e-9)
+    assert p["fraction"] == pytest.approx(p["time"] / 8e-6)
+    assert p["wall_time_left"] == pytest.approx(p["wall_time"] * (8e-6 - p["time"]) / p["time"])
+    (tmp_path / "runs" / ".v50.nc.checkpoint.npz").write_bytes(b"not a checkpoint")
+    text = progress_report([tmp_path], duration=8e-6)
+    assert f"runs/v150.nc | {p['n_steps']} |" in text and f"| {100 * p['fraction']:.0f} % |" in text
+    assert "v50.nc.checkpoint.npz | unreadable checkpoint" in text
+    assert "fracture" not in text and "energy" not in text  # progress only: nothing of the physics
+    (tmp_path / "empty").mkdir()
+    assert progress_report([tmp_path / "empty"]).startswith("no run in progress")
+    from cdem.cli import main
+
+    main(["progress", str(tmp_path / "runs")])  # the default duration: scene.duration's, 150.67 us
+    assert f"| {100 * p['time'] / 150.67e-6:.0f} % |" in capsys.readouterr().out

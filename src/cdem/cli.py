@@ -172,6 +172,14 @@ def cmd_inspect(args):
     print(describe(ds, args.file))
 
 
+def cmd_progress(args):
+    from .config import load_config
+    from .inspect import progress_report
+
+    duration = args.duration if args.duration is not None else load_config(None, ())["scene"]["duration"]
+    print(progress_report(args.paths, duration))
+
+
 def cmd_export(args):
     from .post.export import export_run
 
@@ -845,6 +853,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("inspect", help="print a readable summary of any cdem dataset")
     p.add_argument("file")
     p.set_defaults(func=cmd_inspect)
+
+    p = sub.add_parser(
+        "progress",
+        help="how far the runs in progress have got, from their checkpoints (no physics shown)",
+    )
+    p.add_argument("paths", nargs="+", help="checkpoint files, or folders searched for .*.checkpoint.npz")
+    p.add_argument("--duration", type=float, help="the runs' simulated time in s (default: scene.duration's default)")
+    p.set_defaults(func=cmd_progress)
 
     p = sub.add_parser("export", help="a run's blocks and interfaces as VTU/PVD files for ParaView")
     p.add_argument("run")

@@ -136,3 +136,57 @@ def describe(ds: xr.Dataset, path="") -> str:
             lines.append(f"  (incomplete {kind} dataset: missing {exc})")
     lines.append("  variables    : " + ", ".join(sorted(ds.data_vars)))
     return "\n".join(lines)
+
+
+def checkpoint_progress(path, duration: float | None = None) -> dict:
+    """How far the run that owns checkpoint ``path`` (``.<run>.checkpoint.npz``) has got,
+    and nothing of its physics (so a pre-registered study's batch can be watched blind):
+    the step, the simulated time, the solver wall time so far and when it was saved; with
+    the run's simulated ``duration`` also the fraction done and the wall time left at the
+    rate so far.  Reads only those entries of the file, not the solver state."""
+    import os
+    import time
+    from pathlib import Path
+
+    path = Path(path)
+    with np.load(path, allow_pickle=False) as z:
+        n_steps, times, wall = int(z["n_steps"]), np.asarray(z["times"], float), float(z["wall_time"])
+    t = float(times[-1]) if times.size else 0.0
+    name = path.name.removeprefix(".").removesuffix(".checkpoint.npz")
+    out = {
+        "run": str(path.with_name(name)),
+        "n_steps": n_steps,
+        "time": t,
+        "wall_time": wall,
+        "saved_ago": time.time() - os.path.getmtime(path),
+    }
+    if duration:
+        out["fraction"] = t / duration
+        out["wall_time_left"] = wall / t * (duration - t) if t > 0 else float("nan")
+    return out
+
+
+def progress_report(paths, duration: float | None = None) -> str:
+    """A table of :func:`checkpoint_progress` over the checkpoints ``paths`` are or hold
+    (a directory: every ``.*.checkpoint.npz`` under it)."""
+    from pathlib import Path
+
+    found = []
+    for p in map(Path, paths):
+        found += sorted(p.rglob(".*.checkpoint.npz")) if p.is_dir() else [p]
+    if not found:
+        return f"no run in progress (no checkpoint under {', '.join(map(str, paths))})"
+    lines = ["run | step | t (us) | done | solver wall (min) | left at this rate (min) | saved (min ago)"]
+    for p in found:
+        try:
+            r = checkpoint_progress(p, duration)
+        except Exception as exc:  # truncated or foreign file (as Checkpoint.load)
+            lines.append(f"{p} | unreadable checkpoint ({type(exc).__name__}: {exc})")
+            continue
+        done = f"{100 * r['fraction']:.0f} %" if "fraction" in r else "—"
+        left = f"{r['wall_time_left'] / 60:.0f}" if "wall_time_left" in r else "—"
+        lines.append(
+            f"{r['run']} | {r['n_steps']} | {1e6 * r['time']:.1f} | {done} | {r['wall_time'] / 60:.1f} | {left} | "
+            f"{r['saved_ago'] / 60:.0f}"
+        )
+    return "\n".join(lines)
