@@ -407,6 +407,14 @@ def test_held_out():
     assert h["H12"]["pass"] is None  # needs the runs' histories
     assert h["H7"]["section_4_1"] is False and h["H7"]["section_3_2"] is True
     assert pm._rise_then_fall([0, 1, 3, 6, 8, 9]) and not pm._rise_then_fall([0, 1, 2, 3, 4, 5])
+    # a check that cannot be evaluated is not a failure: the calibration velocities only
+    short = pm.held_out(summary(velocities=[25.0, 50.0, 100.0]))
+    assert [short[h]["pass"] for h in ("H1", "H8", "H9", "H10", "H11")] == [None] * 5
+    # H12 is the inequality itself: a degree that stays 0 has reached 80 % of its final 0
+    t = np.arange(0.0, 150.67e-6, 0.5e-6)
+    run = xr.Dataset({q: ("time", np.zeros(t.size)) for q in ("fracture_degree", "damage_degree")}, coords={"time": t})
+    h12 = pm.held_out(summary(), {50.0: run})["H12"]
+    assert h12["pass"] is True and math.isnan(h12["ratios"]["fracture_degree(50)"])
 
 
 # ---------------------------------------------------------------------------
@@ -1091,7 +1099,29 @@ def test_s2_table_scores_only_the_s2_velocities(tmp_path):
         np.testing.assert_array_equal(tables[0][var].values, tables[1][var].values)
 
 
+def _history_record(path, stage, setting, velocity, early, final, reused_from=None):
+    """A run record with the degree histories H12 reads: both degrees at ``early`` (a
+    fraction of ``final``) from 20 us on, ``final`` at the end (0.5 us output spacing)."""
+    from cdem.studies import records as rec
+
+    t = np.arange(0.0, 150.67e-6, 0.5e-6)
+    degree = np.where(t < 19.9e-6, 0.0, early * final)
+    degree[-1] = final
+    attrs = {"cdem_kind": rec.KIND, "record_stage": stage, "record_setting": setting, "impact_velocity": velocity}
+    if reused_from:
+        attrs["record_reused_from"] = reused_from
+    ds = xr.Dataset(
+        {"fracture_degree_history": ("time", degree), "damage_degree_history": ("time", degree)},
+        coords={"time": t},
+        attrs=attrs,
+    )
+    return str(rec.write_record(ds, path))
+
+
 def test_held_out_reads_today_on_the_reference_members_only(tmp_path):
+    """Today's model on the reference member only; H12 from each member's own records (a
+    member-1 record reused from ref80k keyed like the member's own); H7 reported with its
+    values and no verdict; H8-H12's values in the report; a missing record refused."""
     import pandas as pd
 
     from cdem.io import write_netcdf_atomic
@@ -1104,13 +1134,35 @@ def test_held_out_reads_today_on_the_reference_members_only(tmp_path):
         str(write_netcdf_atomic(summary({("d50", 150.0): x * 1e-3}, cfg=candidate_cfg(c)), tmp_path / f"{n}.nc"))
         for c, x, n in ((w, 0.84, "w0"), (w, 0.84, "w1"), (w, 1.5, "w2"), (today, 2.0, "t0"))
     ]
-    args = (str(table), [w.name, today.name], paths, [], 3, tmp_path / "h.json", tmp_path / "h.md")
+    records = []
+    for c, k, early in ((w, 0, 0.9), (w, 1, 0.9), (w, 2, 0.5), (today, 0, 0.9)):
+        for v in VELOCITIES:
+            reused = "ref80k: docs/x.nc" if (c, k) == (w, 0) else None
+            setting = c.name.rsplit("-", 1)[0]
+            records.append(
+                _history_record(tmp_path / f"r-{c.name}-{k}-{v:g}.nc", f"s2m{k}", setting, v, early, 0.4, reused)
+            )
+    args = (str(table), [w.name, today.name], paths, records, 3, tmp_path / "h.json", tmp_path / "h.md")
     _, report = write_held_out(*args, reference_members=[0])
     assert report[w.name]["H1"]["members_evaluated"] == 3
     assert report[today.name]["H1"]["members_evaluated"] == 1
     assert report[today.name]["H1"]["mean"] == pytest.approx(2.0e-3) and math.isnan(report[today.name]["H1"]["std"])
+    # H12: 90 % of the final degrees by 20 us on members 1 and 2, 50 % on member 3
+    h12 = report[w.name]["H12"]
+    assert (h12["members_passing"], h12["members_evaluated"], h12["pass_on_mean"]) == (2, 3, None)
+    assert h12["per_member"][2]["ratios"]["fracture_degree(150)"] == pytest.approx(0.5)
     md = (tmp_path / "h.md").read_text()
     assert md.count("One mesh only") == 1 and (report[w.name]["members"], report[today.name]["members"]) == (3, 1)
+    assert "| H7 | report | — |" in md and "| H12 | — | 2/3 |" in md
+    assert "largest(75) 80 ± 0 (80–80) %" in md  # the summaries' largest(75), 0.8 on every member
+    assert "D50(100, 125, 150) = 3.19, 1.6, 1.06 mm" in md  # member D50(150) 0.84, 0.84, 1.5 mm: mean 1.06
+    assert (
+        "| H12, member 3 that ran | degree at 20 µs over its final value: lowest fracture_degree(50) 50 % of 10" in md
+    )
+    saved = json.loads((tmp_path / "h.json").read_text())
+    assert saved["report"][today.name]["H1"]["std"] is None  # JSON: null, not NaN
+    with pytest.raises(pm.EnsembleInputError, match=r"on s2m2: run records .* at \[25.0, 50.0, 75.0, 100.0, 125.0\]"):
+        write_held_out(*args[:3], records[:17] + records[18:], *args[4:], reference_members=[0])
     with pytest.raises(pm.EnsembleInputError, match="the others on members"):
         write_held_out(*args)  # default: today's model on all three members, six summaries expected
     with pytest.raises(pm.EnsembleInputError, match="reference members"):

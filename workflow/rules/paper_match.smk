@@ -115,7 +115,8 @@ rule paper_match_s2_table:
 rule paper_match_held_out:
     # section 5: the held-out checks H1-H12 on the S2 runs of the winner and of today's model,
     # only once the S2 table is kept under docs/ and committed with the winner and its
-    # scores in docs/paper_match.md (pm_s2_uncommitted: the DAG refuses before)
+    # scores in docs/paper_match.md (pm_s2_uncommitted: the DAG refuses before); the
+    # report (JSON and markdown) is kept under docs/paper_match/
     input:
         unpack(pm_held_out_inputs),
     output:
@@ -126,6 +127,8 @@ rule paper_match_held_out:
         members=len(PM_MEMBER_STAGES),
         reference=" ".join(str(k) for k in PM.get("s2_reference_members", [])),
         code=code_version("studies", "post"),
+        kept_json=os.path.join("docs", "paper_match", "held_out.json"),  # a report, derived from kept records
+        kept_markdown=os.path.join("docs", "paper_match", "held_out.md"),
     threads: 1
     log:
         logfile("paper_match", "held_out.log"),
@@ -138,6 +141,7 @@ rule paper_match_held_out:
         " --members {params.members} --reference-members {params.reference} --summaries {input.summaries}"
         " --records {input.records}"
         " -o {output.json} --markdown {output.markdown} > {log} 2>&1"
+        " && cdem study keep {output.json} {params.kept_json} && cdem study keep {output.markdown} {params.kept_markdown}"
 
 
 rule paper_match_crosscheck_winner:

@@ -571,7 +571,10 @@ HELD_OUT_BANDS = (
     ("H6", "damage_degree", 25.0, 0.0318),
 )
 HELD_OUT = {
-    **{hid: f"{q}({v:g}) within +-25 % of {p:g}" for hid, q, v, p in HELD_OUT_BANDS},
+    **{
+        hid: f"{q}({v:g} m/s) within +-25 % of {p:g} {'m' if q == 'd50' else '(fraction)'}"
+        for hid, q, v, p in HELD_OUT_BANDS
+    },
     "H7": "largest(75), D_f(75) against both readings: section 4.1 (largest >= 0.90, no through crack) "
     "and section 3.2 (breakage rising rapidly from 75 m/s: largest < 0.90)",
     "H8": "D50(100) > D50(125) > D50(150) and D50(100) - D50(125) > D50(125) - D50(150)",
@@ -898,9 +901,12 @@ def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
     """H1–H12 of one summary: {id: dict(value, pass, ...)}.
 
     ``runs``: {velocity: run dataset} for H12 (the degrees at 20 us); without it H12 is
-    not evaluated (``pass`` None).  ``pass`` None also where a value is missing.
+    not evaluated (``pass`` None).  ``pass`` None also where a value the check needs is
+    missing (a velocity absent from the summary): a check that cannot be evaluated is
+    not a failure.
     """
     at = lambda q, v: value_at(summary_ds, q, v)  # noqa: E731
+    finite = lambda xs: all(math.isfinite(x) for x in xs)  # noqa: E731
     out = {}
     for hid, q, v, p in HELD_OUT_BANDS:
         x = at(q, v)
@@ -921,20 +927,29 @@ def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
     d = [at("d50", v) for v in (100.0, 125.0, 150.0)]
     out["H8"] = dict(
         value=d,
-        **{"pass": None if not all(map(math.isfinite, d)) else bool(d[0] > d[1] > d[2] and d[0] - d[1] > d[1] - d[2])},
+        **{"pass": None if not finite(d) else bool(d[0] > d[1] > d[2] and d[0] - d[1] > d[1] - d[2])},
     )
     velocities = [float(v) for v in summary_ds["impact_velocity"].values]
-    h9 = {
-        q: _rise_then_fall([at(q, v) for v in velocities])
+    six = len(velocities) >= 6
+    series = {
+        q: [at(q, v) for v in velocities]
         for q in ("fracture_degree", "damage_degree", "mean_tensile_damage", "mean_shear_damage")
     }
-    out["H9"] = dict(**h9, **{"pass": bool(all(h9.values()))})
-    fat = np.array([at("mean_tensile_damage", v) for v in velocities])
-    fac = np.array([at("mean_shear_damage", v) for v in velocities])
-    out["H10"] = dict(**{"pass": bool(len(velocities) >= 6 and np.all(fat > fac))})
+    h9 = {q: _rise_then_fall(x) if six and finite(x) else None for q, x in series.items()}
+    out["H9"] = dict(
+        **h9,
+        increments={q: np.diff(np.asarray(x, float)).tolist() for q, x in series.items()},
+        **{"pass": None if None in h9.values() else bool(all(h9.values()))},
+    )
+    fat, fac = np.array(series["mean_tensile_damage"]), np.array(series["mean_shear_damage"])
+    out["H10"] = dict(
+        tensile_minus_shear=(fat - fac).tolist(),
+        **{"pass": bool(np.all(fat > fac)) if six and finite(fat) and finite(fac) else None},
+    )
     w = lambda name, v: at(f"{name}_fraction", v)  # noqa: E731
     paper_terms = PAPER_ENERGIES
     high = [v for v in velocities if v >= 50.0 - _VELOCITY_TOL]
+    needed = [w(t, v) for t in paper_terms for v in high]
     friction_largest = all(w("friction_energy", v) >= max(w(t, v) for t in paper_terms) for v in high)
     excess = [w("damping_energy", v) - w("spring_fracture_energy", v) for v in high]
     excess_rising = bool(np.all(np.diff(excess) > 0)) and excess[-1] > 0 if high else False
@@ -945,25 +960,28 @@ def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
         for v in high
     )
     elastic_small = all(w("spring_strain_energy", v) <= 0.01 and w("element_strain_energy", v) <= 0.01 for v in high)
+    evaluable = bool(high) and finite(needed)
     out["H11"] = dict(
-        friction_largest=friction_largest,
+        velocities=high,
+        friction_largest=friction_largest if evaluable else None,
         damping_minus_fracture=excess,
-        damping_minus_fracture_rising=excess_rising,
-        kinetic_next=kinetic_next,
-        elastic_small=elastic_small,
-        **{"pass": bool(friction_largest and excess_rising and kinetic_next and elastic_small)},
+        damping_minus_fracture_rising=excess_rising if evaluable else None,
+        kinetic_next=kinetic_next if evaluable else None,
+        elastic_small=elastic_small if evaluable else None,
+        **{"pass": bool(friction_largest and excess_rising and kinetic_next and elastic_small) if evaluable else None},
     )
     if runs:
-        ratios = {}
+        ratios, met = {}, []
         for v, run in runs.items():
             if v < 50.0 - _VELOCITY_TOL:
                 continue
             t = np.asarray(run["time"].values, float)
             k = int(np.argmin(np.abs(t - 20e-6)))
             for q in ("fracture_degree", "damage_degree"):
-                final = float(run[q].values[-1])
-                ratios[f"{q}({v:g})"] = float(run[q].values[k]) / final if final > 0 else math.nan
-        out["H12"] = dict(ratios=ratios, **{"pass": bool(ratios and all(r >= 0.8 for r in ratios.values()))})
+                early, final = float(run[q].values[k]), float(run[q].values[-1])
+                ratios[f"{q}({v:g})"] = early / final if final > 0 else math.nan  # NaN: 0 of 0, met
+                met.append(early >= 0.8 * final)
+        out["H12"] = dict(ratios=ratios, **{"pass": bool(met and all(met)) if met else None})
     else:
         out["H12"] = dict(ratios={}, **{"pass": None})
     return out
