@@ -152,15 +152,18 @@ def test_memory_of_a_rate_that_rises_then_falls(measure, memory, mode):
     np.testing.assert_allclose(got, expected, rtol=RTOL)
 
 
-def test_running_max_keeps_the_largest_rate_while_undamaged():
+@pytest.mark.parametrize("measure", ["face", "principal"])
+def test_running_max_keeps_the_largest_rate_while_undamaged(measure):
+    """An isotropic expansion at 3e4 1/s, then at 1e3 1/s: ``max`` keeps 3e4 (for the
+    principal measure the second step is the one its bound skips), ``current`` 1e3."""
     blocks = build_blocks(POINTS, TETS)
-    sim = Simulation(blocks, Parameters(**NUMERICS, strain_rate_measure="face", strain_rate_memory="max"), wall=False)
+    sim = Simulation(blocks, Parameters(**NUMERICS, strain_rate_measure=measure, strain_rate_memory="max"), wall=False)
     centre = blocks.x0.mean(axis=1, keepdims=True)
     fast, slow = 3.0e4 * (blocks.x0 - centre), 1.0e3 * (blocks.x0 - centre)
     sim.update_springs(fast, 1e-12)
     sim.update_springs(slow, 1e-12)
     np.testing.assert_allclose(sim.rate_t, 3.0e4, rtol=1e-9)
-    sim_now = Simulation(blocks, Parameters(**NUMERICS, strain_rate_measure="face"), wall=False)
+    sim_now = Simulation(blocks, Parameters(**NUMERICS, strain_rate_measure=measure), wall=False)
     sim_now.update_springs(fast, 1e-12)
     sim_now.update_springs(slow, 1e-12)
     np.testing.assert_allclose(sim_now.rate_t, 1.0e3, rtol=1e-9)
@@ -251,3 +254,27 @@ def test_measures_are_zero_in_rigid_rotation(measure):
         sim.update_springs(v, dt)
     strength_gain = (1.0 + max(sim.rate_t.max(), sim.rate_c.max())) ** (1 / 3) - 1.0
     assert strength_gain < 2.8e-12  # measured <= 1.8e-12 (principal), 0 (spring)
+
+
+def test_principal_rate_bounds_hold_for_the_computed_eigenvalues():
+    """The principal measure skips a face when max(λ1, 0) and λ1 − λ3 cannot exceed the
+    remembered rates; that is exact only if the bounds hold for the *computed* eigenvalues,
+    rounding included: checked on random symmetric tensors over twelve decades, isotropic
+    and nearly isotropic ones, and a large trace on a small deviator."""
+    from cdem.sim.kernels import extreme_eigenvalues, principal_rate_bounds
+
+    rng = np.random.default_rng(7)
+    cases = []
+    for scale in 10.0 ** np.arange(-3, 9):
+        cases += list(scale * rng.standard_normal((200, 6)))
+    for q in (1.0, -2.0e5, 3.0e4):
+        cases += [np.array([q, q, q, 0.0, 0.0, 0.0])]  # isotropic (the closed form's degenerate branch)
+        cases += list(np.array([q, q, q, 0, 0, 0]) + q * 1e-9 * rng.standard_normal((50, 6)))
+    cases += list(np.array([1e6, 1e6, 1e6, 0, 0, 0]) + rng.standard_normal((50, 6)))
+    for d00, d11, d22, d01, d02, d12 in cases:
+        l1, l3 = extreme_eigenvalues(d00, d11, d22, d01, d02, d12)
+        bound_t, bound_c = principal_rate_bounds(d00, d11, d22, d01, d02, d12)
+        assert max(l1, 0.0) <= bound_t and l1 - l3 <= bound_c
+        # and not vacuous: λ1 − λ3 of a deviator of norm √6 p is at least 3p, so 4p is within 4/3 of it
+        if bound_c > 1e-6 * abs(l1):  # (where the deviator is not lost in the trace's rounding)
+            assert bound_c <= 4.0 / 3.0 * (l1 - l3) * (1.0 + 1e-9)

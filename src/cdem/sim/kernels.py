@@ -597,6 +597,18 @@ def extreme_eigenvalues(d00, d11, d22, d01, d02, d12):
     return q + 2.0 * p * math.cos(phi), q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
 
 
+@nb.njit(inline="always", cache=True)
+def principal_rate_bounds(d00, d11, d22, d01, d02, d12):
+    """Upper bounds of max(λ1, 0) and λ1 − λ3 of a symmetric 3×3 tensor as
+    :func:`extreme_eigenvalues` computes them: λ1 = q + 2p cos φ ≤ q + 2p and
+    λ3 ≥ q − 2p, and rounding is monotone, so the bounds hold for the computed values."""
+    q = (d00 + d11 + d22) / 3.0
+    p1 = d01 * d01 + d02 * d02 + d12 * d12
+    p2 = (d00 - q) ** 2 + (d11 - q) ** 2 + (d22 - q) ** 2 + 2.0 * p1
+    p = math.sqrt(p2 / 6.0)
+    return max(q + 2.0 * p, 0.0), (q + 2.0 * p) - (q - 2.0 * p)
+
+
 @nb.njit(**JIT)
 def interface_strain_rates(x, v, grad, normal, face_tets, geom, st, measure, running_max, grad_v, face_live):
     """Tensile and shear strain rates ε̇, γ̇ (1/s) of eq. (5) at every interface, by ``measure``:
@@ -615,7 +627,10 @@ def interface_strain_rates(x, v, grad, normal, face_tets, geom, st, measure, run
     so every measure is zero in a rigid motion.
 
     Only springs still undamaged (no softening started) are updated: ``running_max``
-    keeps the largest rate seen so far, otherwise the current rate is stored.  A face
+    keeps the largest rate seen so far, otherwise the current rate is stored.  With
+    ``running_max`` the principal measure skips a face whose rates cannot exceed its
+    undamaged springs' remembered ones (:func:`principal_rate_bounds`): the same result
+    without the eigenvalues' trigonometry.  A face
     none of whose springs can use a rate any more is skipped; ``face_live`` records which
     faces are live, so that the next step's :func:`block_velocity_gradients` (``grad_v``,
     the blocks' L of this step) skips the blocks that only border dead faces.
@@ -652,6 +667,17 @@ def interface_strain_rates(x, v, grad, normal, face_tets, geom, st, measure, run
                 et = max(dnn, 0.0)
                 gt = 2.0 * math.sqrt(tx * tx + ty * ty + tz * tz)
             else:
+                if running_max:  # skip the eigenvalues where no remembered rate can rise
+                    floor_t = math.inf
+                    floor_c = math.inf
+                    for i in range(3):
+                        if softening_t[3 * f + i] == 0:
+                            floor_t = min(floor_t, rate_t[3 * f + i])
+                        if softening_c[3 * f + i] == 0:
+                            floor_c = min(floor_c, rate_c[3 * f + i])
+                    bound_t, bound_c = principal_rate_bounds(d00, d11, d22, d01, d02, d12)
+                    if bound_t <= floor_t and bound_c <= floor_c:
+                        continue
                 l1, l3 = extreme_eigenvalues(d00, d11, d22, d01, d02, d12)
                 et = max(l1, 0.0)
                 gt = l1 - l3
