@@ -57,6 +57,9 @@ s2_reference_members: [0]
 # take that stage's kept record of the same run (checked against the member's settings,
 # its origin kept in record_reused_from) instead of running it again.
 s2_reuse: [ref80k]
+# s1b_reuse: [ref11k] does the same for S1b: its mesh and numerics are ref11k's (ref11k
+# also sets mesh.gmsh_seed: 0, today's value, which the reused record must have too).
+s1b_reuse: [ref11k]
 
 # Candidate factors of section 1: full factorial 4 x 2 x 7 x 2 = 112 candidates,
 # 56 run settings (the fragment rule is post-processing).

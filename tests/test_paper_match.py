@@ -574,6 +574,89 @@ def test_s1b_runs_the_s1a_selection_and_today_from_the_kept_table(tmp_path):
     assert "--stage s1b" in proc.stdout
 
 
+def test_reuse_sets_add_the_keys_only_the_source_stage_sets_at_todays_values(tmp_path):
+    """A kept record of a refinement stage stands for a run of S1b or an S2 member only if
+    it also has today's value of every key the source sets and the stage leaves alone."""
+    today = load_config(str(REPO / "config" / "config.yaml"), ())
+    study = dict(
+        STUDY,
+        mesh={
+            "s1b": ["mesh.element_size=0.0006", "mesh.seed=0"],
+            "ref11k": ["mesh.element_size=0.0006", "mesh.seed=0", "mesh.gmsh_seed=0"],
+        },
+        s1b_reuse=["ref11k"],
+    )
+    assert pm.reuse_sources(study, "s1b") == ["ref11k"] and pm.reuse_sources(study, "s1a") == []
+    assert pm.reuse_sources(STUDY, "s2m1") == STUDY["s2_reuse"]
+    assert pm.reuse_sets(study, "ref11k", "s1b", today) == [
+        "mesh.element_size=0.0006",
+        "mesh.seed=0",
+        f"mesh.gmsh_seed={json.dumps(today['mesh']['gmsh_seed'])}",
+    ]
+    study["mesh"]["ref11k"] = [*study["mesh"]["ref11k"], "mesh.no_such_key=1"]
+    with pytest.raises(pm.EnsembleInputError, match="mesh.no_such_key"):
+        pm.reuse_sets(study, "ref11k", "s1b", today)
+    bad = REPO / "config" / "paper_match.yaml"
+    text = bad.read_text().replace("s1b_reuse: [ref11k]", "s1b_reuse: [s1a]")
+    assert text != bad.read_text()
+    tmp = tmp_path / "paper_match.yaml"
+    tmp.write_text(text)
+    with pytest.raises(pm.EnsembleInputError, match="s1b_reuse"):
+        pm.load_paper_match_config(tmp, [25, 50, 75, 100, 125, 150])
+
+
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+def test_s1b_reuses_the_kept_ref11k_records_of_the_same_run(tmp_path):
+    """With s1b_reuse: [ref11k], S1b takes the kept ref11k record of the same run (same mesh
+    and numerics) instead of running it again; a record whose mesh had another gmsh seed
+    (a key S1b leaves at today's value), a diverged one and the velocities ref11k did not
+    run are run."""
+    import pandas as pd
+    from test_summary_figures import make_fragments, make_run
+
+    from cdem.studies import records as rec
+
+    repo, kept = _clone_with_kept_gates(tmp_path)
+    chosen = ["centroid-max-rel0.05-2of3", "face-max-cd0-all3"]
+    names = [c.name for c in pm.candidates(STUDY["factors"])]
+    pd.DataFrame({"candidate": names, "selected": [int(n in chosen) for n in names]}).to_csv(
+        kept / "table.csv", index=False
+    )
+    assert STUDY["s1b_reuse"] == ["ref11k"]
+    ref11k = kept.parent / "ref11k"
+    settings = {c.dynamic: c for c in pm.candidates(STUDY["factors"])}
+
+    def record(setting, v, extra=()):
+        sets = [*STUDY["mesh"]["ref11k"], *settings[setting].run_sets(), f"scene.velocities=[{v}]", *extra]
+        run_cfg = load_config(REPO / "config" / "config.yaml", sets)
+        run = make_run(tmp_path / f"run_{setting}_{v}.nc", float(v), cfg=run_cfg)
+        frags = {
+            r: make_fragments(tmp_path / f"f_{setting}_{v}_{r}.nc", float(v), cfg=run_cfg, rule=r)
+            for r in pm.FRAGMENT_RULES
+        }
+        (ref11k / setting).mkdir(parents=True, exist_ok=True)
+        rec.write_record(
+            rec.run_record(run, frags, dict(stage="ref11k", setting=setting, velocity=v)), ref11k / setting / f"v{v}.nc"
+        )
+
+    for v in (25, 50, 100):
+        record("centroid-max-rel0.05", v)
+    record("face-max-cd0", 25, extra=["mesh.gmsh_seed=5"])  # another mesh topology
+    rec.write_record(
+        rec.diverged_record(dict(stage="ref11k", setting="face-max-cd0", velocity=50), 50.0, {"message": "x"}),
+        ref11k / "face-max-cd0" / "v50.nc",
+    )
+    proc, counts = clone_dry_run(repo, "paper_match_s1b")
+    assert counts["paper_match_reuse"] == 3
+    assert counts["paper_match_run"] == 3 * 6 - 3  # (2 chosen + today's) x 6 velocities
+    out = proc.stdout
+    for v in (25, 50, 100):
+        assert f"reused/s1b/centroid-max-rel0.05/v{v}.nc" in out
+        assert f"s1b/runs/centroid-max-rel0.05/v{v}.nc" not in out
+    assert "s1b/runs/face-max-cd0/v25.nc" in out and "s1b/runs/face-max-cd0/v50.nc" in out
+    assert "--stage s1b --expect" in out and "mesh.gmsh_seed=0" in out  # the reuse job checks it again
+
+
 def test_stage_candidates_from_the_previous_table():
     import pandas as pd
 

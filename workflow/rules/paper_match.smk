@@ -389,11 +389,11 @@ rule paper_match_crosscheck:
 
 
 rule paper_match_reuse:
-    # an S2 member's record from the kept record of the same run in a stage of s2_reuse
-    # (checked against the member's mesh, numerics and setting; its origin kept in
-    # record_reused_from), kept like a record of the member's own run
+    # an S2 member's (S1b's) record from the kept record of the same run in a stage of
+    # s2_reuse (s1b_reuse), checked against the stage's mesh, numerics and setting; its
+    # origin kept in record_reused_from; kept like a record of the stage's own run
     wildcard_constraints:
-        stage=f"{_pm.S2_MEMBER_PREFIX}[0-9]+",
+        stage=f"{_pm.S2_MEMBER_PREFIX}[0-9]+|s1b",
     input:
         unpack(pm_reuse_inputs),
     output:

@@ -57,8 +57,8 @@ PM_DOC = os.path.join("docs", "paper_match.md")
 # run files are not kept
 PM_CROSSCHECK = res("paper_match", "crosscheck", "{stage}", "{setting}", "v{velocity}.nc")
 PM_CROSSCHECK_KEPT = os.path.join("docs", "paper_match", "crosscheck", "{stage}", "{setting}", "v{velocity}.nc")
-# an S2 member's record made from the kept record of the same run in an earlier stage
-# (config s2_reuse: the refinement stage whose mesh and numerics are the member's)
+# an S2 member's or S1b's record made from the kept record of the same run in an earlier
+# stage (config s2_reuse, s1b_reuse: the refinement stage whose mesh and numerics are its)
 PM_REUSED = res("paper_match", "reused", "{stage}", "{setting}", "v{velocity}.nc")
 PM_S1A_GATE_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "gates", "{level}.json")
 PM_S1A_A3_KEPT = os.path.join(PM_KEPT_DIR, "s1a", "a3.xml")
@@ -168,19 +168,26 @@ def pm_expect_arg(stage, setting):
     return "--expect " + " ".join(shlex.quote(s) for s in pm_run_settings(stage, setting))
 
 
+def pm_reuse_sets(source, stage, setting):
+    """The settings a kept record of ``source`` must meet to stand for the run of
+    ``setting`` in ``stage``: the stage's mesh and numerics, the keys only ``source`` sets
+    at today's values (cdem.studies.paper_match.reuse_sets), the setting's factors."""
+    return _pm.reuse_sets(PM, source, stage, CDEM_CONFIG) + PM_SETTINGS[setting].run_sets()
+
+
 @functools.lru_cache(maxsize=None)
 def pm_reuse_stage(stage, setting, velocity):
-    """The stage in ``s2_reuse`` whose kept record is the same run as S2 member ``stage``'s
-    (setting, velocity): its run's config meets the member's mesh and numerics and the
-    setting's factors (cdem.studies.records.reusable), or None.  Cached: each record is
+    """The refinement stage (``s2_reuse`` for an S2 member, ``s1b_reuse`` for S1b) whose
+    kept record is the same run as ``stage``'s (setting, velocity): its run's config meets
+    :func:`pm_reuse_sets` (cdem.studies.records.reusable), or None.  Cached: each record is
     read once per DAG, however many inputs ask for it."""
-    if not stage.startswith(_pm.S2_MEMBER_PREFIX) or setting not in PM_SETTINGS:
+    if setting not in PM_SETTINGS:
         return None
-    sets = pm_run_settings(stage, setting)
-    for source in PM["s2_reuse"]:
+    for source in _pm.reuse_sources(PM, stage):
         if velocity not in pm_velocity_labels(source):
             continue
-        if _records.reusable(PM_KEPT.format(stage=source, setting=setting, velocity=velocity), sets):
+        kept = PM_KEPT.format(stage=source, setting=setting, velocity=velocity)
+        if _records.reusable(kept, pm_reuse_sets(source, stage, setting)):
             return source
     return None
 
@@ -241,13 +248,17 @@ def pm_reuse_inputs(wildcards):
     source = pm_reuse_source(wildcards.stage, wildcards.setting, wildcards.velocity)
     if source is None:
         raise WorkflowError(
-            f"no kept record of an s2_reuse stage is the same run as {wildcards.stage}/{wildcards.setting}/"
-            f"v{wildcards.velocity}")
+            f"no kept record of an s2_reuse/s1b_reuse stage is the same run as {wildcards.stage}/"
+            f"{wildcards.setting}/v{wildcards.velocity}")
     return {"record": source}
 
 
 def pm_reuse_expect(wildcards):
-    return pm_expect_arg(wildcards.stage, wildcards.setting)
+    import shlex
+
+    source = pm_reuse_stage(wildcards.stage, wildcards.setting, wildcards.velocity)
+    sets = pm_reuse_sets(source, wildcards.stage, wildcards.setting)
+    return "--expect " + " ".join(shlex.quote(s) for s in sets)
 
 
 def pm_records_of(wildcards, every=False):

@@ -213,6 +213,7 @@ def load_paper_match_config(path, study_velocities=None):
         "s2_members",
         "s2_min_members",
         "s2_reuse",
+        "s1b_reuse",
         "s2_velocities",
         "s2_reference_members",
         "factors",
@@ -286,12 +287,14 @@ def load_paper_match_config(path, study_velocities=None):
         raise EnsembleInputError(
             f"{path}: s2_min_members = {min_members!r}: must be an integer in [1, number of S2 members]"
         )
-    reuse = data.get("s2_reuse") or []
-    if not isinstance(reuse, list) or not all(r in REFINEMENT_STAGES for r in reuse):
-        raise EnsembleInputError(
-            f"{path}: s2_reuse = {reuse!r}: must list refinement stages ({', '.join(REFINEMENT_STAGES)}) whose "
-            "kept records an S2 member's run may stand on when it is the same run"
-        )
+    reuse = {key: data.get(key) or [] for key in ("s2_reuse", "s1b_reuse")}
+    for key, sources in reuse.items():
+        if not isinstance(sources, list) or not all(r in REFINEMENT_STAGES for r in sources):
+            raise EnsembleInputError(
+                f"{path}: {key} = {sources!r}: must list refinement stages ({', '.join(REFINEMENT_STAGES)}) whose "
+                f"kept records a run of {'an S2 member' if key == 's2_reuse' else 'S1b'} may stand on when it is "
+                "the same run"
+            )
     s2_velocities = _calibration_subset(path, "s2_velocities", data, velocities, velocities)
     reference = data.get("s2_reference_members", list(range(len(members))))
     if (
@@ -365,7 +368,8 @@ def load_paper_match_config(path, study_velocities=None):
         mesh=mesh,
         s2_members=members,
         s2_min_members=min_members,
-        s2_reuse=list(reuse),
+        s2_reuse=list(reuse["s2_reuse"]),
+        s1b_reuse=list(reuse["s1b_reuse"]),
         s2_velocities=[v for v in velocities if any(abs(w - v) < 1e-9 for w in s2_velocities)],
         s2_reference_members=sorted(reference),
         factors=out_factors,
@@ -395,6 +399,38 @@ def stage_sets(study, stage):
         k = int(stage[len(S2_MEMBER_PREFIX) :])
         return list(study["mesh"]["s2"]) + list(study["s2_members"][k])
     return list(study["mesh"][stage])
+
+
+def reuse_sources(study, stage):
+    """The refinement stages whose kept records a run of ``stage`` may stand on when it is
+    the same run: ``s2_reuse`` for an S2 member, ``s1b_reuse`` for S1b, else none."""
+    if stage.startswith(S2_MEMBER_PREFIX):
+        return list(study.get("s2_reuse", []))
+    if stage == "s1b":
+        return list(study.get("s1b_reuse", []))
+    return []
+
+
+def reuse_sets(study, source, stage, today_cfg):
+    """The ``section.key=value`` settings a kept record of ``source`` must meet to stand for
+    a run of ``stage``: the stage's own, and every key that ``source`` sets and ``stage``
+    does not at its value in today's resolved config (``today_cfg``), which the run of
+    ``stage`` takes.  Without the second part a record made with, say, another
+    ``mesh.gmsh_seed`` would pass for a stage that leaves that key at its default."""
+    from cdem.post.summary import _flatten
+
+    today_flat = _flatten(today_cfg)
+    own = stage_sets(study, stage)
+    keys = {item.partition("=")[0] for item in own}
+    extra = []
+    for item in stage_sets(study, source):
+        key = item.partition("=")[0]
+        if key not in keys:
+            if key not in today_flat:
+                raise EnsembleInputError(f"{key}: set by stage {source}, but not a key of today's config")
+            extra.append(f"{key}={json.dumps(today_flat[key])}")
+            keys.add(key)
+    return own + extra
 
 
 def stage_velocities(study, stage):
