@@ -100,6 +100,17 @@ def test_records_that_cannot_make_one_summary_are_refused(study, tmp_path):
     )
     with pytest.raises(rec.RecordError, match="odd.nc: config differs.*local_damping"):
         rec.summary_from_records([records[0], odd], RULES[0], paths=["first.nc", "odd.nc"])
+    # a run whose config had another fragment rule is the same run: records keep both
+    # rules, so it joins the others (a study's default rule may change between its runs)
+    rule_cfg = _cfg(50.0, fragment_rule=RULES[1])
+    same = rec.run_record(
+        make_run(tmp_path / "rule.nc", 50.0, cfg=rule_cfg),
+        {r: make_fragments(tmp_path / f"rf_{r}.nc", 50.0, cfg=rule_cfg, rule=r) for r in RULES},
+        dict(setting="face-max-cd0"),
+    )
+    joined = rec.summary_from_records([*records, same], RULES[0])
+    assert list(joined["impact_velocity"].values) == [25.0, 50.0, 100.0, 150.0]
+    assert joined.attrs["fragment_rule"] == RULES[0]
     with pytest.raises(rec.RecordError, match="fragments made with rule"):
         rec.run_record(runs[25.0], {RULES[1]: frags[25.0][RULES[0]]}, dict(setting="x"))
     moved = records[1].copy()

@@ -258,9 +258,10 @@ def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
     was written are filled with their defaults, as :func:`cdem.post.summary.build_summary`
     does (named in ``config_filled_defaults``).  Raises :class:`RecordError` when two
     records share a velocity, a record lacks the rule, the records' configs differ in
-    more than the velocity, or their meshes differ in size."""
+    more than the velocity (and the post-processing keys, which leave the run as it is),
+    or their meshes differ in size."""
     from cdem.io import provenance_attrs
-    from cdem.post.summary import _config, _config_differences, _without_velocities
+    from cdem.post.summary import _config, _config_differences, _without_post, _without_velocities
 
     paths = list(paths) if paths is not None else [f"record {i}" for i in range(len(records))]
     if not records:
@@ -278,7 +279,9 @@ def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
     for path, r, cfg in zip(paths, records, configs):
         if rule not in list(r["fragment_rule"].values):
             raise RecordError(f"{path}: no values for fragment rule {rule!r} (has {list(r['fragment_rule'].values)})")
-        diff = _config_differences(_without_velocities(cfg0), _without_velocities(cfg))
+        # a post-processing key (the run's own fragment rule) does not change the run: a
+        # record keeps both rules, and the summary takes ``rule`` below
+        diff = _config_differences(_without_post(_without_velocities(cfg0)), _without_post(_without_velocities(cfg)))
         if diff:
             raise RecordError(f"{path}: config differs from {paths[0]} in more than the velocity: " + "; ".join(diff))
         n = _n_tets(r)
