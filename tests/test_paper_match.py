@@ -609,8 +609,8 @@ def test_reuse_sets_add_the_keys_only_the_source_stage_sets_at_todays_values(tmp
 def test_s1b_reuses_the_kept_ref11k_records_of_the_same_run(tmp_path):
     """With s1b_reuse: [ref11k], S1b takes the kept ref11k record of the same run (same mesh
     and numerics) instead of running it again; a record whose mesh had another gmsh seed
-    (a key S1b leaves at today's value), a diverged one and the velocities ref11k did not
-    run are run."""
+    (a key S1b leaves at today's value), one made with another material (a key neither
+    stage sets), a diverged one and the velocities ref11k did not run are run."""
     import pandas as pd
     from test_summary_figures import make_fragments, make_run
 
@@ -642,6 +642,7 @@ def test_s1b_reuses_the_kept_ref11k_records_of_the_same_run(tmp_path):
     for v in (25, 50, 100):
         record("centroid-max-rel0.05", v)
     record("face-max-cd0", 25, extra=["mesh.gmsh_seed=5"])  # another mesh topology
+    record("face-max-cd0", 100, extra=["material.cohesion=30e6"])  # a key no stage sets
     rec.write_record(
         rec.diverged_record(dict(stage="ref11k", setting="face-max-cd0", velocity=50), 50.0, {"message": "x"}),
         ref11k / "face-max-cd0" / "v50.nc",
@@ -653,7 +654,8 @@ def test_s1b_reuses_the_kept_ref11k_records_of_the_same_run(tmp_path):
     for v in (25, 50, 100):
         assert f"reused/s1b/centroid-max-rel0.05/v{v}.nc" in out
         assert f"s1b/runs/centroid-max-rel0.05/v{v}.nc" not in out
-    assert "s1b/runs/face-max-cd0/v25.nc" in out and "s1b/runs/face-max-cd0/v50.nc" in out
+    for v in (25, 50, 100):
+        assert f"s1b/runs/face-max-cd0/v{v}.nc" in out
     assert "--stage s1b --expect" in out and "mesh.gmsh_seed=0" in out  # the reuse job checks it again
 
 

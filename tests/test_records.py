@@ -232,6 +232,16 @@ def test_a_record_reused_in_another_stage_is_checked_and_says_where_it_came_from
     assert rec.reusable(path, sets)
     assert not rec.reusable(path, ["mesh.element_size=0.001"])
     assert not rec.reusable(tmp_path / "missing.nc", sets)
+    # with the resolved config of the new place's run: every key compared, velocities and
+    # post-processing keys aside
+    from cdem.config import load_config
+
+    run_cfg = load_config(None, ["scene.velocities=[25]", "numerics.fragment_rule=two_of_three_broken"])
+    assert rec.reusable(path, sets, run_cfg)
+    other = load_config(None, ["material.cohesion=30e6"])
+    assert not rec.reusable(path, sets, other)
+    with pytest.raises(rec.RecordError, match=r"not the same run.*material\.cohesion: 36000000\.0 vs 30000000\.0"):
+        rec.check_reusable(rec.read_record(path), path, sets, other)
     src = rec.read_record(path)
     r = rec.reused_record(src, path, "s2m0", sets)
     assert r.attrs["record_stage"] == "s2m0"

@@ -175,19 +175,28 @@ def pm_reuse_sets(source, stage, setting):
     return _pm.reuse_sets(PM, source, stage, CDEM_CONFIG) + PM_SETTINGS[setting].run_sets()
 
 
+def pm_run_config(stage, setting):
+    """The resolved config of a run of ``setting`` in ``stage`` (velocity aside): today's,
+    the stage's mesh and numerics, the setting's factors, as `cdem run` resolves it."""
+    today = [f"{section}.{key}={json.dumps(value)}" for section, values in CDEM_CONFIG.items()
+             for key, value in values.items()]
+    return cdem.config.load_config(None, today + pm_run_settings(stage, setting))
+
+
 @functools.lru_cache(maxsize=None)
 def pm_reuse_stage(stage, setting, velocity):
     """The refinement stage (``s2_reuse`` for an S2 member, ``s1b_reuse`` for S1b) whose
     kept record is the same run as ``stage``'s (setting, velocity): its run's config meets
     :func:`pm_reuse_sets` (cdem.studies.records.reusable), or None.  Cached: each record is
-    read once per DAG, however many inputs ask for it."""
+    read once per DAG, however many inputs ask for it.  The record's whole run config must
+    also be :func:`pm_run_config`'s (velocities and post-processing keys aside)."""
     if setting not in PM_SETTINGS:
         return None
     for source in _pm.reuse_sources(PM, stage):
         if velocity not in pm_velocity_labels(source):
             continue
         kept = PM_KEPT.format(stage=source, setting=setting, velocity=velocity)
-        if _records.reusable(kept, pm_reuse_sets(source, stage, setting)):
+        if _records.reusable(kept, pm_reuse_sets(source, stage, setting), pm_run_config(stage, setting)):
             return source
     return None
 

@@ -214,22 +214,33 @@ def check_record(record, path, expect_sets=(), expect_keys=None):
             )
 
 
-def check_reusable(record, path, expect_sets):
+def check_reusable(record, path, expect_sets, expect_config=None):
     """Refuse an earlier stage's record as the run of a place with the settings
-    ``expect_sets``: a diverged record (it keeps no config to compare), or one whose run's
-    config misses a setting (:func:`check_record`, naming the key)."""
+    ``expect_sets``: a diverged record (it keeps no config to compare), one whose run's
+    config misses a setting (:func:`check_record`, naming the key), or, given the resolved
+    config of the place's run (``expect_config``), one whose run's config differs from it
+    in any key but the velocities and the post-processing keys (naming the keys)."""
+    from cdem.post.summary import _config, _config_differences, _without_post, _without_velocities
+
     if is_diverged(record):
         raise RecordError(f"{path}: a diverged record keeps no config to compare: run the stage's own run")
     check_record(record, path, expect_sets)
+    if expect_config is not None:
+        diff = _config_differences(
+            _without_post(_without_velocities(_config(record, path))),
+            _without_post(_without_velocities(expect_config)),
+        )
+        if diff:
+            raise RecordError(f"{path}: not the same run (the record's value vs the run's): " + "; ".join(diff))
 
 
-def reusable(path, expect_sets) -> bool:
+def reusable(path, expect_sets, expect_config=None) -> bool:
     """Whether the kept record ``path`` of an earlier stage exists and passes
     :func:`check_reusable`."""
     if not Path(path).is_file():
         return False
     try:
-        check_reusable(read_record(path), path, expect_sets)
+        check_reusable(read_record(path), path, expect_sets, expect_config)
     except (RecordError, ValueError, OSError):
         return False
     return True
