@@ -9,6 +9,7 @@ from cdem.mesh import box_mesh, sphere_mesh
 from cdem.sim import kernels
 from cdem.sim.solver import Parameters, Simulation, SimulationDiverged, impact_simulation
 from cdem.sim.topology import build_blocks
+from cdem.studies.paper_match import TODAY
 
 # the numerics the physics below depends on, pinned (the defaults may change)
 NUMERICS = dict(time_step_method="bound", time_step_factor=0.5)
@@ -229,12 +230,15 @@ def test_slow_drift_is_detected(coarse_sphere):
     """1.4x the critical step drifts (residual ~20 % of E0 in 5 µs) without blowing up;
     the residual check stops it."""
     blocks = build_blocks(*coarse_sphere)
-    dt = 1.4 * Simulation(blocks, Parameters(**NUMERICS)).dt_critical
-    lenient = Simulation(blocks, Parameters(**NUMERICS, max_energy_residual=1e9), dt=dt)
+    # today's model, with which the drift was measured (with face-max-rel0.05 the same step
+    # stayed within 0.21 % of E0 over the 5 us, 2026-12-23)
+    model = {**NUMERICS, **{k: v for k, v in TODAY.items() if k != "fragment_rule"}}
+    dt = 1.4 * Simulation(blocks, Parameters(**model)).dt_critical
+    lenient = Simulation(blocks, Parameters(**model, max_energy_residual=1e9), dt=dt)
     lenient.v[2] = -25.0
     hist = lenient.run(5e-6, 0.5e-6)  # no blow-up: the energy stays below 10 E0 ...
     assert np.abs(hist["energy_residual"]).max() > 0.05 * lenient.initial_kinetic_energy  # ... but drifts
-    sim = Simulation(blocks, Parameters(**NUMERICS), dt=dt)
+    sim = Simulation(blocks, Parameters(**model), dt=dt)
     sim.v[2] = -25.0
     with pytest.raises(
         SimulationDiverged, match=r"energy residual .*numerics\.max_energy_residual = 0\.05.*1\.4 x the critical"
@@ -281,13 +285,23 @@ def test_small_strain_blocks_fail_in_rotation_and_agree_when_small():
     assert w_lin.sum() == pytest.approx(w_obj.sum(), rel=1e-5)
 
 
-def test_cohesive_zone_is_reported_and_under_resolution_warned(tmp_path, capsys):
+def test_cohesive_zone_is_reported_and_under_resolution_warned(tmp_path, caplog):
+    import logging
+
     from cdem.api import make_mesh, simulate_file
     from cdem.config import load_config
 
-    cfg = load_config(None, ["mesh.element_size=3e-3", "scene.duration=6e-6", "scene.output_interval=1e-6"])
+    sets = ["mesh.element_size=3e-3", "scene.duration=6e-6", "scene.output_interval=1e-6"]
+    cfg = load_config(None, sets)
     make_mesh(cfg, tmp_path / "mesh.nc")
-    ds = simulate_file(cfg, tmp_path / "mesh.nc", 150.0, tmp_path / "run.nc", progress=False)
+
+    def warned(run_cfg, name):
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="cdem.sim.run"):
+            ds = simulate_file(run_cfg, tmp_path / "mesh.nc", 150.0, tmp_path / name, progress=False)
+        return ds, any("under-resolved" in r.getMessage() for r in caplog.records)
+
+    ds, warning = warned(cfg, "run.nc")
     p = Parameters(**NUMERICS)
     static = p.youngs_modulus * p.tensile_fracture_energy / p.tensile_strength**2  # Hillerborg length, 41.7 mm
     assert float(ds.cohesive_zone_length_static) == pytest.approx(static) and static == pytest.approx(0.04167, rel=1e-3)
@@ -295,5 +309,7 @@ def test_cohesive_zone_is_reported_and_under_resolution_warned(tmp_path, capsys)
     assert 0 < float(ds.cohesive_zone_length) < static
     resolution = float(ds.cohesive_zone_resolution)
     assert resolution == pytest.approx(float(ds.cohesive_zone_length) / float(ds.element_length))
-    err = capsys.readouterr().err
-    assert ("under-resolved" in err) == (resolution < 1.0)
+    assert warning == (resolution < 1.0)
+    # Gft 100x lower: a static zone of 0.42 mm on 3 mm elements, warned whatever the model
+    weak, warning = warned(load_config(None, [*sets, "material.tensile_fracture_energy=1.0"]), "weak.nc")
+    assert float(weak.cohesive_zone_resolution) < 0.2 and warning

@@ -20,8 +20,16 @@ TETS = np.array([[0, 2, 1, 3], [0, 1, 2, 4]])
 
 def two_blocks(**kw):
     blocks = build_blocks(POINTS, TETS)
-    # the numerics pinned (the springs are driven explicitly; only the critical step is computed)
-    params = Parameters(local_damping=0.0, time_step_method="bound", time_step_factor=0.5, **kw)
+    # the numerics pinned (the springs are driven explicitly; only the critical step is computed),
+    # and eq. (5)'s rate as the spring's own opening rate over L, whatever the defaults
+    pinned = dict(
+        local_damping=0.0,
+        time_step_method="bound",
+        time_step_factor=0.5,
+        strain_rate_measure="spring",
+        strain_rate_memory="current",
+    )
+    params = Parameters(**{**pinned, **kw})
     return blocks, Simulation(blocks, params, wall=False)
 
 

@@ -163,7 +163,9 @@ def test_running_max_keeps_the_largest_rate_while_undamaged(measure):
     sim.update_springs(fast, 1e-12)
     sim.update_springs(slow, 1e-12)
     np.testing.assert_allclose(sim.rate_t, 3.0e4, rtol=1e-9)
-    sim_now = Simulation(blocks, Parameters(**NUMERICS, strain_rate_measure=measure), wall=False)
+    sim_now = Simulation(
+        blocks, Parameters(**NUMERICS, strain_rate_measure=measure, strain_rate_memory="current"), wall=False
+    )
     sim_now.update_springs(fast, 1e-12)
     sim_now.update_springs(slow, 1e-12)
     np.testing.assert_allclose(sim_now.rate_t, 1.0e3, rtol=1e-9)

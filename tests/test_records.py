@@ -182,7 +182,7 @@ def test_peak_strength_gains_of_a_run(tmp_path):
     from cdem.cli import main
 
     frag = tmp_path / "frag.nc"
-    assert main(["fragments", str(rate), "-o", str(frag)]) == 0
+    assert main(["fragments", str(rate), "--rule", "any_spring_intact", "-o", str(frag)]) == 0
     r = rec.run_record(rate, {"any_spring_intact": frag}, dict(setting="spring-current-cl0.05"))
     assert float(r["peak_tensile_gain_median"]) == float(ds["peak_tensile_gain_median"])
     assert r["peak_tensile_gain_median"].attrs["units"] == "1"
@@ -196,8 +196,9 @@ def test_a_stale_or_misplaced_record_is_refused(study):
     )
     with pytest.raises(rec.RecordError, match="stale.nc: mesh.element_size = 0.0006.*sets 0.001"):
         rec.check_record(r, "stale.nc", ["mesh.element_size=0.001"])
+    assert json.loads(r.attrs["config"])["numerics"]["strain_rate_measure"] != "centroid"
     with pytest.raises(rec.RecordError, match="numerics.strain_rate_measure"):
-        rec.check_record(r, "stale.nc", ["numerics.strain_rate_measure=face"])
+        rec.check_record(r, "stale.nc", ["numerics.strain_rate_measure=centroid"])
     with pytest.raises(rec.RecordError, match="a record of setting 'face-max-cd0', expected 'x'"):
         rec.check_record(r, "moved.nc", (), {"setting": "x"})
     with pytest.raises(rec.RecordError, match="a record of velocity"):

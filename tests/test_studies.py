@@ -13,8 +13,11 @@ import xarray as xr
 from cdem.config import load_config
 from cdem.mesh import sphere_mesh
 from cdem.studies import common, convergence, stability
+from cdem.studies.paper_match import TODAY
 
 REPO = Path(__file__).resolve().parents[1]
+#: today's model (the rate law, its memory and the damping the committed maps ran with)
+TODAYS_MODEL = [f"numerics.{key}={value}" for key, value in TODAY.items()]
 
 
 def test_relative_and_absolute_errors():
@@ -182,7 +185,8 @@ def test_the_stability_maps_sentence():
     Recomputed here: the cells on both sides of each boundary."""
     stab = stability.load_stability_config(REPO / "config" / "stability.yaml")
     points, tets, _ = sphere_mesh(0.010, target_tets=stab["target_tets"])
-    cfg = load_config(None, ["numerics.time_step_method=bound"])
+    # the model the map was run with (2026-12-18), whatever the defaults become
+    cfg = load_config(None, ["numerics.time_step_method=bound", *TODAYS_MODEL])
     expected = {
         (1.0, 25.0): {1.0: 1, 1.05: 0},
         (1.0, 150.0): {1.0: 1, 1.05: 1, 1.1: 0},
