@@ -71,8 +71,8 @@ def cmd_mesh(args):
 
 
 def cmd_run(args):
-    from .api import simulate_file
     from .io import CdemInputError
+    from .runcache import simulate_cached
 
     cfg = _config(args)
     if not (args.velocity > 0 and math.isfinite(args.velocity)):
@@ -83,7 +83,7 @@ def cmd_run(args):
         raise CdemInputError(f"{args.mesh}: no such mesh file")
     _check_output(args.output)
     _threads(args.threads)
-    ds = simulate_file(cfg, args.mesh, args.velocity, args.output, progress=not args.quiet)
+    ds, cached = simulate_cached(cfg, args.mesh, args.velocity, args.output, progress=not args.quiet)
     _report_threads()
     e0 = float(ds.initial_kinetic_energy)
     print(
@@ -93,6 +93,8 @@ def cmd_run(args):
         f"{100 * float(abs(ds.energy_residual).max()) / e0:.3f} % of E0",
         file=sys.stderr,
     )
+    if cached is not None:
+        print(f"  a copy of {cached} (CDEM_RUN_CACHE): nothing simulated, the wall time is that run's", file=sys.stderr)
 
 
 def cmd_fragments(args):

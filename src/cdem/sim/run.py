@@ -293,6 +293,17 @@ def cohesive_zone(sim) -> dict:
     }
 
 
+def warn_under_resolved(ds) -> None:
+    """Warn when the run's cohesive zone is shorter than its elements (:func:`cohesive_zone`)."""
+    resolution = float(ds.cohesive_zone_resolution)
+    if resolution < 1.0:
+        log.warning(
+            f"fractures are under-resolved: the cohesive zone (E Gft / sigma^2 with the rate-enhanced "
+            f"strength, median {1e3 * float(ds.cohesive_zone_length):.3f} mm) is {resolution:.2f} x the element "
+            f"length ({1e3 * float(ds.element_length):.3f} mm); refine the mesh for mesh-independent fracture"
+        )
+
+
 def simulate_file(cfg: dict, mesh_path, velocity: float, out_path, progress=True) -> xr.Dataset:
     """Read a mesh file, run one impact (resuming from a checkpoint if one matches),
     write the run dataset atomically, then drop the checkpoint."""
@@ -301,13 +312,7 @@ def simulate_file(cfg: dict, mesh_path, velocity: float, out_path, progress=True
     checkpoint = checkpoint_for(cfg, points, tets, velocity, out_path)
     ds = run_impact(cfg, points, tets, float(velocity), progress=callback, checkpoint=checkpoint)
     ds.attrs["source_mesh"] = str(mesh_path)
-    resolution = float(ds.cohesive_zone_resolution)
-    if resolution < 1.0:
-        log.warning(
-            f"fractures are under-resolved: the cohesive zone (E Gft / sigma^2 with the rate-enhanced "
-            f"strength, median {1e3 * float(ds.cohesive_zone_length):.3f} mm) is {resolution:.2f} x the element "
-            f"length ({1e3 * float(ds.element_length):.3f} mm); refine the mesh for mesh-independent fracture"
-        )
+    warn_under_resolved(ds)
     write_netcdf_atomic(ds, out_path)
     if checkpoint is not None:
         checkpoint.remove()
