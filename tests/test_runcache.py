@@ -26,6 +26,11 @@ def test_the_key_is_what_the_run_depends_on():
     moved[0, 0] += 1e-9
     assert runcache.run_key(cfg, moved, tets, 50.0) != key
     assert runcache.run_key(cfg, points, tets[::-1], 50.0) != key
+    # the simulator's sources are in it, not the core modules (a default's change in the
+    # schema leaves a run of the same resolved config the same run)
+    names = {p.name for p in runcache.simulator_files()}
+    assert {"kernels.py", "solver.py", "run.py", "variables.py"} <= names
+    assert not names & {"cli.py", "config.py", "config.schema.json", "io.py"}
 
 
 @pytest.fixture

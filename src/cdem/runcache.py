@@ -7,12 +7,15 @@ With the environment variable ``CDEM_RUN_CACHE`` naming a directory, ``cdem run`
 looks there first for a run with the same key and copies it to its output instead of
 simulating, and puts a copy of every run it simulates there.
 
-The key is what a run's numbers depend on, the same inputs as its checkpoint's: the
-resolved config (without the post-processing keys and the velocity list, which do not
-change the run), the impact velocity, the mesh's node coordinates and tets, and the
-simulator's code version (:func:`cdem.io.code_version` of ``sim``).  The cache is meant
-for one machine: a run on another CPU may differ in the last bits.  A copy taken from
-the cache says so in its ``run_cache_origin`` attribute.
+The key is what a run's numbers depend on, the inputs of its checkpoint: the resolved
+config (without the post-processing keys and the velocity list, which do not change the
+run), the impact velocity, the mesh's node coordinates and tets, and the simulator's
+sources (:func:`simulator_files`: ``src/cdem/sim/`` and the variables' names and units).
+Unlike the rerun triggers it leaves out the core modules (the CLI, the config schema and
+its defaults...): the config in the key is already resolved, so a change of a default
+leaves a cached run with the same config valid.  The cache is meant for one machine: a
+run on another CPU may differ in the last bits.  A copy taken from the cache says so in
+its ``run_cache_origin`` attribute.
 """
 
 from __future__ import annotations
@@ -27,23 +30,37 @@ from pathlib import Path
 import numpy as np
 
 from cdem.config import POST_PROCESSING_KEYS, config_json
-from cdem.io import atomic_output, code_version
+from cdem.io import atomic_output
 
 log = logging.getLogger(__name__)
 
 RUN_CACHE_ENV = "CDEM_RUN_CACHE"
 
 
+def simulator_files() -> list[Path]:
+    """The sources a run's numbers and variables come from: ``cdem/sim/**.py`` and
+    ``cdem/variables.py``."""
+    root = Path(__file__).resolve().parent
+    sim = [p for p in (root / "sim").rglob("*.py") if "__pycache__" not in p.parts]
+    return sorted([*sim, root / "variables.py"])
+
+
+def _simulator_version() -> str:
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha1()
+    for path in simulator_files():
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
 def run_key(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float) -> str:
     """sha1 of what the run's numbers depend on (module docstring)."""
-    from cdem.sim.run import CODE_PARTS
-
     cfg = json.loads(config_json(cfg))
     for section, key in POST_PROCESSING_KEYS:
         cfg.get(section, {}).pop(key, None)
     cfg.get("scene", {}).pop("velocities", None)
     digest = hashlib.sha1()
-    for part in (json.dumps(cfg, sort_keys=True), repr(float(velocity)), code_version(*CODE_PARTS)):
+    for part in (json.dumps(cfg, sort_keys=True), repr(float(velocity)), _simulator_version()):
         digest.update(part.encode() + b"\0")
     digest.update(np.ascontiguousarray(points, np.float64).tobytes())
     digest.update(np.ascontiguousarray(tets, np.int64).tobytes())
