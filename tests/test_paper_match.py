@@ -659,6 +659,36 @@ def test_s1b_reuses_the_kept_ref11k_records_of_the_same_run(tmp_path):
     assert "--stage s1b --expect" in out and "mesh.gmsh_seed=0" in out  # the reuse job checks it again
 
 
+def test_the_paper_configuration_runs_are_member_1s_runs_of_the_same_model():
+    """config/paper.yaml stacked on the study config is S2 member 1's mesh and numerics, so
+    its run of a model at a velocity is the member's run of that model (the run cache
+    shares them, docs/paper_match.md 2026-12-23): the resolved configs are equal, velocity
+    list, post-processing keys and workflow section aside.  Checked for the model the
+    defaults give, whatever it becomes."""
+    import yaml
+
+    from cdem.config import POST_PROCESSING_KEYS
+    from cdem.post.summary import _flatten
+
+    # Snakemake's --configfile stacking: paper.yaml's keys over the study config's
+    on_top = yaml.safe_load((REPO / "config" / "paper.yaml").read_text())
+    sets = [f"{s}.{k}={json.dumps(v)}" for s, vals in on_top.items() if s != "workflow" for k, v in vals.items()]
+    paper = load_config(str(REPO / "config" / "config.yaml"), sets)
+    model = [f"numerics.{k}={json.dumps(paper['numerics'][k])}" for _, k in pm.FACTOR_KEYS]
+    member = load_config(str(REPO / "config" / "config.yaml"), [*pm.stage_sets(STUDY, "s2m0"), *model])
+
+    def comparable(cfg):
+        flat = _flatten(cfg)
+        flat.pop("scene.velocities")
+        for section, key in POST_PROCESSING_KEYS:
+            flat.pop(f"{section}.{key}")
+        return flat
+
+    a, b = comparable(paper), comparable(member)
+    assert {k: (a.get(k), b.get(k)) for k in set(a) | set(b) if a.get(k) != b.get(k)} == {}
+    assert a["mesh.target_tets"] == 79901 and a["mesh.gmsh_seed"] == 0
+
+
 def test_stage_candidates_from_the_previous_table():
     import pandas as pd
 
