@@ -64,9 +64,11 @@ def test_a_cached_run_is_copied_not_simulated(mesh, tmp_path, monkeypatch, capsy
 
     monkeypatch.setattr(cdem.sim.run, "run_impact", no_simulation)
     second = tmp_path / "second.nc"
+    stale = tmp_path / ".second.nc.checkpoint.npz"  # left by a killed earlier try of this run
+    stale.write_bytes(b"state")
     args = ["run", "--mesh", str(mesh), *RUN, "--set", "numerics.fragment_rule=two_of_three_broken"]
     assert main([*args, "-o", str(second)]) == 0
-    assert "a copy of" in capsys.readouterr().err
+    assert "a copy of" in capsys.readouterr().err and not stale.exists()
     a, b = xr.load_dataset(first), xr.load_dataset(second)
     assert set(a.data_vars) == set(b.data_vars) and len(a.data_vars) > 20
     for name in a.data_vars:

@@ -119,7 +119,7 @@ def simulate_cached(cfg: dict, mesh_path, velocity: float, out_path, progress=Tr
     import xarray as xr
 
     from cdem.mesh import read_mesh
-    from cdem.sim.run import simulate_file, warn_under_resolved
+    from cdem.sim.run import checkpoint_for, simulate_file, warn_under_resolved
 
     if cache_dir() is None:
         return simulate_file(cfg, mesh_path, velocity, out_path, progress=progress), None
@@ -127,6 +127,9 @@ def simulate_cached(cfg: dict, mesh_path, velocity: float, out_path, progress=Tr
     key = run_key(cfg, points, tets, velocity)
     cached = take(key, out_path, mesh_path)
     if cached is not None:
+        checkpoint = checkpoint_for(cfg, points, tets, velocity, out_path)
+        if checkpoint is not None:  # a killed earlier try's state: the run is complete now
+            checkpoint.remove()
         ds = xr.load_dataset(out_path, engine="netcdf4")
         warn_under_resolved(ds)
         return ds, cached
