@@ -75,8 +75,44 @@ def test_a_cached_run_is_copied_not_simulated(mesh, tmp_path, monkeypatch, capsy
         np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
     assert b.attrs["source_mesh"] == str(mesh) and str(first.resolve()) in b.attrs["run_cache_origin"]
     assert "run_cache_origin" not in a.attrs  # the run first written is left as it was
+    # the copy's config is this run's (its rule), its numbers the cached run's
+    import json
+
+    assert json.loads(b.attrs["config"])["numerics"]["fragment_rule"] == "two_of_three_broken"
+    assert json.loads(a.attrs["config"])["numerics"]["fragment_rule"] == "any_spring_intact"
+
+    # --no-cache (the numba warm-ups) simulates whatever the cache holds
+    with pytest.raises(AssertionError, match="simulated although"):
+        main(["run", "--mesh", str(mesh), *RUN, "--no-cache", "-o", str(tmp_path / "warm.nc")])
 
     # another velocity is another run: simulated (and so refused here)
     with pytest.raises(AssertionError, match="simulated although"):
         main(["run", "--mesh", str(mesh), *RUN[:1], "100", *RUN[2:], "-o", str(tmp_path / "third.nc")])
     assert not (tmp_path / "third.nc").exists() and len(list(cache.glob("*.nc"))) == 1
+
+
+def test_a_bad_entry_is_ignored_and_a_failed_store_loses_no_run(mesh, tmp_path, monkeypatch, caplog):
+    import logging
+
+    from cdem.mesh import read_mesh
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    monkeypatch.setenv(runcache.RUN_CACHE_ENV, str(cache))
+    cfg = load_config(None, ["scene.duration=3e-6", "scene.output_interval=1e-6", "scene.velocities=[150]"])
+    points, tets, _ = read_mesh(mesh)
+    entry = cache / f"{runcache.run_key(cfg, points, tets, 150.0)}.nc"
+    entry.write_bytes(b"half a file")  # e.g. left by a crash
+    with caplog.at_level(logging.WARNING, logger="cdem.runcache"):
+        ds, cached = runcache.simulate_cached(cfg, mesh, 150.0, tmp_path / "a.nc", progress=False)
+    assert cached is None and "not a readable run" in caplog.text
+    assert int(ds.n_steps) > 0 and runcache._entry_key(entry) == entry.stem  # simulated, then replaced
+
+    blocked = tmp_path / "a_file"
+    blocked.write_text("not a directory")
+    monkeypatch.setenv(runcache.RUN_CACHE_ENV, str(blocked / "cache"))
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="cdem.runcache"):
+        ds, cached = runcache.simulate_cached(cfg, mesh, 150.0, tmp_path / "b.nc", progress=False)
+    assert cached is None and "could not keep" in caplog.text
+    assert xr.load_dataset(tmp_path / "b.nc")["n_steps"] == ds["n_steps"]  # the run itself is written

@@ -83,7 +83,9 @@ def cmd_run(args):
         raise CdemInputError(f"{args.mesh}: no such mesh file")
     _check_output(args.output)
     _threads(args.threads)
-    ds, cached = simulate_cached(cfg, args.mesh, args.velocity, args.output, progress=not args.quiet)
+    ds, cached = simulate_cached(
+        cfg, args.mesh, args.velocity, args.output, progress=not args.quiet, use_cache=not args.no_cache
+    )
     _report_threads()
     e0 = float(ds.initial_kinetic_energy)
     print(
@@ -800,6 +802,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--threads", type=int, default=None, help="numba threads (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="simulate even where the run cache (CDEM_RUN_CACHE) has the run (the numba warm-up runs)",
+    )
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("fragments", help="fragment table, grading curve and D50 of a run")

@@ -102,7 +102,7 @@ rule convergence_warm:
         "../envs/cdem.yaml"
     shell:
         "(cdem mesh -o {output.mesh} --set mesh.element_size=0.004"
-        " && for fracture in true false; do NUMBA_NUM_THREADS={threads} cdem run --mesh {output.mesh}"
+        " && for fracture in true false; do NUMBA_NUM_THREADS={threads} cdem run --mesh {output.mesh} --no-cache"
         " --velocity 50 --set numerics.fracture=$fracture --set scene.duration=2e-7"
         " --set scene.output_interval=2e-7 --threads {threads} --quiet -o {output.run} || exit 1; done)"
         " > {log} 2>&1"

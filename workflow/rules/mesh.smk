@@ -29,7 +29,7 @@ rule warm_numba:
         "../envs/cdem.yaml"
     shell:
         "(cdem mesh -o {output.mesh} --set mesh.element_size={params.element_size}"
-        " && NUMBA_NUM_THREADS={threads} cdem run --mesh {output.mesh} --velocity 50"
+        " && NUMBA_NUM_THREADS={threads} cdem run --mesh {output.mesh} --velocity 50 --no-cache"
         " --set scene.duration={params.duration} --set scene.output_interval={params.duration}"
         " --threads {threads} -o {output.run}) > {log} 2>&1"
 

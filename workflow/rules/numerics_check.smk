@@ -43,7 +43,7 @@ rule numerics_check_warmup:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "NUMBA_NUM_THREADS={threads} cdem run --mesh {input.mesh} --velocity 50"
+        "NUMBA_NUM_THREADS={threads} cdem run --mesh {input.mesh} --velocity 50 --no-cache"
         " --set numerics.strain_rate_measure=centroid --set numerics.strain_rate_memory=max"
         " --set numerics.damping=local_relative --set numerics.time_step_method=power"
         " --set numerics.mass_scaling_ratio=1.5"

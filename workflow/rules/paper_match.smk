@@ -213,7 +213,7 @@ rule paper_match_warmup:
     conda:
         "../envs/cdem.yaml"
     shell:
-        "NUMBA_NUM_THREADS={threads} cdem run --mesh {input.mesh} --velocity 50"
+        "NUMBA_NUM_THREADS={threads} cdem run --mesh {input.mesh} --velocity 50 --no-cache"
         " --set numerics.strain_rate_measure=face --set numerics.strain_rate_memory=max"
         " --set numerics.damping=local_relative"
         " --set scene.duration={params.duration} --set scene.output_interval={params.duration}"

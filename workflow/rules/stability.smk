@@ -74,7 +74,7 @@ rule stability_warm:
         "../envs/cdem.yaml"
     shell:
         "(cdem mesh -o {output.mesh} --set mesh.element_size=0.004"
-        " && NUMBA_NUM_THREADS={threads} cdem run --mesh {output.mesh} --velocity 50"
+        " && NUMBA_NUM_THREADS={threads} cdem run --mesh {output.mesh} --velocity 50 --no-cache"
         " --set scene.duration=2e-7 --set scene.output_interval=2e-7 --threads {threads} --quiet"
         " -o {output.run}) > {log} 2>&1"
 
