@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cdem.config import POST_PROCESSING_KEYS, config_json
+from cdem.config import config_json
 
 log = logging.getLogger(__name__)
 
@@ -63,10 +63,9 @@ def _simulator_version() -> str:
 
 def run_key(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float) -> str:
     """sha1 of what the run's numbers depend on (module docstring)."""
-    cfg = json.loads(config_json(cfg))
-    for section, key in POST_PROCESSING_KEYS:
-        cfg.get(section, {}).pop(key, None)
-    cfg.get("scene", {}).pop("velocities", None)
+    from cdem.post.summary import _without_post, _without_velocities
+
+    cfg = _without_post(_without_velocities(json.loads(config_json(cfg))))
     digest = hashlib.sha1()
     for part in (json.dumps(cfg, sort_keys=True), repr(float(velocity)), _simulator_version()):
         digest.update(part.encode() + b"\0")

@@ -161,11 +161,11 @@ def pm_run_settings(stage, setting):
     return _pm.stage_sets(PM, stage) + PM_SETTINGS[setting].run_sets()
 
 
-def pm_expect_arg(stage, setting):
-    """``--expect`` with :func:`pm_run_settings`, for the commands that check records."""
+def pm_expect_arg(stage, setting, sets=None):
+    """``--expect`` with :func:`pm_run_settings` (or ``sets``), for the commands that check records."""
     import shlex
 
-    return "--expect " + " ".join(shlex.quote(s) for s in pm_run_settings(stage, setting))
+    return "--expect " + " ".join(shlex.quote(s) for s in (sets or pm_run_settings(stage, setting)))
 
 
 def pm_reuse_sets(source, stage, setting):
@@ -263,11 +263,8 @@ def pm_reuse_inputs(wildcards):
 
 
 def pm_reuse_expect(wildcards):
-    import shlex
-
     source = pm_reuse_stage(wildcards.stage, wildcards.setting, wildcards.velocity)
-    sets = pm_reuse_sets(source, wildcards.stage, wildcards.setting)
-    return "--expect " + " ".join(shlex.quote(s) for s in sets)
+    return pm_expect_arg(wildcards.stage, wildcards.setting, pm_reuse_sets(source, wildcards.stage, wildcards.setting))
 
 
 def pm_records_of(wildcards, every=False):
