@@ -18,9 +18,9 @@ convergence:
   mid_resolution: 12000          # target tets of the stiffness and time-step sweeps
   spring_stiffness_factors: [1, 10, 100]
   time_step_factors: [0.25, 0.5, 0.8, 1.0]
-  baseline:                      # the settings of the resolution series
-    spring_stiffness_factor: 10.0
-    time_step_factor: 0.5
+  baseline:                      # the settings of the resolution series: the study config's
+    spring_stiffness_factor: 10.0  # (config/config.yaml numerics; a test keeps them equal)
+    time_step_factor: 0.8
   # What D50 does when the fractures are under-resolved: the cohesive zone
   # E Gf / sigma^2 is 42 mm at the paper's Gft (longer than the sphere), so the
   # mesh series never under-resolves it; this series scales Gft and Gfs down

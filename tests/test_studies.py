@@ -63,6 +63,19 @@ def test_hertz_reference_numbers():
     assert hz["peak_force"] == pytest.approx(9.6e3, rel=0.01)
 
 
+def test_the_convergence_series_runs_the_study_configs_numerics():
+    """The resolution series is the one that chooses the default mesh, so it runs at the
+    stiffness and time-step factors a user of the default study gets (config/config.yaml),
+    not at values of its own; the time-step sweep includes that factor."""
+    conv = convergence.load_convergence_config(REPO / "config" / "convergence.yaml")
+    study = load_config(REPO / "config" / "config.yaml", ())["numerics"]
+    for key in ("spring_stiffness_factor", "time_step_factor"):
+        assert conv["baseline"][key] == study[key], key
+        assert convergence.CONVERGENCE_DEFAULTS["baseline"][key] == study[key], key
+    assert study["time_step_factor"] in conv["time_step_factors"]
+    assert study["spring_stiffness_factor"] in conv["spring_stiffness_factors"]
+
+
 def test_study_configs_and_cases():
     conv = convergence.load_convergence_config(REPO / "config" / "convergence.yaml")
     cases = convergence.convergence_cases(conv)
@@ -71,7 +84,7 @@ def test_study_configs_and_cases():
     groups = {g for c in cases.values() for g in c["groups"]}
     assert groups == {"resolution", "stiffness", "time_step", "elastic", "under_resolved"}
     # the baseline at the mid resolution is shared by three series and run once
-    mid = convergence.case_name(conv["fracture_velocity"], conv["mid_resolution"], 10, 0.5)
+    mid = convergence.case_name(conv["fracture_velocity"], conv["mid_resolution"], 10, 0.8)
     assert set(cases[mid]["groups"]) == {"resolution", "stiffness", "time_step"}
     stab = stability.load_stability_config(REPO / "config" / "stability.yaml")
     assert len(stability.stability_cells(stab)) == len(stab["spring_stiffness_factors"]) * len(stab["velocities"])
@@ -92,8 +105,9 @@ def test_stability_classification_on_a_tiny_mesh():
     assert float(table.largest_stable_factor.squeeze()) == 0.5
 
 
-def test_convergence_table_on_synthetic_runs():
-    """The table on hand-made run/fragment Datasets: errors against the finest, Hertz, cheapest."""
+def test_convergence_table_on_synthetic_runs(tmp_path):
+    """The table on hand-made run/fragment Datasets: errors against the finest, Hertz, cheapest;
+    and its figures are drawn from it."""
     cfg = load_config(None, ())
     study = {
         "study": {
@@ -102,7 +116,7 @@ def test_convergence_table_on_synthetic_runs():
             "elastic_resolutions": [100],
             "mid_resolution": 100,
             "spring_stiffness_factors": [10.0],
-            "time_step_factors": [0.5],
+            "time_step_factors": [convergence.CONVERGENCE_DEFAULTS["baseline"]["time_step_factor"]],
             "under_resolved": {"fracture_energy_factor": 0.01, "resolutions": [100]},
         },
         "base": cfg,
@@ -159,6 +173,12 @@ def test_convergence_table_on_synthetic_runs():
     assert math.isnan(float(e.d50_error[names.index(under)]))
     assert ds.attrs["cheapest_within_tolerance"] == coarse  # 10 % D50 and 5 points D_f are inclusive
     assert ds.wall_time.attrs["units"] == "s" and ds.d50.attrs["long_name"]
+    assert convergence.series_label("resolution", ds) == "mesh resolution (α = 10, Δt = 0.8 Δt_crit)"
+    from cdem.plot.studies import convergence_figures
+
+    figures = [tmp_path / "error_vs_wall_time.png", tmp_path / "cohesive_zone.png"]
+    convergence_figures(ds, figures)
+    assert all(f.stat().st_size > 10_000 for f in figures)
 
 
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cdem.studies.convergence import ERROR_METRICS, SERIES_LABELS, point_label
+from cdem.studies.convergence import ERROR_METRICS, point_label, series_label
 from cdem.studies.stability import RESIDUAL_FLAG
 
 from .figures import (
@@ -159,7 +159,7 @@ def convergence_figures(ds, paths):
                 ls=":",
                 lw=0.8,
                 ms=6,
-                label=SERIES_LABELS[g],
+                label=series_label(g, ds),
             )
             for i in idx:
                 case = {
@@ -216,7 +216,7 @@ def convergence_figures(ds, paths):
         if f"in_{g}_series" not in ds:
             continue
         s = ds[f"in_{g}_series"].values.astype(bool) & fr
-        a1.scatter(h[s], lz[s], marker=markers[g], color=colors[g], label=SERIES_LABELS[g], zorder=3)
+        a1.scatter(h[s], lz[s], marker=markers[g], color=colors[g], label=series_label(g, ds), zorder=3)
         for i in np.nonzero(s)[0]:
             a1.annotate(
                 point_label(
@@ -257,7 +257,7 @@ def convergence_figures(ds, paths):
             continue
         s = np.nonzero(ds[f"in_{g}_series"].values.astype(bool))[0]
         s = s[np.argsort(ds["n_tets"].values[s])]
-        a2.plot(r[s], ds["d50"].values[s] * 1e3, marker=markers[g], color=colors[g], label=SERIES_LABELS[g])
+        a2.plot(r[s], ds["d50"].values[s] * 1e3, marker=markers[g], color=colors[g], label=series_label(g, ds))
         for i in s:
             a2.annotate(
                 f"{int(ds['n_tets'].values[i]):,}",

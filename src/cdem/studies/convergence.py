@@ -30,7 +30,7 @@ CONVERGENCE_DEFAULTS = {
     "mid_resolution": 12000,
     "spring_stiffness_factors": [1.0, 10.0, 100.0],
     "time_step_factors": [0.25, 0.5, 0.8, 1.0],
-    "baseline": {"spring_stiffness_factor": 10.0, "time_step_factor": 0.5},
+    "baseline": {"spring_stiffness_factor": 10.0, "time_step_factor": 0.8},  # config/config.yaml numerics
     # a series with the fracture energies scaled down so that the cohesive zone
     # E Gf / sigma^2 is shorter than the elements: what D50 does when fractures are
     # under-resolved (errors not against the finest: another material)
@@ -193,12 +193,23 @@ ERROR_METRICS = {
 }
 
 SERIES_LABELS = {
-    "resolution": "mesh resolution (α = 10, Δt = 0.5 Δt_crit)",
+    "resolution": "mesh resolution",
     "stiffness": "spring stiffness factor α",
     "time_step": "time-step factor",
     "elastic": "elastic 25 m/s, mesh resolution",
     "under_resolved": "Gf x 0.01 (cohesive zone < element), mesh resolution",
 }
+
+
+def series_label(group: str, ds) -> str:
+    """The legend of a series; the resolution series names the α and Δt factor its runs share."""
+    label = SERIES_LABELS[group]
+    if group == "resolution" and "in_resolution_series" in ds:
+        s = ds["in_resolution_series"].values.astype(bool)
+        alphas, factors = set(ds["spring_stiffness_factor"].values[s]), set(ds["time_step_factor"].values[s])
+        if len(alphas) == 1 and len(factors) == 1:
+            label += f" (α = {alphas.pop():g}, Δt = {factors.pop():g} Δt_crit)"
+    return label
 
 
 def point_label(case: dict, group: str) -> str:
