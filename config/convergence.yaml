@@ -29,10 +29,11 @@ convergence:
     fracture_energy_factor: 0.01
     resolutions: [1500, 5000, 12000]
   # "Within tolerance of the finest": relative error for D50, absolute
-  # (fraction, 0.05 = 5 percentage points) for the degrees, fraction of E0 for
-  # the residual.
+  # (fraction, 0.05 = 5 percentage points) for the largest fragment's mass
+  # fraction and the degrees, fraction of E0 for the residual.
   tolerance:
     d50: 0.10
+    largest_fragment: 0.05
     fracture_degree: 0.05
     damage_degree: 0.05
     energy_residual: 0.01

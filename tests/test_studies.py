@@ -160,13 +160,19 @@ def test_convergence_table_on_synthetic_runs(tmp_path):
         elastic: run(1.0, 0, 0, tc=1.1 * hz["contact_time"]),
         under: run(0.5, 0.50, 0.60),
     }
-    frags = {coarse: xr.Dataset({"d50": 3.3e-3}), fine: xr.Dataset({"d50": 3.0e-3}), under: xr.Dataset({"d50": 3.0e-3})}
+
+    def frag(d50, largest):
+        return xr.Dataset({"d50": d50, "largest_fragment_mass_fraction": largest})
+
+    frags = {coarse: frag(3.3e-3, 0.72), fine: frag(3.0e-3, 0.75), under: frag(3.0e-3, 0.75)}
     ds = convergence.convergence_table(study, runs, frags)
     e = ds
     i = names.index(coarse)
     assert float(e.d50_error[i]) == pytest.approx(0.1)
     assert float(e.fracture_degree_error[i]) == pytest.approx(0.05)
     assert float(e.damage_degree_error[i]) == pytest.approx(0.02)
+    assert float(e.largest_fragment_error[i]) == pytest.approx(0.03)
+    assert math.isnan(float(e.largest_fragment_error[names.index(elastic)]))
     assert float(e.contact_time_error[names.index(elastic)]) == pytest.approx(0.1, abs=0.01)
     assert math.isnan(float(e.d50_error[names.index(elastic)]))
     # the under-resolved run is another material: no error against the finest, never "cheapest"

@@ -127,6 +127,7 @@ def convergence_figures(ds, paths):
     markers = {"resolution": "o", "stiffness": "s", "time_step": "^", "elastic": "D"}
     panels = [
         ("d50", "D50: |ΔD50| / D50_finest", True),
+        ("largest_fragment", "largest fragment: |Δ mass fraction|", True),
         ("fracture_degree", "D_f: |ΔD_f| (fraction)", True),
         ("damage_degree", "D_d: |ΔD_d| (fraction)", True),
         ("broken_area", "broken interface area: relative error", True),
@@ -135,7 +136,6 @@ def convergence_figures(ds, paths):
         ("peak_force", "Hertz peak force: relative error", True),
     ]
     fig, axes = plt.subplots(2, 4, figsize=(19, 8.5))
-    axes.ravel()[-1].axis("off")
     for ax, (m, title, logy) in zip(axes.ravel(), panels):
         e = ds[f"{m}_error"].values
         floor = None

@@ -35,7 +35,13 @@ CONVERGENCE_DEFAULTS = {
     # E Gf / sigma^2 is shorter than the elements: what D50 does when fractures are
     # under-resolved (errors not against the finest: another material)
     "under_resolved": {"fracture_energy_factor": 0.01, "resolutions": [1500, 5000, 12000]},
-    "tolerance": {"d50": 0.10, "fracture_degree": 0.05, "damage_degree": 0.05, "energy_residual": 0.01},
+    "tolerance": {
+        "d50": 0.10,
+        "largest_fragment": 0.05,
+        "fracture_degree": 0.05,
+        "damage_degree": 0.05,
+        "energy_residual": 0.01,
+    },
 }
 
 
@@ -172,6 +178,7 @@ def run_metrics(run, fragments=None) -> dict:
         "element_length": float(run.element_length),
         "cohesive_zone_resolution": float(run.cohesive_zone_resolution),
         "d50": float(fragments.d50) if fragments is not None else math.nan,
+        "largest_fragment": float(fragments.largest_fragment_mass_fraction) if fragments is not None else math.nan,
         "broken_area": float((run.spring_area * run.spring_broken).sum()) if "spring_broken" in run else math.nan,
         "n_fragments": int(fragments.sizes.get("fragment", 0)) if fragments is not None else -1,
     }
@@ -184,6 +191,7 @@ def run_metrics(run, fragments=None) -> dict:
 # metric -> (kind, reference) ; kind "relative" or "absolute"; reference "finest", "zero" or "hertz"
 ERROR_METRICS = {
     "d50": ("relative", "finest"),
+    "largest_fragment": ("absolute", "finest"),
     "broken_area": ("relative", "finest"),
     "fracture_degree": ("absolute", "finest"),
     "damage_degree": ("absolute", "finest"),
@@ -246,6 +254,7 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
         "time_step",
         "critical_time_step",
         "d50",
+        "largest_fragment",
         "n_fragments",
         "fracture_degree",
         "damage_degree",
@@ -283,6 +292,7 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
         "time_step": "s",
         "critical_time_step": "s",
         "d50": "m",
+        "largest_fragment": "1",
         "n_fragments": "1",
         "fracture_degree": "1",
         "damage_degree": "1",
@@ -305,6 +315,7 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
         "ns_per_tet_step": "wall time per block and time step",
         "critical_time_step": "estimated critical time step",
         "d50": "D50 of the grading curve (equivalent sphere diameter)",
+        "largest_fragment": "mass fraction of the largest fragment at the end of the run",
         "n_fragments": "number of fragments",
         "fracture_degree": "fracture degree D_f at the end of the run",
         "damage_degree": "damage degree D_d at the end of the run",
@@ -320,6 +331,7 @@ def convergence_table(study: dict, runs: dict, fragments: dict):
     }
     err_long = {
         "d50": "relative error of D50 against the finest run",
+        "largest_fragment": "absolute error of the largest fragment's mass fraction against the finest run",
         "broken_area": "relative error of the broken interface area against the finest run",
         "fracture_degree": "absolute error of D_f against the finest run",
         "damage_degree": "absolute error of D_d against the finest run",
