@@ -1084,12 +1084,22 @@ def test_held_out_report_over_members():
     assert "error" in held_out_report({c.name: [(None, {})]})[c.name]
 
 
-@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
-def test_held_out_checks_wait_for_the_committed_s2_winner(tmp_path):
-    config = f"workflow={{results: {tmp_path}}}"
-    proc = snakemake("-n", "--cores", "1", "paper_match_held_out", "--config", config, check=False)
-    assert proc.returncode != 0
-    assert "wait for the committed S2 winner" in proc.stdout + proc.stderr
+def test_the_committed_s2_winner_is_the_kept_tables_rank_1():
+    """The repository's S2 winner (section 5): the kept S2 table has exactly one candidate
+    of rank 1, docs/paper_match.md names it with the winner line, and names no other one.
+    (Before the winner was committed this test checked that the held-out runs waited for
+    it; that gate is tested on a clone in
+    test_amended_s2_runs_the_calibration_velocities_then_the_committed_winners_held_out_runs.)"""
+    import re
+
+    import pandas as pd
+
+    table = pd.read_csv(REPO / "docs" / "paper_match" / "records" / "s2" / "table.csv")
+    rank1 = table.loc[table["rank"] == 1, "candidate"].tolist()
+    assert len(rank1) == 1
+    named = re.findall(r"^S2 winner: `([^`]+)`", (REPO / "docs" / "paper_match.md").read_text(), re.M)
+    assert named == rank1 == ["face-max-rel0.05-2of3"]
+    assert bool(table.loc[table["rank"] == 1, "admissible"].item())
 
 
 def test_s2_members_from_the_mesh_ensemble_file(tmp_path):
