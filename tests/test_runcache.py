@@ -52,7 +52,8 @@ def test_a_cached_run_is_copied_not_simulated(mesh, tmp_path, monkeypatch, capsy
     cache = tmp_path / "cache"
     monkeypatch.setenv(runcache.RUN_CACHE_ENV, str(cache))
     first = tmp_path / "first.nc"
-    assert main(["run", "--mesh", str(mesh), *RUN, "-o", str(first)]) == 0
+    rule = ["--set", "numerics.fragment_rule=any_spring_intact"]  # whatever the default rule
+    assert main(["run", "--mesh", str(mesh), *RUN, *rule, "-o", str(first)]) == 0
     assert len(list(cache.glob("*.nc"))) == 1 and "a copy of" not in capsys.readouterr().err
 
     # the same run again (another fragment rule: post-processing only), with the solver
