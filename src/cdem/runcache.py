@@ -63,9 +63,9 @@ def _simulator_version() -> str:
 
 def run_key(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: float) -> str:
     """sha1 of what the run's numbers depend on (module docstring)."""
-    from cdem.post.summary import _without_post, _without_velocities
+    from cdem.post.summary import run_config
 
-    cfg = _without_post(_without_velocities(json.loads(config_json(cfg))))
+    cfg = run_config(json.loads(config_json(cfg)))
     digest = hashlib.sha1()
     for part in (json.dumps(cfg, sort_keys=True), repr(float(velocity)), _simulator_version()):
         digest.update(part.encode() + b"\0")

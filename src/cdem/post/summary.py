@@ -215,6 +215,12 @@ def _without_post(cfg):
     return cfg
 
 
+def run_config(cfg):
+    """What of a config makes the run: without the velocity list, the workflow section and
+    the post-processing keys. Records, summaries and the run cache compare configs by it."""
+    return _without_post(_without_velocities(cfg))
+
+
 def _flatten(cfg, prefix=""):
     out = {}
     for key, value in cfg.items():

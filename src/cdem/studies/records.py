@@ -214,27 +214,19 @@ def check_record(record, path, expect_sets=(), expect_keys=None):
             )
 
 
-def _run_config(cfg):
-    """What of a config makes the run: without the velocity list, the workflow section and
-    the post-processing keys (cdem.post.summary)."""
-    from cdem.post.summary import _without_post, _without_velocities
-
-    return _without_post(_without_velocities(cfg))
-
-
 def check_reusable(record, path, expect_sets, expect_config=None):
     """Refuse an earlier stage's record as the run of a place with the settings
     ``expect_sets``: a diverged record (it keeps no config to compare), one whose run's
     config misses a setting (:func:`check_record`, naming the key), or, given the resolved
     config of the place's run (``expect_config``), one whose run's config differs from it
     in any key but the velocities and the post-processing keys (naming the keys)."""
-    from cdem.post.summary import _config, _config_differences
+    from cdem.post.summary import _config, _config_differences, run_config
 
     if is_diverged(record):
         raise RecordError(f"{path}: a diverged record keeps no config to compare: run the stage's own run")
     check_record(record, path, expect_sets)
     if expect_config is not None:
-        diff = _config_differences(_run_config(_config(record, path)), _run_config(expect_config))
+        diff = _config_differences(run_config(_config(record, path)), run_config(expect_config))
         if diff:
             raise RecordError(f"{path}: not the same run (the record's value vs the run's): " + "; ".join(diff))
 
@@ -277,7 +269,7 @@ def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
     more than the velocity (and the post-processing keys, which leave the run as it is),
     or their meshes differ in size."""
     from cdem.io import provenance_attrs
-    from cdem.post.summary import _config, _config_differences
+    from cdem.post.summary import _config, _config_differences, run_config
 
     paths = list(paths) if paths is not None else [f"record {i}" for i in range(len(records))]
     if not records:
@@ -297,7 +289,7 @@ def summary_from_records(records, rule, paths=None) -> xr.Dataset | None:
             raise RecordError(f"{path}: no values for fragment rule {rule!r} (has {list(r['fragment_rule'].values)})")
         # a post-processing key (the run's own fragment rule) does not change the run: a
         # record keeps both rules, and the summary takes ``rule`` below
-        diff = _config_differences(_run_config(cfg0), _run_config(cfg))
+        diff = _config_differences(run_config(cfg0), run_config(cfg))
         if diff:
             raise RecordError(f"{path}: config differs from {paths[0]} in more than the velocity: " + "; ".join(diff))
         n = _n_tets(r)
