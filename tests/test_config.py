@@ -47,10 +47,10 @@ EXTRA_NUMERICS = {
     "time_step_method": "bound",
     "mass_scaling_dt": None,
     "mass_scaling_ratio": None,
-    "fragment_rule": "any_spring_intact",
-    "strain_rate_measure": "spring",
-    "strain_rate_memory": "current",
-    "damping": "local",
+    "fragment_rule": "two_of_three_broken",
+    "strain_rate_measure": "face",
+    "strain_rate_memory": "max",
+    "damping": "local_relative",
 }
 
 
