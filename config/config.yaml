@@ -36,6 +36,12 @@ numerics:
   time_step_factor: 0.8          # stable up to 1.4 (stability map); D50 within 4 % of 0.25 (docs/convergence.md)
   local_damping: 0.05            # c_d
   fracture: true
+  # eq. 5's rate and the fragment rule: the identification study's S2 winner
+  # (docs/paper_match.md; why, and what it costs: docs/model_choices.md)
+  strain_rate_measure: face      # the blocks' rate of deformation normal to the face
+  strain_rate_memory: max        # the peak follows the largest rate seen before softening starts
+  damping: local_relative        # Galilean-invariant local damping (relative to the block's mean velocity)
+  fragment_rule: two_of_three_broken   # a face separates once 2 of its 3 springs are broken
 
 # Settings of the workflow itself (workflow/schemas/workflow.schema.yaml).
 workflow:
