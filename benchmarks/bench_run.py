@@ -73,7 +73,7 @@ def per_tet_step(spent, steps, n_tets):
 
 def bare_kernel_ns(points, tets, steps=200, allocations=3, spread=None, per_kernel=None):
     """ns per tet-step of the three passes with nothing breaking: fracture off, no damping,
-    the sphere held above the plane (no contact).
+    no strain-rate pass, the sphere held above the plane (no contact).
 
     The best of ``allocations`` fresh models (each the median of 3 repetitions): at the
     paper mesh the same passes on the same numbers ran 2-3x apart from one allocation of
@@ -87,9 +87,12 @@ def bare_kernel_ns(points, tets, steps=200, allocations=3, spread=None, per_kern
     from cdem.sim.topology import build_blocks
 
     blocks = build_blocks(points, tets)
+    # the floor is the same three passes whatever the defaults: the spring's own rate with
+    # no memory needs no rate pass (a block-gradient default would add two to the floor)
+    floor = Parameters(fracture=False, local_damping=0.0, strain_rate_measure="spring", strain_rate_memory="current")
     best = math.inf
     for _ in range(allocations):
-        sim = Simulation(blocks, Parameters(fracture=False, local_damping=0.0), wall=False)
+        sim = Simulation(blocks, floor, wall=False)
         sim.v[2] = -1.0
         sim.step(5)  # compiled and warm
         times = []
