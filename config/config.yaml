@@ -27,13 +27,15 @@ scene:
   wall_friction: 0.839           # tan(40 deg)
 
 mesh:
-  element_size: 0.0006           # m; ~11,400 tets: the cheapest mesh within 10 % of the paper mesh's D50 (docs/convergence.md)
+  element_size: 0.0006           # m; ~11,400 tets: the cheapest mesh within 10 % of the paper mesh's D50 for the former
+                                 # default model (docs/convergence.md); not for the new one (D50(100) 3.35 mm here, 5.81 on
+                                 # the paper mesh): the convergence study is to be rerun
   target_tets: null              # e.g. 79901 for the paper's mesh (config/paper.yaml)
   seed: 0
 
 numerics:
   spring_stiffness_factor: 10.0  # alpha
-  time_step_factor: 0.8          # stable up to 1.4 (stability map); D50 within 4 % of 0.25 (docs/convergence.md)
+  time_step_factor: 0.8          # stable up to 1.2-1.4 (stability map); D50 within 4 % of 0.25 (former default, docs/convergence.md)
   local_damping: 0.05            # c_d
   fracture: true
   # eq. 5's rate and the fragment rule: the identification study's S2 winner

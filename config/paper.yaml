@@ -1,10 +1,12 @@
 # The paper's resolution (79,901 tets, mean edge ~0.38 mm).  Stack it on the
 # default study:
 #   snakemake --configfile config/paper.yaml
-# Much slower than the default (7x the tets, 2x the steps): a whole run of today's
-# model took 44.5 min on 1 thread and projects to 32.5 min on 2 threads, at the default
-# study's time-step factor 0.8, on a 2-core machine whose bare kernel runs at 233 ns per
-# tet-step on 2 threads (README, Speed); about 3 h for the six velocities there.
+# Much slower than the default (7x the tets, 2x the steps): a run of the default model
+# (the S2 winner) took 1,644-4,320 s, median 3,204 s, in the identification study's 11
+# paper-mesh runs of it (1 thread, beside another paper-mesh run; records' wall_time);
+# about 3 h for the six velocities on 2 cores.  The former default took 44.5 min on
+# 1 thread on a quiet 2-core machine whose bare kernel runs at 233 ns per tet-step on
+# 2 threads (README, The paper's resolution).
 # profiles/slurm/ runs them in parallel on a cluster.
 
 mesh:

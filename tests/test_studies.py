@@ -13,11 +13,15 @@ import xarray as xr
 from cdem.config import load_config
 from cdem.mesh import sphere_mesh
 from cdem.studies import common, convergence, stability
-from cdem.studies.paper_match import TODAY
 
 REPO = Path(__file__).resolve().parents[1]
-#: today's model (the rate law, its memory and the damping the committed maps ran with)
-TODAYS_MODEL = [f"numerics.{key}={value}" for key, value in TODAY.items()]
+#: the S2 winner, the default since 2026-12-24 (the stability map ran with it)
+S2_WINNER = [
+    "numerics.strain_rate_measure=face",
+    "numerics.strain_rate_memory=max",
+    "numerics.damping=local_relative",
+    "numerics.local_damping=0.05",
+]
 
 
 def test_relative_and_absolute_errors():
@@ -205,17 +209,17 @@ def test_the_stability_maps_sentence():
     """README (Studies) and docs/convergence.md: on the map's own mesh and runs
     (config/stability.yaml: 1,500 target tets, 5 us, fracturing with damping, dt = factor x
     the ``bound`` estimate, stopped by the blow-up and energy-residual checks) every factor
-    <= 1 is stable; alpha = 1 diverges from 1.05 at 25 m/s and 1.1 at 150 m/s; alpha = 10
-    from 1.4 at 25 m/s (the residual check) and 2.0 at 150 m/s; alpha = 100 from 2.0 (at
-    25 m/s 1.4 is the boundary and depends on the machine: its neighbours are checked).
+    <= 1 is stable; alpha = 1 diverges from 1.05 at both velocities; alpha = 10 from 1.4 at
+    25 m/s and 2.0 at 150 m/s; alpha = 100 from 2.0 (at 25 m/s 1.4 was the boundary for the
+    former default and depended on the machine: its neighbours are checked).
     Recomputed here: the cells on both sides of each boundary."""
     stab = stability.load_stability_config(REPO / "config" / "stability.yaml")
     points, tets, _ = sphere_mesh(0.010, target_tets=stab["target_tets"])
-    # the model the map was run with (2026-12-18), whatever the defaults become
-    cfg = load_config(None, ["numerics.time_step_method=bound", *TODAYS_MODEL])
+    # the model the map was run with (2026-12-24, the S2 winner), whatever the defaults become
+    cfg = load_config(None, ["numerics.time_step_method=bound", *S2_WINNER])
     expected = {
         (1.0, 25.0): {1.0: 1, 1.05: 0},
-        (1.0, 150.0): {1.0: 1, 1.05: 1, 1.1: 0},
+        (1.0, 150.0): {1.0: 1, 1.05: 0},
         (10.0, 25.0): {1.0: 1, 1.2: 1, 1.4: 0},
         (10.0, 150.0): {1.0: 1, 1.4: 1, 2.0: 0},
         # 1.4 is the boundary at 25 m/s: stable on the machine of 2026-12-18, diverged
