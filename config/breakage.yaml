@@ -44,6 +44,15 @@
 # max_relative_difference of the coarse 10 mm W_50.
 
 pre_registered: 2026-12-18
+# Amendment 1 (2026-12-24, after all 340 runs; no run changes): the model the study ran
+# with, pinned.  It had none: every run took the package defaults, which were these until
+# the identification study's winner replaced them on 2026-12-24.  Pinned so that the kept
+# records and any run made from this file share one model.
+model:
+  numerics.strain_rate_measure: spring
+  numerics.strain_rate_memory: current
+  numerics.damping: local
+  numerics.local_damping: 0.05
 diameters: [0.005, 0.010, 0.020]      # m
 target_tets: 2000                     # every diameter (the closest gmsh mesh within 2 %)
 velocities: [15, 25, 35, 45, 55, 65, 80, 100, 125, 150]   # m/s; W_m,kin = 112.5 ... 11,250 J/kg

@@ -31,7 +31,11 @@ members:                     # the five meshes (cdem settings on top of the stud
   - {mesh.gmsh_seed: 4}
 velocities: [25, 100, 150]   # m/s
 models:
-  today: {}                  # the package defaults (spring measure, current rate, classical local damping 0.05)
+  today:                     # the package defaults when the check ran (2026-12-18/21), pinned on
+    numerics.strain_rate_measure: spring   # 2026-12-24 when the defaults became the S2 winner's, so that
+    numerics.strain_rate_memory: current   # a record still missing would be run with the model of
+    numerics.damping: local                # the others (every record is kept; nothing reruns)
+    numerics.local_damping: 0.05
   leader:                    # the identification study's S1a leader (docs/paper_match/s1a.md)
     numerics.strain_rate_measure: centroid
     numerics.strain_rate_memory: max

@@ -66,6 +66,8 @@ def test_config_of_the_study_and_errors_name_the_key(tmp_path):
     sets = bk.run_sets(cfg, "coarse", 0.02, 3)
     assert sets["scene.duration"] == pytest.approx(200e-6) and sets["mesh.gmsh_seed"] == 3
     assert bk.run_sets(cfg, "fine", 0.01, 1)["mesh.target_tets"] == 8000
+    # the model the 340 runs were made with (Amendment 1), whatever the package defaults
+    assert sets["numerics.strain_rate_measure"] == "spring" and sets["numerics.damping"] == "local"
     import yaml
 
     good = yaml.safe_load(open("config/breakage.yaml"))
@@ -80,6 +82,7 @@ def test_config_of_the_study_and_errors_name_the_key(tmp_path):
 
     fails({"members": None}, "missing key 'members'")
     fails({"colour": "red"}, "unknown key 'colour'")
+    fails({"model": {"strain_rate_measure": "face"}}, "model must be a mapping of numerics")
     fails({"criterion": {"fragment_rule": "any_spring_intact"}}, "missing key 'criterion.largest_fragment_below'")
     fails(
         {"criterion": {"fragment_rule": "any_spring_intact", "largest_fragment_below": 1.5}}, "largest_fragment_below"

@@ -22,6 +22,7 @@ from .ensemble import EnsembleInputError, read_yaml, set_args  # noqa: F401 (set
 #: Config keys of config/breakage.yaml.
 KEYS = (
     "pre_registered",
+    "model",
     "diameters",
     "target_tets",
     "velocities",
@@ -131,6 +132,13 @@ def load_breakage_config(path) -> dict:
     mrd = mc["max_relative_difference"]
     if not isinstance(mrd, int | float) or not mrd > 0:
         raise EnsembleInputError(f"{path}: mesh_check.max_relative_difference must be a number > 0")
+    model = cfg["model"]
+    if not isinstance(model, dict) or any(
+        not isinstance(k, str) or not k.startswith(("numerics.", "material.")) for k in model
+    ):
+        raise EnsembleInputError(
+            f"{path}: model must be a mapping of numerics.* / material.* settings (the model every run uses)"
+        )
     cfg["pre_registered"] = str(cfg["pre_registered"])
     return cfg
 
@@ -151,6 +159,7 @@ def run_sets(cfg, resolution: str, diameter, member: int) -> dict:
     tets = cfg["target_tets"] if resolution == COARSE else cfg["mesh_check"]["target_tets"]
     t = float(f"{duration(cfg, diameter):.9g}")
     return {
+        **cfg["model"],
         "scene.diameter": float(diameter),
         "mesh.target_tets": int(tets),
         "mesh.gmsh_seed": int(member),
