@@ -28,8 +28,8 @@ scene:
 
 mesh:
   element_size: 0.0006           # m; ~11,400 tets: the cheapest mesh within 10 % of the paper mesh's D50 for the former
-                                 # default model (docs/convergence.md); not for the new one (D50(100) 3.35 mm here, 5.81 on
-                                 # the paper mesh): the convergence study is to be rerun
+                                 # default model; for the new one no mesh coarser than the paper's is within tolerance
+                                 # (docs/convergence.md, 2026-12-24): the mesh that runs in minutes, not the paper's numbers
   target_tets: null              # e.g. 79901 for the paper's mesh (config/paper.yaml)
   seed: 0
 
