@@ -164,22 +164,36 @@ def default_like_sphere():
     return points, tets
 
 
+#: the models the energy balance is checked for, each pinned (not the defaults), with its
+#: bound on the residual (1.5x the larger of its two measured values)
+BALANCE_MODELS = {
+    # the former default: the spring's own rate, classical damping; measured 1.775e-4
+    # (125 m/s) and 1.818e-4 (150 m/s)
+    "former_default": (dict(strain_rate_measure="spring", strain_rate_memory="current", damping="local"), 2.7e-4),
+    # the S2 winner, the default since 2026-12-24; measured 1.309e-4 and 1.354e-4
+    "s2_winner": (dict(strain_rate_measure="face", strain_rate_memory="max", damping="local_relative"), 2.0e-4),
+}
+
+
+@pytest.mark.parametrize("model", sorted(BALANCE_MODELS))
 @pytest.mark.parametrize("velocity", [125.0, 150.0])
-def test_energy_balance_fracturing_impact(default_like_sphere, velocity):
-    """Full 150.67 µs with fracture and damping on a 1.2 mm mesh: residual < 2.7e-4 of E0
-    at every output (measured 1.77e-4 at 125 m/s, 1.82e-4 at 150 m/s).
+def test_energy_balance_fracturing_impact(default_like_sphere, velocity, model):
+    """Full 150.67 µs with fracture and damping on a 1.2 mm mesh: the residual stays below
+    its bound at every output, for the former default and for the S2 winner (bounds and
+    measured values in BALANCE_MODELS).
 
     125 m/s once lost 17 % when spinning fragments kicked node-pair contacts (regression).
     """
-    sim = impact_simulation(*default_like_sphere, Parameters(**NUMERICS), velocity)
+    settings, bound = BALANCE_MODELS[model]
+    sim = impact_simulation(*default_like_sphere, Parameters(**NUMERICS, **settings, local_damping=0.05), velocity)
     hist = sim.run(150.67e-6, 0.5e-6)
     e0 = sim.initial_kinetic_energy
     assert hist["fracture_degree"][-1] > 0.05  # it did fracture
     assert hist["spring_fracture_energy"][-1] > 0.0 and hist["damping_energy"][-1] > 0.0
-    assert np.abs(hist["energy_residual"]).max() < 2.7e-4 * e0  # measured 1.82e-4 (150 m/s)
+    assert np.abs(hist["energy_residual"]).max() < bound * e0
     assert np.all(hist["damage_degree"] >= hist["fracture_degree"] - 1e-12)  # D_d >= D_f (MODEL.md §5)
     assert np.all(np.diff(hist["fracture_degree"]) >= 0)
-    assert np.linalg.norm(sim.v, axis=0).max() < 3 * velocity  # no runaway fragments
+    assert np.linalg.norm(sim.v, axis=0).max() < 3 * velocity  # no runaway fragments (measured <= 1.70 v)
 
 
 def test_critical_time_step_bounds_the_true_one(coarse_sphere):
