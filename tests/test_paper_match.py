@@ -417,6 +417,75 @@ def test_held_out():
     assert h12["pass"] is True and math.isnan(h12["ratios"]["fracture_degree(50)"])
 
 
+def _with_energies(ds, friction=0.5):
+    """``ds`` with end-of-run energy fractions in Fig. 12's order at v >= 50 m/s."""
+    for name, vals in {
+        "kinetic_energy": [0.9, 0.1, 0.05, 0.04, 0.03, 0.03],
+        "element_strain_energy": [0.01, 0.005, 0.005, 0.005, 0.005, 0.005],
+        "spring_strain_energy": [0.005] * 6,
+        "spring_fracture_energy": [0.01, 0.15, 0.16, 0.17, 0.18, 0.19],
+        "friction_energy": [0.0, friction, 0.5, 0.52, 0.53, 0.53],
+        "damping_energy": [0.07, 0.12, 0.15, 0.2, 0.22, 0.23],
+    }.items():
+        ds[f"{name}_fraction"] = ("impact_velocity", np.array(vals))
+    return ds
+
+
+def test_paper_targets_judge_the_ensemble_mean_against_the_issue_bands(tmp_path):
+    """The issue's done-when rows on hand-made members: the paper's own numbers meet every
+    row; a member off the band moves the mean and the member count, not the others."""
+    from cdem.cli import main
+    from cdem.io import write_netcdf_atomic
+    from cdem.studies.paper_targets import paper_targets
+
+    rows = lambda rep: {r["id"]: r for r in rep["targets"]}  # noqa: E731
+    paper = rows(paper_targets([_with_energies(summary()) for _ in range(3)]))
+    assert all(r["pass_on_mean"] is True and r["members_passing"] == 3 for r in paper.values()), paper
+    # D_d(150) 0.61 on two members, 0.40 on the third: mean 0.54, inside 61.19 % ± 20 %
+    # (0.4895-0.7343); the third member alone is outside
+    low = _with_energies(summary({("damage_degree", 150.0): 0.40}))
+    rep = paper_targets([_with_energies(summary()), _with_energies(summary()), low])
+    dd = rows(rep)["D_d(150)"]
+    assert dd["pass_on_mean"] is True and (dd["members_passing"], dd["members_evaluated"]) == (2, 3)
+    assert dd["value_on_mean"] == pytest.approx((0.61 * 2 + 0.40) / 3) and dd["min"] == pytest.approx(0.40)
+    assert dd["std"] == pytest.approx(np.std([0.61, 0.61, 0.40], ddof=1))
+    # the D_f band is relative (48.04 % ± 20 %: 38.4-57.6 %), F_AT's absolute (0.59 ± 0.1)
+    off = paper_targets(
+        [_with_energies(summary({("fracture_degree", 150.0): 0.38, ("mean_tensile_damage", 150.0): 0.70}))]
+    )
+    assert rows(off)["D_f(150)"]["pass_on_mean"] is False and rows(off)["F_AT(150)"]["pass_on_mean"] is False
+    # D50 that falls at a rising rate, shear above tensile at 25 m/s, friction below
+    # damping at 50 m/s: each its own row
+    bad = paper_targets(
+        [_with_energies(summary({("d50", 125.0): 2.5e-3, ("mean_shear_damage", 25.0): 0.03}), friction=0.10)]
+    )
+    bad = rows(bad)
+    assert bad["D50(100, 125, 150)"]["pass_on_mean"] is False and bad["min F_AT − F_AC"]["pass_on_mean"] is False
+    assert bad["energy order"]["value_on_mean"]["friction_largest"] is False
+    assert bad["energy order"]["value_on_mean"]["damping_above_fracture_150"] is True
+    # the calibration velocities only: the rows above 50 m/s cannot be evaluated, not failed
+    short = rows(paper_targets([summary(velocities=[25.0, 50.0, 100.0])]))
+    assert short["largest(25)"]["pass_on_mean"] is True and short["largest(75)"]["pass_on_mean"] is None
+    assert short["energy order"]["pass_on_mean"] is None
+    # written from member files: markdown with the spread, JSON without NaN
+    paths = [str(write_netcdf_atomic(m, tmp_path / f"m{k}.nc")) for k, m in enumerate((summary(), summary(), low))]
+    for p, m in zip(paths, (summary(), summary(), low)):
+        write_netcdf_atomic(_with_energies(m), p)
+    rc = main(
+        ["study", "paper-targets", "--summaries", *paths, "-o", str(tmp_path / "t.md")]
+        + ["--json", str(tmp_path / "t.json"), "--title", "T"]
+    )
+    assert rc == 0
+    md = (tmp_path / "t.md").read_text()
+    assert (
+        md.startswith("# T\n")
+        and "| D_d(150) | 61.19 % ± 20 % (relative) | 54.0 ± 12.1 (40.0–61.0) % | met | 2 of 3 |" in md
+    )
+    assert "| 150 | 0.840 ± 0.000 (0.840–0.840) | 5.00 ± 0.00 (5.00–5.00) |" in md
+    saved = json.loads((tmp_path / "t.json").read_text())
+    assert saved["members"] == 3 and saved["table"]["d50"]["150.0"]["mean"] == pytest.approx(0.84e-3)
+
+
 # ---------------------------------------------------------------------------
 # Gate A4 on a tiny mesh
 # ---------------------------------------------------------------------------
@@ -1342,6 +1411,7 @@ def test_amended_s2_runs_the_calibration_velocities_then_the_committed_winners_h
 
     held_out_refusal()  # the table is kept but not committed
     held_out_refusal("paper_match_crosscheck_winner")  # nor the winner's cross-check
+    held_out_refusal("paper_match_targets")  # nor the paper's statements on the winner's ensemble
     _commit_clone(repo)  # committed, but the doc does not name the winner yet
     assert "S2 winner: `face-max-cd0-all3`" in held_out_refusal()
     doc = repo / "docs" / "paper_match.md"
@@ -1354,5 +1424,11 @@ def test_amended_s2_runs_the_calibration_velocities_then_the_committed_winners_h
         "s2m1/runs/face-max-cd0/v150.nc" in proc.stdout and "s2m1/runs/centroid-max-rel0.05/v150.nc" not in proc.stdout
     )
     assert "--reference-members 0" in proc.stdout
+    proc, counts = clone_dry_run(repo, "paper_match_targets")  # the winner's two members, all six velocities
+    assert counts["paper_match_targets"] == 1 and counts["paper_match_held_out_summary"] == 2
+    assert (
+        counts["paper_match_run"] == 2 * 6
+        and "s2m1/held_out_summaries/face-max-cd0/any_spring_intact.nc" in proc.stdout
+    )
     _, counts = clone_dry_run(repo, "paper_match_s2")
     assert counts["paper_match_run"] == 2 * 2 * 3 + 2 * 3  # the S2 table still needs only the calibration runs

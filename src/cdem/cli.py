@@ -557,6 +557,14 @@ def cmd_study_paper_match_held_out(args):
     print(f"held-out checks written for the S2 winner {winner}", file=sys.stderr)
 
 
+def cmd_study_paper_targets(args):
+    from .studies.paper_targets import write_paper_targets
+
+    _check_output(args.output)
+    write_paper_targets(args.summaries, args.output, args.json, args.title)
+    print(f"paper targets written: {args.output}", file=sys.stderr)
+
+
 def cmd_study_numerics_check_record(args):
     from .io import write_text_atomic
     from .studies.numerics_check import load_numerics_check_config, record
@@ -716,6 +724,14 @@ def _add_study_parsers(sub):
     p.add_argument("-o", "--output", required=True, help="JSON")
     p.add_argument("--markdown", required=True)
     p.set_defaults(func=cmd_study_paper_match_held_out)
+    p = ss.add_parser(
+        "paper-targets", help="the paper's statements on the ensemble mean of member summaries (all six velocities)"
+    )
+    p.add_argument("--summaries", nargs="+", required=True, help="member summaries (cdem study records-summary)")
+    p.add_argument("-o", "--output", required=True, help="markdown")
+    p.add_argument("--json", help="the report as JSON")
+    p.add_argument("--title", help="the markdown's heading")
+    p.set_defaults(func=cmd_study_paper_targets)
     p = ss.add_parser("record", help="the compact record (netCDF) of one study run (cdem.studies.records)")
     p.add_argument("--run", required=True, help="run file (empty, with a diverged --status: the run diverged)")
     p.add_argument("--fragments", nargs="+", required=True, help="fragments files, one per rule")

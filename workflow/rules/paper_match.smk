@@ -20,6 +20,8 @@
 #                                           # the held-out checks H1-H12
 #   snakemake paper_match_crosscheck_winner --cores 2   # and the winner's runs under both
 #                                           # connectivity rules against the kinematic fragments
+#   snakemake paper_match_targets --cores 2   # the paper's statements on the winner's
+#                                           # ensemble mean, all six velocities
 #   snakemake paper_match --cores 2         # the stage of config/paper_match.yaml
 #
 # The gates are Snakemake checkpoints: the DAG of the runs is built from their results,
@@ -165,6 +167,31 @@ rule paper_match_crosscheck_winner:
     shell:
         "cdem fragments-crosscheck-report {input} --labels {params.labels} -o {output.markdown} > {log} 2>&1"
         " && cdem study keep {output.markdown} {params.kept}"
+
+
+rule paper_match_targets:
+    # the paper's statements (the issue's "done when" table) on the ensemble mean of the S2
+    # winner's members at all six velocities, with the members' spread; a report derived
+    # from the kept records like the held-out checks, kept under docs/
+    input:
+        pm_winner_summaries,
+    output:
+        markdown=PM_TARGETS_MARKDOWN,
+        json=PM_TARGETS_JSON,
+    params:
+        title=lambda wildcards: f"The paper's statements: {pm_held_out_candidates()[0].name} at the paper mesh",
+        kept_markdown=os.path.join("docs", "paper_match", "paper_targets.md"),
+        kept_json=os.path.join("docs", "paper_match", "paper_targets.json"),
+        code=code_version("studies", "post"),
+    threads: 1
+    log:
+        logfile("paper_match", "paper_targets.log"),
+    conda:
+        "../envs/cdem.yaml"
+    shell:
+        "cdem study paper-targets --summaries {input} --title {params.title:q} -o {output.markdown}"
+        " --json {output.json} > {log} 2>&1"
+        " && cdem study keep {output.markdown} {params.kept_markdown} && cdem study keep {output.json} {params.kept_json}"
 
 
 rule paper_match_refinement:

@@ -364,6 +364,9 @@ PM_HELD_OUT_JSON = res("paper_match", "held_out.json")
 PM_HELD_OUT_MARKDOWN = res("paper_match", "held_out.md")
 PM_CROSSCHECK_WINNER = res("paper_match", "crosscheck_winner.md")
 PM_CROSSCHECK_WINNER_KEPT = os.path.join("docs", "paper_match", "crosscheck_winner.md")
+# the issue's "done when" table: the paper's statements on the winner's ensemble mean
+PM_TARGETS_MARKDOWN = res("paper_match", "paper_targets.md")
+PM_TARGETS_JSON = res("paper_match", "paper_targets.json")
 
 
 def pm_held_out_candidates():
@@ -393,6 +396,13 @@ def pm_held_out_inputs(wildcards):
         "records": [pm_record_file(m, c.dynamic, v) for i, c in enumerate(cands) for m in pm_held_out_members(i)
                     for v in pm_velocity_labels(m, c.dynamic)],
     }
+
+
+def pm_winner_summaries(wildcards):
+    """The S2 winner's member summaries over all six velocities (the held-out checks' own)."""
+    winner = pm_held_out_candidates()[0]
+    return [PM_HELD_OUT_SUMMARY.format(stage=m, setting=winner.dynamic, rule=winner.fragment_rule)
+            for m in pm_held_out_members(0)]
 
 
 def pm_refinement_inputs(wildcards):
