@@ -98,85 +98,52 @@ def _band(quantity, velocity, paper, half_width, relative):
     return _scalar(quantity, velocity, lambda x: abs(x - paper) <= width)
 
 
+def _at_least(quantity, velocity, bound):
+    return _scalar(quantity, velocity, lambda x: x >= bound)
+
+
+def _at_most(quantity, velocity, bound):
+    return _scalar(quantity, velocity, lambda x: x <= bound)
+
+
+_LARGEST = "largest_fragment_mass_fraction"
+_ORDER = "friction largest; damping above fracture energy at 150 m/s; residual kinetic next; strain energies ≤ 1 % E0"
+
 #: The issue's "done when" rows: (statement, [(criterion id, label, check, scale, unit)]).
 #: A check maps a summary to (value, pass or None when it cannot be evaluated).
+# fmt: off
 TARGETS = (
-    (
-        "25 m/s rebound",
-        (
-            (
-                "largest(25)",
-                "largest fragment ≥ 99 %",
-                _scalar("largest_fragment_mass_fraction", 25.0, lambda x: x >= 0.99),
-                100,
-                "%",
-            ),
-            ("D_f(25)", "D_f ≤ 0.5 %", _scalar("fracture_degree", 25.0, lambda x: x <= 0.005), 100, "%"),
-            ("F_AT(25)", "F_AT ≤ 0.1", _scalar("mean_tensile_damage", 25.0, lambda x: x <= 0.1), 1, ""),
-            ("F_AC(25)", "F_AC ≤ 0.1", _scalar("mean_shear_damage", 25.0, lambda x: x <= 0.1), 1, ""),
-        ),
-    ),
-    (
-        "50 m/s rebound with local cracks",
-        (
-            (
-                "largest(50)",
-                "largest fragment ≥ 90 %",
-                _scalar("largest_fragment_mass_fraction", 50.0, lambda x: x >= 0.90),
-                100,
-                "%",
-            ),
-        ),
-    ),
-    (
-        "≤ 75 m/s no through-going cracks",
-        (
-            (
-                "largest(75)",
-                "largest fragment ≥ 50 %",
-                _scalar("largest_fragment_mass_fraction", 75.0, lambda x: x >= 0.50),
-                100,
-                "%",
-            ),
-        ),
-    ),
-    (
-        "D50 3.19 mm at 100, 0.84 mm at 150 m/s (mass-median)",
-        (
-            ("D50(100)", "3.19 mm ± 25 %", _band("d50", 100.0, 3.19e-3, 0.25, True), 1e3, "mm"),
-            ("D50(150)", "0.84 mm ± 25 %", _band("d50", 150.0, 0.84e-3, 0.25, True), 1e3, "mm"),
-            ("D50(100, 125, 150)", "falls at a slowing rate", _d50_slowing, 1e3, "mm"),
-        ),
-    ),
-    (
-        "D_f 48.04 %, D_d 61.19 % at 150 m/s",
-        (
-            ("D_f(150)", "48.04 % ± 20 % (relative)", _band("fracture_degree", 150.0, 0.4804, 0.20, True), 100, "%"),
-            ("D_d(150)", "61.19 % ± 20 % (relative)", _band("damage_degree", 150.0, 0.6119, 0.20, True), 100, "%"),
-        ),
-    ),
-    (
-        "F_AT 0.59, F_AC 0.55 at 150 m/s; tensile dominates",
-        (
-            ("F_AT(150)", "0.59 ± 0.1", _band("mean_tensile_damage", 150.0, 0.59, 0.1, False), 1, ""),
-            ("F_AC(150)", "0.55 ± 0.1", _band("mean_shear_damage", 150.0, 0.55, 0.1, False), 1, ""),
-            ("min F_AT − F_AC", "F_AT > F_AC at every velocity", _tensile_dominates, 1, ""),
-        ),
-    ),
-    (
-        "Fig. 12 at 150 µs, v ≥ 50 m/s",
-        (
-            (
-                "energy order",
-                "friction largest; damping above fracture energy at 150 m/s; residual kinetic next; "
-                "strain energies ≤ 1 % E0",
-                _fig12,
-                1,
-                "",
-            ),
-        ),
-    ),
+    ("25 m/s rebound", (
+        ("largest(25)", "largest fragment ≥ 99 %", _at_least(_LARGEST, 25.0, 0.99), 100, "%"),
+        ("D_f(25)", "D_f ≤ 0.5 %", _at_most("fracture_degree", 25.0, 0.005), 100, "%"),
+        ("F_AT(25)", "F_AT ≤ 0.1", _at_most("mean_tensile_damage", 25.0, 0.1), 1, ""),
+        ("F_AC(25)", "F_AC ≤ 0.1", _at_most("mean_shear_damage", 25.0, 0.1), 1, ""),
+    )),
+    ("50 m/s rebound with local cracks", (
+        ("largest(50)", "largest fragment ≥ 90 %", _at_least(_LARGEST, 50.0, 0.90), 100, "%"),
+    )),
+    ("≤ 75 m/s no through-going cracks", (
+        ("largest(75)", "largest fragment ≥ 50 %", _at_least(_LARGEST, 75.0, 0.50), 100, "%"),
+    )),
+    ("D50 3.19 mm at 100, 0.84 mm at 150 m/s (mass-median)", (
+        ("D50(100)", "3.19 mm ± 25 %", _band("d50", 100.0, 3.19e-3, 0.25, True), 1e3, "mm"),
+        ("D50(150)", "0.84 mm ± 25 %", _band("d50", 150.0, 0.84e-3, 0.25, True), 1e3, "mm"),
+        ("D50(100, 125, 150)", "falls at a slowing rate", _d50_slowing, 1e3, "mm"),
+    )),
+    ("D_f 48.04 %, D_d 61.19 % at 150 m/s", (
+        ("D_f(150)", "48.04 % ± 20 % (relative)", _band("fracture_degree", 150.0, 0.4804, 0.20, True), 100, "%"),
+        ("D_d(150)", "61.19 % ± 20 % (relative)", _band("damage_degree", 150.0, 0.6119, 0.20, True), 100, "%"),
+    )),
+    ("F_AT 0.59, F_AC 0.55 at 150 m/s; tensile dominates", (
+        ("F_AT(150)", "0.59 ± 0.1", _band("mean_tensile_damage", 150.0, 0.59, 0.1, False), 1, ""),
+        ("F_AC(150)", "0.55 ± 0.1", _band("mean_shear_damage", 150.0, 0.55, 0.1, False), 1, ""),
+        ("min F_AT − F_AC", "F_AT > F_AC at every velocity", _tensile_dominates, 1, ""),
+    )),
+    ("Fig. 12 at 150 µs, v ≥ 50 m/s", (
+        ("energy order", _ORDER, _fig12, 1, ""),
+    )),
 )
+# fmt: on
 
 
 def _spread(values):
