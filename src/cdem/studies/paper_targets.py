@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from cdem.variables import PAPER_ENERGIES
+
 from .held_out import _json_safe
 from .held_out import _spread as _spread_of
 from .paper_match import _VELOCITY_TOL, ensemble_mean_summary, value_at
@@ -68,14 +70,7 @@ def _fig12(s):
     term, residual kinetic energy below damping and fracture energy and above both strain
     energies, the strain energies ≤ 1 % of E0; and damping above fracture energy at 150 m/s."""
     high = [float(v) for v in s["impact_velocity"].values if v >= 50.0 - _VELOCITY_TOL]
-    terms = (
-        "kinetic_energy",
-        "element_strain_energy",
-        "spring_strain_energy",
-        "spring_fracture_energy",
-        "friction_energy",
-        "damping_energy",
-    )
+    terms = PAPER_ENERGIES  # W_EV, W_EE, W_PE, W_PC, W_R, W_D
     w = {(t, v): _fraction(s, t, v) for t in terms for v in high}
     if len(high) < 5 or not all(math.isfinite(x) for x in w.values()):
         return {}, None
