@@ -468,9 +468,8 @@ def test_paper_targets_judge_the_ensemble_mean_against_the_issue_bands(tmp_path)
     assert short["largest(25)"]["pass_on_mean"] is True and short["largest(75)"]["pass_on_mean"] is None
     assert short["energy order"]["pass_on_mean"] is None
     # written from member files: markdown with the spread, JSON without NaN
-    paths = [str(write_netcdf_atomic(m, tmp_path / f"m{k}.nc")) for k, m in enumerate((summary(), summary(), low))]
-    for p, m in zip(paths, (summary(), summary(), low)):
-        write_netcdf_atomic(_with_energies(m), p)
+    members = (_with_energies(summary()), _with_energies(summary()), low)
+    paths = [str(write_netcdf_atomic(m, tmp_path / f"m{k}.nc")) for k, m in enumerate(members)]
     rc = main(
         ["study", "paper-targets", "--summaries", *paths, "-o", str(tmp_path / "t.md")]
         + ["--json", str(tmp_path / "t.json"), "--title", "T"]

@@ -933,6 +933,38 @@ def _rise_then_fall(values):
     return 0 < k < inc.size - 1 and bool(np.all(np.diff(inc[: k + 1]) > 0) and np.all(np.diff(inc[k:]) < 0))
 
 
+def d50_falls_at_a_slowing_rate(summary_ds):
+    """D50 at 100, 125, 150 m/s and whether it falls at a slowing rate (the paper's §4.1
+    sentence; H8): None where a velocity is missing."""
+    d = [value_at(summary_ds, "d50", v) for v in (100.0, 125.0, 150.0)]
+    if not all(math.isfinite(x) for x in d):
+        return d, None
+    return d, bool(d[0] > d[1] > d[2] and d[0] - d[1] > d[1] - d[2])
+
+
+def energy_order(summary_ds):
+    """Fig. 12's order at the runs' end (§4.2; H11), at every velocity ≥ 50 m/s: friction the
+    largest of the paper's six terms, the residual kinetic energy between the dissipations
+    and the strain energies, the strain energies ≤ 1 % of E0, and W_D − W_PC (fractions of
+    E0) per velocity.  ``evaluable`` is False where a term is missing."""
+    w = lambda name, v: value_at(summary_ds, f"{name}_fraction", v)  # noqa: E731
+    high = [float(v) for v in summary_ds["impact_velocity"].values if v >= 50.0 - _VELOCITY_TOL]
+    needed = [w(t, v) for t in PAPER_ENERGIES for v in high]
+    return dict(
+        velocities=high,
+        evaluable=bool(high) and all(math.isfinite(x) for x in needed),
+        friction_largest=all(w("friction_energy", v) >= max(w(t, v) for t in PAPER_ENERGIES) for v in high),
+        kinetic_next=all(
+            min(w("damping_energy", v), w("spring_fracture_energy", v))
+            >= w("kinetic_energy", v)
+            >= max(w("spring_strain_energy", v), w("element_strain_energy", v))
+            for v in high
+        ),
+        elastic_small=all(w("spring_strain_energy", v) <= 0.01 and w("element_strain_energy", v) <= 0.01 for v in high),
+        damping_minus_fracture=[w("damping_energy", v) - w("spring_fracture_energy", v) for v in high],
+    )
+
+
 def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
     """H1–H12 of one summary: {id: dict(value, pass, ...)}.
 
@@ -960,11 +992,8 @@ def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
         section_3_2=None if not math.isfinite(largest75) else bool(largest75 < 0.90),
         **{"pass": None},
     )
-    d = [at("d50", v) for v in (100.0, 125.0, 150.0)]
-    out["H8"] = dict(
-        value=d,
-        **{"pass": None if not finite(d) else bool(d[0] > d[1] > d[2] and d[0] - d[1] > d[1] - d[2])},
-    )
+    d, slowing = d50_falls_at_a_slowing_rate(summary_ds)
+    out["H8"] = dict(value=d, **{"pass": slowing})
     velocities = [float(v) for v in summary_ds["impact_velocity"].values]
     six = len(velocities) >= 6
     series = {
@@ -982,29 +1011,18 @@ def held_out(summary_ds, runs=None, band=HELD_OUT_BAND):
         tensile_minus_shear=(fat - fac).tolist(),
         **{"pass": bool(np.all(fat > fac)) if six and finite(fat) and finite(fac) else None},
     )
-    w = lambda name, v: at(f"{name}_fraction", v)  # noqa: E731
-    paper_terms = PAPER_ENERGIES
-    high = [v for v in velocities if v >= 50.0 - _VELOCITY_TOL]
-    needed = [w(t, v) for t in paper_terms for v in high]
-    friction_largest = all(w("friction_energy", v) >= max(w(t, v) for t in paper_terms) for v in high)
-    excess = [w("damping_energy", v) - w("spring_fracture_energy", v) for v in high]
+    order = energy_order(summary_ds)
+    high, excess, evaluable = order["velocities"], order["damping_minus_fracture"], order["evaluable"]
     excess_rising = bool(np.all(np.diff(excess) > 0)) and excess[-1] > 0 if high else False
-    kinetic_next = all(
-        min(w("damping_energy", v), w("spring_fracture_energy", v))
-        >= w("kinetic_energy", v)
-        >= max(w("spring_strain_energy", v), w("element_strain_energy", v))
-        for v in high
-    )
-    elastic_small = all(w("spring_strain_energy", v) <= 0.01 and w("element_strain_energy", v) <= 0.01 for v in high)
-    evaluable = bool(high) and finite(needed)
+    parts = {k: order[k] for k in ("friction_largest", "kinetic_next", "elastic_small")}
     out["H11"] = dict(
         velocities=high,
-        friction_largest=friction_largest if evaluable else None,
+        friction_largest=parts["friction_largest"] if evaluable else None,
         damping_minus_fracture=excess,
         damping_minus_fracture_rising=excess_rising if evaluable else None,
-        kinetic_next=kinetic_next if evaluable else None,
-        elastic_small=elastic_small if evaluable else None,
-        **{"pass": bool(friction_largest and excess_rising and kinetic_next and elastic_small) if evaluable else None},
+        kinetic_next=parts["kinetic_next"] if evaluable else None,
+        elastic_small=parts["elastic_small"] if evaluable else None,
+        **{"pass": bool(excess_rising and all(parts.values())) if evaluable else None},
     )
     if runs:
         ratios, met = {}, []

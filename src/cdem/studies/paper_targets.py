@@ -17,11 +17,9 @@ import math
 
 import numpy as np
 
-from cdem.variables import PAPER_ENERGIES
-
 from .held_out import _json_safe
 from .held_out import _spread as _spread_of
-from .paper_match import _VELOCITY_TOL, ensemble_mean_summary, value_at
+from .paper_match import d50_falls_at_a_slowing_rate, energy_order, ensemble_mean_summary, value_at
 
 #: Per-velocity quantities of the README table: (summary name, label, scale, unit).
 QUANTITIES = (
@@ -44,14 +42,6 @@ def _scalar(quantity, velocity, test):
     return check
 
 
-def _d50_slowing(s):
-    """D50 falls from 100 to 150 m/s at a slowing rate (the paper's §4.1 sentence, H8)."""
-    d = [value_at(s, "d50", v) for v in (100.0, 125.0, 150.0)]
-    if not all(math.isfinite(x) for x in d):
-        return d, None
-    return d, bool(d[0] > d[1] > d[2] and d[0] - d[1] > d[1] - d[2])
-
-
 def _tensile_dominates(s):
     """F_AT > F_AC at every velocity of the summary: the smallest F_AT − F_AC."""
     fat, fac = (np.asarray(s[q].values, float) for q in ("mean_tensile_damage", "mean_shear_damage"))
@@ -61,29 +51,17 @@ def _tensile_dominates(s):
     return float(np.min(gap)), bool(np.all(gap > 0))
 
 
-def _fraction(s, term, v):
-    return value_at(s, f"{term}_fraction", v)
-
-
 def _fig12(s):
-    """Fig. 12's order at the run's end (150.67 µs), every v ≥ 50 m/s: friction the largest
-    term, residual kinetic energy below damping and fracture energy and above both strain
-    energies, the strain energies ≤ 1 % of E0; and damping above fracture energy at 150 m/s."""
-    high = [float(v) for v in s["impact_velocity"].values if v >= 50.0 - _VELOCITY_TOL]
-    terms = PAPER_ENERGIES  # W_EV, W_EE, W_PE, W_PC, W_R, W_D
-    w = {(t, v): _fraction(s, t, v) for t in terms for v in high}
-    if len(high) < 5 or not all(math.isfinite(x) for x in w.values()):
+    """Fig. 12's order (:func:`energy_order`, H11's parts) with the issue's "damping above
+    fracture energy at 150 m/s" in place of H11's rising excess; all five velocities ≥ 50 m/s."""
+    order = energy_order(s)
+    if len(order["velocities"]) < 5 or not order["evaluable"]:
         return {}, None
     parts = dict(
-        friction_largest=all(w["friction_energy", v] >= max(w[t, v] for t in terms) for v in high),
-        damping_above_fracture_150=bool(w["damping_energy", high[-1]] > w["spring_fracture_energy", high[-1]]),
-        kinetic_next=all(
-            min(w["damping_energy", v], w["spring_fracture_energy", v])
-            >= w["kinetic_energy", v]
-            >= max(w["spring_strain_energy", v], w["element_strain_energy", v])
-            for v in high
-        ),
-        strain_small=all(max(w["spring_strain_energy", v], w["element_strain_energy", v]) <= 0.01 for v in high),
+        friction_largest=order["friction_largest"],
+        damping_above_fracture_150=bool(order["damping_minus_fracture"][-1] > 0),
+        kinetic_next=order["kinetic_next"],
+        strain_small=order["elastic_small"],
     )
     return parts, bool(all(parts.values()))
 
@@ -123,7 +101,7 @@ TARGETS = (
     ("D50 3.19 mm at 100, 0.84 mm at 150 m/s (mass-median)", (
         ("D50(100)", "3.19 mm ± 25 %", _band("d50", 100.0, 3.19e-3, 0.25, True), 1e3, "mm"),
         ("D50(150)", "0.84 mm ± 25 %", _band("d50", 150.0, 0.84e-3, 0.25, True), 1e3, "mm"),
-        ("D50(100, 125, 150)", "falls at a slowing rate", _d50_slowing, 1e3, "mm"),
+        ("D50(100, 125, 150)", "falls at a slowing rate", d50_falls_at_a_slowing_rate, 1e3, "mm"),
     )),
     ("D_f 48.04 %, D_d 61.19 % at 150 m/s", (
         ("D_f(150)", "48.04 % ± 20 % (relative)", _band("fracture_degree", 150.0, 0.4804, 0.20, True), 100, "%"),
