@@ -68,6 +68,22 @@ def test_dry_run_paper_config(tmp_path):
     assert job_counts(proc.stdout + proc.stderr)["simulate"] == 6
 
 
+def test_a_run_with_a_checkpoint_is_resumed_before_fresh_runs(tmp_path):
+    """A run an earlier session stopped (its `.v100.nc.checkpoint.npz` is there) gets the
+    resume priority; fresh runs keep priority 0, below it."""
+    runs = tmp_path / "results" / "runs"
+    runs.mkdir(parents=True)
+    (runs / ".v100.nc.checkpoint.npz").write_bytes(b"")
+    out = snakemake("-n", "--config", results_config(tmp_path / "results")).stdout
+    priority = {}
+    for block in out.split("\nrule simulate:")[1:]:
+        block = block.split("\n\n", 1)[0]
+        velocity = re.search(r"runs/v(\d+)\.nc", block).group(1)
+        m = re.search(r"priority: (\d+)", block)
+        priority[velocity] = int(m.group(1)) if m else 0
+    assert priority == {"25": 0, "50": 0, "75": 0, "100": 10, "125": 0, "150": 0}, out
+
+
 def test_lint():
     proc = snakemake("--lint", check=False)
     out = proc.stdout + proc.stderr

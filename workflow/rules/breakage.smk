@@ -65,6 +65,7 @@ rule breakage_run:
         velocity=lambda wildcards: BK_VELOCITIES[wildcards.velocity],
         sets=bk_sets,
         code=code_version("sim"),
+    priority: resume_first(BK_RUN)  # a run with a checkpoint is resumed first
     threads: BK["threads_per_run"]
     log:
         logfile("breakage", "{resolution}", "d{diameter}", "m{member}", "v{velocity}.log"),

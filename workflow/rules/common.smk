@@ -16,7 +16,7 @@ import cdem.config
 import cdem.plot.figures
 import cdem.io
 
-min_version("9.0")
+min_version("9.17")  # `priority:` as a function of the wildcards (resume_first)
 
 # ---------------------------------------------------------------------------
 # Validation.  Runs while the workflow is parsed, i.e. before any job: a bad
@@ -232,6 +232,29 @@ def report_figure(path, caption, category="Paper figures (Figs. 4-12)", **labels
     return report(path, caption=f"../report/{caption}.rst", category=category, labels=labels or None)
 ALL_RUNS = expand(RUN, velocity=VELOCITY_LABELS)
 ALL_FRAGMENTS = expand(FRAGMENTS, velocity=VELOCITY_LABELS)
+
+
+# A run stopped by the end of a session leaves its checkpoint, ``.<run>.checkpoint.npz``
+# beside its output (cdem.sim.run.checkpoint_for).  Given a choice, the scheduler resumes
+# such runs before it starts fresh ones, so that their hours are not left waiting behind
+# new runs; a finished run's record (priority 50) still goes first.
+RESUME_PRIORITY = 10
+
+
+def checkpoint_file(run):
+    """The checkpoint a run written to ``run`` keeps while it is in progress."""
+    run = Path(run)
+    return run.with_name(f".{run.name}.checkpoint.npz")
+
+
+def resume_first(run_pattern):
+    """A run rule's ``priority:``: RESUME_PRIORITY where the run its wildcards name has a
+    checkpoint, else 0."""
+
+    def priority(wildcards):
+        return RESUME_PRIORITY if checkpoint_file(run_pattern.format(**wildcards)).exists() else 0
+
+    return priority
 
 
 def logfile(*parts):

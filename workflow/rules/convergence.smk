@@ -128,6 +128,7 @@ rule convergence_run:
         duration=CONV["duration"],
         interval=CONV["output_interval"],
         code=code_version("sim"),
+    priority: resume_first(os.path.join(CONV_RES, "runs", "{case}.nc"))  # a run with a checkpoint is resumed first
     threads: int(CONV["threads_per_run"])
     log:
         os.path.join(CONV_RES, "logs", "runs", "{case}.log"),

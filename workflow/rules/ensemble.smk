@@ -70,6 +70,7 @@ rule ensemble_simulate:
         velocity=lambda wildcards: ENSEMBLE_VELOCITIES[wildcards.velocity],
         sets=ENSEMBLE_SET,
         code=code_version("sim"),
+    priority: resume_first(ENSEMBLE_RUN)  # a run with a checkpoint is resumed first
     threads: THREADS
     log:
         logfile("ensemble", "seed{seed}", "simulate", "v{velocity}.log"),

@@ -64,6 +64,7 @@ rule model_simulate:
         sets=lambda wildcards: MODEL_VARIANT_SETS[wildcards.variant],
         ensemble_sets=ENSEMBLE_SET,
         code=code_version("sim"),
+    priority: resume_first(MODEL_RUN)  # a run with a checkpoint is resumed first
     threads: THREADS
     log:
         logfile("model_study", "{variant}", "seed{seed}", "simulate.log"),

@@ -83,6 +83,7 @@ rule numerics_check_run:
         velocity=lambda wildcards: NC_VELOCITIES[wildcards.velocity],
         sets=lambda wildcards: nc_sets(_nc.run_sets(NC, wildcards.model, wildcards.numerics, int(wildcards.member))),
         code=code_version("sim"),
+    priority: resume_first(NC_RUN)  # a run with a checkpoint is resumed first
     threads: NC["threads_per_run"]
     log:
         logfile("numerics_check", "{model}", "{numerics}", "m{member}", "v{velocity}.log"),

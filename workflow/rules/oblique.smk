@@ -30,6 +30,7 @@ rule oblique_simulate:
         angle=lambda wildcards: OBLIQUE_ANGLES[wildcards.angle],
         sets=OBLIQUE_SET,
         code=code_version("sim"),
+    priority: resume_first(OBLIQUE_RUN)  # a run with a checkpoint is resumed first
     threads: THREADS
     log:
         logfile("oblique", "a{angle}", "simulate", "v{velocity}.log"),

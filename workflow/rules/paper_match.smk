@@ -329,9 +329,9 @@ rule paper_match_run:
     params:
         velocity=lambda wildcards: PM_VELOCITIES[wildcards.velocity],
         sets=pm_run_sets,
-        checkpoint_file=lambda wildcards, output: os.path.join(
-            os.path.dirname(output.run), f".{os.path.basename(output.run)}.checkpoint.npz"),
+        checkpoint_file=lambda wildcards, output: str(checkpoint_file(output.run)),
         code=code_version("sim"),
+    priority: resume_first(PM_RUN)  # a run with a checkpoint is resumed first
     threads: PM["threads_per_run"]
     log:
         logfile("paper_match", "{stage}", "runs", "{setting}", "v{velocity}.log"),

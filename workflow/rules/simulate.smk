@@ -12,6 +12,7 @@ rule simulate:
         velocity=lambda wildcards: VELOCITIES[wildcards.velocity],
         cfg=run_config_json,
         code=code_version("sim"),
+    priority: resume_first(RUN)  # a run with a checkpoint is resumed first
     threads: THREADS
     log:
         logfile("simulate", "v{velocity}.log"),
