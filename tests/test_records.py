@@ -294,3 +294,38 @@ def test_harvest_copies_new_records_skips_equal_ones_and_refuses_a_different_one
     assert not (kept / "records/ref80k/a/v100.nc").exists()  # nothing copied
     with pytest.raises(SystemExit, match="no such directory"):
         main(["study", "harvest", str(tmp_path / "nowhere"), str(kept)])
+
+
+def test_a_rerun_compares_equal_and_a_changed_run_does_not(tmp_path, capsys):
+    """`cdem study compare-records`: two runs of one config give records equal in every
+    variable but the wall time; a run with another density differs, and the comparison
+    names the config key and exits 1."""
+    from cdem.cli import main
+
+    def record(name, *sets):
+        run = _tiny_run(tmp_path, name, *sets)
+        frags = []
+        for rule in RULES:
+            frags.append(tmp_path / f"{name}_{rule}.nc")
+            assert main(["fragments", str(run), "--rule", rule, "-o", str(frags[-1])]) == 0
+        out = tmp_path / f"{name}_record.nc"
+        args = ["study", "record", "--run", str(run), "--fragments", *map(str, frags), "--rules", *RULES]
+        assert main([*args, "--key", f"setting={name}", "-o", str(out)]) == 0
+        return out
+
+    first, again, denser = record("first"), record("again"), record("denser", "--set", "material.density=3500")
+    result = rec.compare_records(rec.read_record(first), rec.read_record(again), "first", "again")
+    assert result["identical"] and result["same_data"] and result["config_differences"] == []
+    assert len(result["variables"]) >= 50 and all(v["equal"] for v in result["variables"])
+    assert set(result["cost"]["wall_time"]) == {"first", "again"}
+
+    report = tmp_path / "compare.json"
+    with pytest.raises(SystemExit) as exit_:
+        main(["study", "compare-records", str(first), str(denser), "--json", str(report)])
+    assert exit_.value.code == 1
+    out = capsys.readouterr().out
+    assert "material.density: 3200.0 vs 3500.0" in out and "differs: initial_kinetic_energy" in out
+    saved = json.loads(report.read_text())
+    assert not saved["same_data"] and not saved["identical"]
+    assert main(["study", "compare-records", str(first), str(again)]) == 0
+    assert capsys.readouterr().out.rstrip().endswith("same run data")

@@ -447,6 +447,40 @@ def cmd_study_record(args):
     records.write_record(ds, args.output)
 
 
+def cmd_study_compare_records(args):
+    """Print the comparison of two records; exit 1 where their run's data differ."""
+    import json
+
+    from .io import write_text_atomic
+    from .studies import records
+    from .studies.held_out import _json_safe
+
+    if args.json:
+        _check_output(args.json)
+    a, b = args.records
+    result = records.compare_records(records.read_record(a), records.read_record(b), a, b)
+    differing = [v for v in result["variables"] if not v["equal"]]
+    n = len(result["variables"])
+    print(f"{a}\n{b}")
+    print(
+        f"{n - len(differing)} of {n} variables equal; output times {'equal' if result['same_output_times'] else 'differ'}"
+    )
+    for v in differing:
+        print(f"  differs: {v['name']} (largest difference {v['max_abs_difference']:.3g})")
+    for path, names in result["only_in"].items():
+        if names:
+            print(f"  only in {path}: {', '.join(names)}")
+    for line in result["config_differences"]:
+        print(f"  config differs: {line}")
+    for name, values in result["cost"].items():
+        print(f"  {name} (not compared): " + ", ".join(f"{v:.6g}" for v in values.values()))
+    print("same run data" if result["same_data"] else "the run data differ")
+    if args.json:
+        write_text_atomic(json.dumps(_json_safe(result), indent=1) + "\n", args.json)
+    if not result["same_data"]:
+        raise SystemExit(1)
+
+
 def cmd_study_record_reuse(args):
     from .studies import records
 
@@ -740,6 +774,10 @@ def _add_study_parsers(sub):
     p.add_argument("--status", help="status JSON of the run (cdem study paper-match-status)")
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=cmd_study_record)
+    p = ss.add_parser("compare-records", help="whether two run records hold the same run (a rerun of a kept run)")
+    p.add_argument("records", nargs=2, help="two record files (cdem study record)")
+    p.add_argument("--json", help="the comparison as JSON")
+    p.set_defaults(func=cmd_study_compare_records)
     p = ss.add_parser("record-reuse", help="an earlier stage's record standing for the same run in another stage")
     p.add_argument("--record", required=True, help="the earlier stage's (kept) record")
     p.add_argument("--stage", required=True, help="the stage the record is to stand in")

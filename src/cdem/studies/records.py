@@ -329,3 +329,55 @@ def histories(records) -> dict:
             coords={"time": r["time"].values},
         )
     return out
+
+
+#: Record variables that measure the machine, not the run: reported, never compared.
+COST = ("wall_time",)
+
+
+def compare_records(a, b, path_a="a", path_b="b") -> dict:
+    """Whether records ``a`` and ``b`` hold the same run, variable by variable.
+
+    Runs are deterministic for a config, so a rerun of a kept run must give its record
+    bit for bit: every data variable but the machine's cost (:data:`COST`) is compared
+    exactly (NaN equal to NaN), and so are the fragment rules, the output times and the
+    configs that make the run (:func:`cdem.post.summary.run_config`: not the velocity list,
+    the workflow section or the post-processing keys).  Returns a dict: ``identical``,
+    ``same_data`` (the run's data alone), ``variables`` (name, largest absolute difference, equal), ``only_in`` (variables one
+    record lacks), ``config_differences`` and ``cost`` (the :data:`COST` values of both).
+    """
+    from cdem.post.summary import _config, _config_differences, run_config
+
+    for rec, path in ((a, path_a), (b, path_b)):
+        if is_diverged(rec):
+            raise RecordError(f"{path}: a diverged record holds no run to compare")
+    rules_a, rules_b = (list(map(str, r["fragment_rule"].values)) for r in (a, b))
+    if rules_a != rules_b:
+        raise RecordError(f"{path_a} has fragment rules {rules_a}, {path_b} {rules_b}: not comparable")
+    names = [n for n in a.data_vars if n in b.data_vars and n not in COST]
+    only_in = {path_a: sorted(set(a.data_vars) - set(b.data_vars)), path_b: sorted(set(b.data_vars) - set(a.data_vars))}
+    variables = []
+    for name in names:
+        va, vb = np.asarray(a[name].values, float), np.asarray(b[name].values, float)
+        if va.shape != vb.shape:
+            variables.append(dict(name=name, max_abs_difference=math.inf, equal=False))
+            continue
+        diff = np.where(np.isnan(va) & np.isnan(vb), 0.0, np.abs(va - vb))  # NaN only where one is NaN
+        worst = math.inf if np.isnan(diff).any() else float(diff.max(initial=0.0))
+        variables.append(dict(name=name, max_abs_difference=worst, equal=worst == 0.0))
+    same_times = a["time"].shape == b["time"].shape and bool(np.array_equal(a["time"].values, b["time"].values))
+    config_differences = _config_differences(run_config(_config(a, path_a)), run_config(_config(b, path_b)))
+    cost = {
+        name: {p: float(np.ravel(r[name].values)[0]) for r, p in ((a, path_a), (b, path_b)) if name in r}
+        for name in COST
+    }
+    same_data = same_times and all(v["equal"] for v in variables) and not any(only_in.values())
+    return dict(
+        identical=same_data and not config_differences,
+        same_data=same_data,
+        same_output_times=same_times,
+        variables=variables,
+        only_in=only_in,
+        config_differences=config_differences,
+        cost=cost,
+    )
