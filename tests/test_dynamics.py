@@ -277,6 +277,59 @@ def test_runs_are_deterministic_across_thread_counts(coarse_sphere):
         np.testing.assert_array_equal(a, b)
 
 
+def test_shape_gradients_are_the_inverse_of_the_edge_matrix(coarse_sphere):
+    """The closed-form gradients (b x c, c x a, a x b) / det are inv([a b c]): their product
+    with the edge matrix is the identity, and linear fields are differentiated exactly."""
+    from cdem.sim.topology import shape_gradients
+
+    points, tets = coarse_sphere
+    g = shape_gradients(points, tets)
+    p = points[tets]
+    edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]], axis=2)
+    np.testing.assert_allclose(g @ edges, np.broadcast_to(np.eye(3), g.shape), rtol=0, atol=1e-12)
+    # a linear field u = A x: grad u = sum over corners of u_k grad N_k (grad N_0 = -sum of the rest)
+    a = np.array([[0.3, -1.2, 0.5], [2.0, 0.1, -0.7], [-0.4, 0.9, 1.1]])
+    u = p @ a.T  # (n, 4, 3)
+    grad_u = np.einsum("nki,nkj->nij", u[:, 1:] - u[:, :1], g)
+    np.testing.assert_allclose(grad_u, np.broadcast_to(a, grad_u.shape), rtol=0, atol=1e-10)
+
+
+def test_a_run_does_not_depend_on_the_cpus_blas_kernels(tmp_path):
+    """The same run with OpenBLAS forced to another CPU's kernels (OPENBLAS_CORETYPE) is
+    bit-identical: the setup uses no LAPACK routine, whose kernels round differently from
+    one CPU to the next (a last-bit difference in the shape-function gradients grows, at
+    the paper's mesh and 100 m/s, into a different fragment count; docs/paper_match.md,
+    Reproducibility).  Runs in subprocesses, since OpenBLAS reads the variable at load."""
+    import os
+    import platform
+    import subprocess
+    import sys
+
+    blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+    if "openblas" not in str(blas.get("name", "")).lower() or platform.machine() not in ("x86_64", "AMD64"):
+        pytest.skip(f"numpy's BLAS here is {blas.get('name')!r} on {platform.machine()}: no OpenBLAS core types")
+    code = (
+        "import sys, numpy as np\n"
+        "from cdem.mesh import sphere_mesh\n"
+        "from cdem.sim.solver import Parameters, impact_simulation\n"
+        "points, tets, _ = sphere_mesh(0.01, element_size=1.5e-3, optimize='default')\n"
+        "sim = impact_simulation(points, tets, Parameters(time_step_method='bound', time_step_factor=0.5), 150.0)\n"
+        "hist = sim.run(3e-6, 1e-6)\n"
+        "np.savez(sys.argv[1], x=sim.x, grad=sim.blocks.grad, fd=hist['fracture_degree'], wd=hist['damping_energy'])\n"
+    )
+    out = {}
+    for core in ("", "Nehalem"):
+        env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+        if core:
+            env["OPENBLAS_CORETYPE"] = core
+        env["NUMBA_NUM_THREADS"] = "1"
+        path = tmp_path / f"run_{core or 'native'}.npz"
+        subprocess.run([sys.executable, "-c", code, str(path)], env=env, check=True, timeout=600)
+        out[core] = np.load(path)
+    for name in ("grad", "x", "fd", "wd"):
+        np.testing.assert_array_equal(out[""][name], out["Nehalem"][name], err_msg=name)
+
+
 def test_small_strain_blocks_fail_in_rotation_and_agree_when_small():
     """Where the non-objective variant fails: a rotated block is stressed; for a small
     deformation it agrees with the objective block (both are eq. 1)."""

@@ -58,10 +58,29 @@ class Blocks:
         return np.tile(np.arange(self.n_tets), 4)
 
 
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product of (..., 3) arrays, summed in a fixed order: elementwise IEEE
+    arithmetic only, so the result is the same on every CPU (no BLAS, no SIMD reduction)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def signed_volumes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """Signed volume of every tet (positive for right-handed corner order)."""
     p = points[tets]
-    return np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
+    return _dot3(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
+
+
+def shape_gradients(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Gradients of the linear shape functions N1..N3 of every tet, (n, 3, 3) with row k =
+    grad N_{k+1}: the rows of the inverse of the edge matrix [a b c] (columns
+    a, b, c = x1 - x0, x2 - x0, x3 - x0), i.e. (b x c, c x a, a x b) / det.  In closed form
+    rather than by LAPACK, whose kernels (chosen by CPU) round differently from machine to
+    machine: a run is then the same on every CPU from its first step."""
+    p = points[tets]
+    a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+    bc = np.cross(b, c)
+    det = _dot3(a, bc)
+    return np.stack([bc, np.cross(c, a), np.cross(a, b)], axis=1) / det[:, None, None]
 
 
 def build_blocks(points: np.ndarray, tets: np.ndarray) -> Blocks:
@@ -81,10 +100,8 @@ def build_blocks(points: np.ndarray, tets: np.ndarray) -> Blocks:
     # split nodes: node k*n + e is corner k of tet e
     x0 = np.ascontiguousarray(points[tets.T.reshape(-1)].T)
 
-    # shape-function gradients: rows of inv([x1-x0, x2-x0, x3-x0]) (columns are edges)
-    p = points[tets]
-    edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]], axis=2)  # (n, 3, 3), column k = edge k
-    g = np.linalg.inv(edges)  # row k = grad N_{k+1}
+    # shape-function gradients: row k of g = grad N_{k+1}
+    g = shape_gradients(points, tets)
     grad = np.ascontiguousarray(g.reshape(n, 9).T)  # index 3*(k-1) + j
 
     # faces: 4 per tet, the face opposite corner k
@@ -94,7 +111,7 @@ def build_blocks(points: np.ndarray, tets: np.ndarray) -> Blocks:
         points[face_nodes_all[..., 1]] - points[face_nodes_all[..., 0]],
         points[face_nodes_all[..., 2]] - points[face_nodes_all[..., 0]],
     )
-    area_all = 0.5 * np.linalg.norm(area_vec, axis=2)  # (n, 4)
+    area_all = 0.5 * np.sqrt(_dot3(area_vec, area_vec))  # (n, 4)
     h_min = 3.0 * vol / area_all.max(axis=1)
 
     key = np.sort(face_nodes_all.reshape(-1, 3), axis=1)
