@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import xarray as xr
 
 from cdem.config import ConfigError, load_config
 from cdem.mesh import sphere_mesh
@@ -176,6 +177,42 @@ def test_rebound_spin_matches_the_rigid_impulse_balance(sliding):
     assert omega[1] == pytest.approx(rigid, rel=0.05)
     # the final node state and the last snapshot agree (the helper of the summary)
     assert v_c[0] == pytest.approx(SPEED * math.sin(math.radians(60.0)) + j_t[-1] / mass, rel=1e-12)
+
+
+def test_rigid_body_motion_does_not_depend_on_the_blas_threads(tmp_path):
+    """The centre-of-mass velocity and spin of 80,000 tets' nodes are the same bits with 1
+    and 4 BLAS threads (a `mass @ v` through BLAS splits its sum by thread count and
+    changed the last bits).  Subprocesses: OpenBLAS reads its thread count at load."""
+    import os
+    import sys
+
+    rng = np.random.default_rng(3)
+    n_tets = 80_000
+    ds = xr.Dataset(
+        {
+            "node_position": (("node", "xyz"), rng.normal(size=(4 * n_tets, 3)) * 5e-3),
+            "node_velocity": (("node", "xyz"), rng.normal(size=(4 * n_tets, 3)) * 30.0),
+            "tet_volume": (("tet",), rng.uniform(1e-12, 3e-12, n_tets)),
+        },
+        attrs={"config": json.dumps({"material": {"density": 3200.0}})},
+    )
+    path = tmp_path / "state.nc"
+    ds.to_netcdf(path)
+    code = (
+        "import sys, xarray as xr\n"
+        "from cdem.post.summary import rigid_body_motion\n"
+        "mass, v_c, omega = rigid_body_motion(xr.load_dataset(sys.argv[1]))\n"
+        "print(mass.hex(), *(float(c).hex() for c in (*v_c, *omega)))\n"
+    )
+    out = []
+    for threads in ("1", "4"):
+        env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads)
+        out.append(
+            subprocess.run(
+                [sys.executable, "-c", code, str(path)], env=env, capture_output=True, text=True, check=True
+            ).stdout
+        )
+    assert out[0] == out[1] and len(out[0].split()) == 7
 
 
 def _study(tmp_path, name, angles):

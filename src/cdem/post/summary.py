@@ -275,8 +275,9 @@ def rigid_body_motion(ds):
     x = np.asarray(ds["node_position"].values, float)
     v = np.asarray(ds["node_velocity"].values, float)
     total = mass.sum()
-    x_c = mass @ x / total
-    v_c = mass @ v / total
+    # sums in a fixed order, not BLAS (whose threads split `mass @ x` differently)
+    x_c = (mass[:, None] * x).sum(axis=0) / total
+    v_c = (mass[:, None] * v).sum(axis=0) / total
     r, u = x - x_c, v - v_c
     ang = (mass[:, None] * np.cross(r, u)).sum(axis=0)
     inertia = (mass * (r * r).sum(axis=1)).sum() * np.eye(3) - np.einsum("n,ni,nj->ij", mass, r, r)
