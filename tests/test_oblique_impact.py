@@ -133,9 +133,12 @@ def test_frictionless_plane_keeps_the_tangential_velocity(sphere):
     _, v_n, _ = rigid_body_motion(normal)
     assert v_c[2] > 0.99 * SPEED * math.cos(math.radians(30.0))  # an elastic rebound
     assert v_c[2] == pytest.approx(v_n[2], rel=1.2e-14, abs=0)
-    # and so is the whole kinetic-energy history, less the tangential part (measured 2.5e-13; tolerance 3.7e-13)
+    # and so is the whole kinetic-energy history, less the tangential part, to round-off of
+    # the history's scale (measured 6.6e-15 of the normal impact's E0, 5.4e-13 relative at
+    # the history's minimum, where the subtraction cancels; tolerance 1e-14 of E0)
+    normal_ke = normal["kinetic_energy"].values
     np.testing.assert_allclose(
-        oblique["kinetic_energy"] - 0.5 * mass * (SPEED * 0.5) ** 2, normal["kinetic_energy"], rtol=3.7e-13
+        oblique["kinetic_energy"] - 0.5 * mass * (SPEED * 0.5) ** 2, normal_ke, rtol=0, atol=1e-14 * normal_ke.max()
     )
 
 

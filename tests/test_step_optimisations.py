@@ -44,7 +44,7 @@ def test_rate_enhanced_strength_bound_changes_nothing():
         strain_rate_memory="max",
         damping="local_relative",
     )
-    runs, counts = [], []
+    runs, counts, used = [], [], False
     for bound in (False, True):
         sim = Simulation(build_blocks(points + [0.0, 0.0, 1e-5], tets), params)
         sim.law = sim.law._replace(monotone_rate=bound)
@@ -53,6 +53,9 @@ def test_rate_enhanced_strength_bound_changes_nothing():
         for _ in range(1500):
             sim.step(1)
             n_active += int(sim.active.sum())
+            if bound:  # the bound was used: an undamaged spring's stored strength above σt0
+                undamaged = (sim.softening_t == 0) & (sim.softening_c == 0)
+                used |= bool((sim.strength_t[undamaged] > params.tensile_strength).any())
         runs.append(sim)
         counts.append(n_active)
     plain, bounded = runs
@@ -60,6 +63,5 @@ def test_rate_enhanced_strength_bound_changes_nothing():
         if name != "strength_t" and name != "strength_c":  # the bound itself differs while undamaged
             assert np.array_equal(getattr(plain, name), getattr(bounded, name)), name
     assert (bounded.broken != 0).sum() > 50
-    undamaged = (bounded.softening_t == 0) & (bounded.softening_c == 0)
-    assert (bounded.strength_t[undamaged] > params.tensile_strength).any()  # the bound was used
+    assert used
     assert counts[1] < counts[0]
