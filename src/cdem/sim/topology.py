@@ -75,7 +75,7 @@ def shape_gradients(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
     grad N_{k+1}: the rows of the inverse of the edge matrix [a b c] (columns
     a, b, c = x1 - x0, x2 - x0, x3 - x0), i.e. (b x c, c x a, a x b) / det.  In closed form
     rather than by LAPACK, whose kernels (chosen by CPU) round differently from machine to
-    machine: a run is then the same on every CPU from its first step."""
+    machine, so that a run does not depend on them (docs/paper_match.md, Reproducibility)."""
     p = points[tets]
     a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
     bc = np.cross(b, c)
