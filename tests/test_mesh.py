@@ -273,3 +273,17 @@ def test_bad_algorithm_and_gmsh_seed_are_named():
     cfg = load_config(overrides=["mesh.element_size=2.5e-3", "mesh.algorithm=hxt", "mesh.gmsh_seed=3"])
     _, _, info = mesh_from_config(cfg)
     assert info["algorithm"] == "hxt" and info["gmsh_seed"] == 3
+
+
+def test_perturb_last_bits_moves_every_coordinate_by_one_ulp(coarse):
+    from cdem.mesh import perturb_last_bits
+
+    points, tets = coarse[0], coarse[1]
+    moved = perturb_last_bits(points, 3)
+    step = np.abs(moved - points)
+    assert np.all(step > 0) and np.all(step <= np.spacing(np.abs(points)) * (1 + 1e-12))
+    assert np.any(moved > points) and np.any(moved < points)
+    np.testing.assert_array_equal(perturb_last_bits(points, 3), moved)  # seeded
+    assert not np.array_equal(perturb_last_bits(points, 4), moved)
+    np.testing.assert_array_equal(perturb_last_bits(points, 0), points)
+    assert np.all(tet_volumes(moved, tets) > 0)

@@ -267,6 +267,18 @@ def _randomise(points, tets, centre, h, seed):
     return points + jitter
 
 
+def perturb_last_bits(points, seed):
+    """``points`` with every coordinate moved by one unit in the last place, up or down at
+    random (``seed``; 0 returns the points unchanged): the same mesh and topology, a
+    perturbation the size of one CPU's rounding against another's.  Runs on such meshes
+    measure how far a run's outcome follows its last bits (benchmarks/last_bit_scatter.py)."""
+    points = np.asarray(points, float)
+    if seed == 0:
+        return points.copy()
+    up = np.random.default_rng(seed).random(points.shape) < 0.5
+    return np.where(up, np.nextafter(points, np.inf), np.nextafter(points, -np.inf))
+
+
 def spatial_order(points, tets, bits=10):
     """Permutation of the tets along a Morton (Z-order) curve of their centroids.
 
