@@ -233,7 +233,8 @@ def test_relative_local_damping_is_galilean_invariant():
     # CPU's code (FMA, vector width), not on the law: the drift loss was 2.1e-13 m/s on the
     # machine of 2026-12-14 and 6.4e-4 m/s on an AVX-512 one (2026-12-21), against the
     # classical form's 6.2 m/s.  The bound is on the physics: at most 1 % of the classical
-    # brake, and the same damping work to 0.1 % (measured 3.5e-4 and 2.7e-4).
+    # brake, and the same damping work to 0.1 % (measured 3.5e-4 and 2.7e-4; with the closed-form
+    # gradients, 2026-12-24 on an AVX2 machine: 2.3e-4, drift loss -2.0e-12 m/s).
     assert abs(drift_loss(rest, moving)) < 0.01 * classic_loss
     assert moving.w_damping.sum() == pytest.approx(rest.w_damping.sum(), rel=1e-3)
 
