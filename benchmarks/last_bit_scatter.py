@@ -92,6 +92,7 @@ def main(argv=None):
     from cdem.api import make_mesh
     from cdem.config import load_config
     from cdem.io import code_version
+    from cdem.mesh import read_mesh
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", default="config/config.yaml")
@@ -114,7 +115,7 @@ def main(argv=None):
     with ProcessPoolExecutor(args.jobs) as pool:
         runs = pd.DataFrame(list(pool.map(one_run, jobs)))
     runs.to_csv(out / "runs.csv", index=False, float_format="%.6g")
-    n_tets = int(__import__("xarray").open_dataset(mesh).sizes["tet"])
+    n_tets = len(read_mesh(mesh)[1])
     head = (
         f"# Last-bit scatter\n\n`python benchmarks/last_bit_scatter.py --config {args.config} --velocities "
         f"{' '.join(f'{v:g}' for v in args.velocities)} --realizations {args.realizations}` "

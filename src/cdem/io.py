@@ -59,6 +59,14 @@ def atomic_output(path):
         raise
 
 
+def checkpoint_path(run_path) -> Path:
+    """Where a run written to ``run_path`` keeps its checkpoint while in progress:
+    ``.<name>.checkpoint.npz`` beside it (the solver writes it, the workflow and
+    ``cdem progress`` look for it)."""
+    run_path = Path(run_path)
+    return run_path.with_name(f".{run_path.name}.checkpoint.npz")
+
+
 def write_text_atomic(text, path):
     """Write the string ``text`` to ``path`` (UTF-8) through :func:`atomic_output`; returns the path."""
     with atomic_output(path) as tmp:

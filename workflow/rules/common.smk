@@ -234,17 +234,11 @@ ALL_RUNS = expand(RUN, velocity=VELOCITY_LABELS)
 ALL_FRAGMENTS = expand(FRAGMENTS, velocity=VELOCITY_LABELS)
 
 
-# A run stopped by the end of a session leaves its checkpoint, ``.<run>.checkpoint.npz``
-# beside its output (cdem.sim.run.checkpoint_for).  Given a choice, the scheduler resumes
+# A run stopped by the end of a session leaves its checkpoint beside its output
+# (cdem.io.checkpoint_path).  Given a choice, the scheduler resumes
 # such runs before it starts fresh ones, so that their hours are not left waiting behind
 # new runs; a finished run's record (priority 50) still goes first.
 RESUME_PRIORITY = 10
-
-
-def checkpoint_file(run):
-    """The checkpoint a run written to ``run`` keeps while it is in progress."""
-    run = Path(run)
-    return run.with_name(f".{run.name}.checkpoint.npz")
 
 
 def resume_first(run_pattern):
@@ -252,7 +246,7 @@ def resume_first(run_pattern):
     checkpoint, else 0."""
 
     def priority(wildcards):
-        return RESUME_PRIORITY if checkpoint_file(run_pattern.format(**wildcards)).exists() else 0
+        return RESUME_PRIORITY if cdem.io.checkpoint_path(run_pattern.format(**wildcards)).exists() else 0
 
     return priority
 

@@ -329,7 +329,7 @@ rule paper_match_run:
     params:
         velocity=lambda wildcards: PM_VELOCITIES[wildcards.velocity],
         sets=pm_run_sets,
-        checkpoint_file=lambda wildcards, output: str(checkpoint_file(output.run)),
+        checkpoint_file=lambda wildcards, output: str(cdem.io.checkpoint_path(output.run)),
         code=code_version("sim"),
     priority: resume_first(PM_RUN)  # a run with a checkpoint is resumed first
     threads: PM["threads_per_run"]

@@ -10,13 +10,12 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
 from cdem.config import config_json
-from cdem.io import code_version, provenance_attrs, write_netcdf_atomic
+from cdem.io import checkpoint_path, code_version, provenance_attrs, write_netcdf_atomic
 from cdem.mesh import read_mesh
 from cdem.variables import ENERGY_NAMES, attrs
 
@@ -58,13 +57,12 @@ def checkpoint_for(cfg: dict, points: np.ndarray, tets: np.ndarray, velocity: fl
     interval = cfg["numerics"].get("checkpoint_interval")
     if not interval:
         return None
-    out_path = Path(out_path)
     digest = hashlib.sha1()
     for part in (config_json(cfg), repr(float(velocity)), code_version(*CODE_PARTS)):
         digest.update(part.encode() + b"\0")
     digest.update(np.ascontiguousarray(points, np.float64).tobytes())
     digest.update(np.ascontiguousarray(tets, np.int64).tobytes())
-    return Checkpoint(out_path.with_name(f".{out_path.name}.checkpoint.npz"), interval, digest.hexdigest())
+    return Checkpoint(checkpoint_path(out_path), interval, digest.hexdigest())
 
 
 def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
