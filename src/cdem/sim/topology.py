@@ -156,7 +156,7 @@ def build_blocks(points: np.ndarray, tets: np.ndarray) -> Blocks:
     start = np.searchsorted(node_ids, node_ids, side="left")
     slot = np.arange(node_ids.size) - start
     node_spring = np.full((3, 4 * n), ns, np.int32)
-    node_sign = np.zeros((3, 4 * n), np.float64)
+    node_sign = np.zeros((3, 4 * n), np.int8)
     node_spring[slot, node_ids] = springs
     node_sign[slot, node_ids] = signs
 
