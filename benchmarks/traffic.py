@@ -45,11 +45,6 @@ NOT_READ = {
 }
 
 
-#: arguments that list a part of the springs (kernels.partition_springs): together one entry
-#: per spring, so they count per spring
-SPRING_LISTS = {"intact", "broken", "broken_list"}
-
-
 def used_fields(fn, param, seen=None):
     """The fields of the NamedTuple parameter ``param`` that the kernel ``fn`` (a jitted
     function or a plain one) reads or writes: ``param.field`` in its source and, where it
@@ -142,22 +137,13 @@ def count_traffic(sim, steps=3):
             row["calls"] += 1
             active = args[params.index("active")] if name == "spring_law" else None
             share = (active.size / sizes["s"]) if active is not None else 1.0
-            # elastic_springs: the intact springs' state, their nodes and faces; of the broken
-            # ones only the flag and the skip bound
-            shares = {}
-            if name == "elastic_springs":
-                share = args[params.index("intact")].size / sizes["s"]
-                shares = {"active": 1.0, "skip_until": 1.0 - share}
             for (label, a), old in zip(arrays, before):
                 written = not np.array_equal(a, old, equal_nan=True)
                 if active is not None and label == "active":  # the list handed to spring_law
                     kind, count, scale = "s", a.size, 1.0
-                elif label in SPRING_LISTS:  # a part of the springs, listed: its share of the per-spring bytes
-                    kind, count, scale = "s", sizes["s"], 1.0
                 else:
                     kind, count = kind_of(a, sizes)
-                    # spring_law: only the springs handed to it, and their nodes and faces
-                    scale = shares.get(label, share)
+                    scale = share  # spring_law: only the springs handed to it, and their nodes and faces
                 row["bytes"] += a.nbytes * scale
                 prev = row["arrays"].get(label)
                 row["arrays"][label] = (kind, a.nbytes / count, written or bool(prev and prev[2]))

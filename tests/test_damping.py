@@ -17,9 +17,9 @@ import dataclasses
 
 import numpy as np
 import pytest
-from prescribed_forces import prescribe_block_forces
 
 from cdem.mesh import box_mesh
+from cdem.sim import kernels
 from cdem.sim.solver import Parameters, Simulation
 from cdem.sim.topology import build_blocks
 
@@ -32,11 +32,11 @@ def one_block(monkeypatch, force, damping="local"):
     p = Parameters(fracture=False, local_damping=C_D, damping=damping, time_step_method="power", time_step_factor=0.9)
     sim = Simulation(blocks, p, wall=False)
 
-    def prescribed(f, w_block):
-        f[:] = force
-        w_block[:] = 0.0
+    def prescribed(*args):  # (x, grad, volume, lam, mu, f, w_block, record)
+        args[5][:] = force
+        args[6][:] = 0.0
 
-    prescribe_block_forces(monkeypatch, prescribed)
+    monkeypatch.setattr(kernels, "block_forces", prescribed)
     return sim
 
 
@@ -100,11 +100,11 @@ def deformation_step(monkeypatch, force, v, points=POINTS):
     p = Parameters(fracture=False, local_damping=C_D, damping="deformation", time_step_method="power")
     sim = Simulation(blocks, p, wall=False)
 
-    def prescribed(f, w_block):
-        f[:] = force
-        w_block[:] = 0.0
+    def prescribed(*args):
+        args[5][:] = force
+        args[6][:] = 0.0
 
-    prescribe_block_forces(monkeypatch, prescribed)
+    monkeypatch.setattr(kernels, "block_forces", prescribed)
     sim.v[:] = v
     x0 = sim.x.copy()
     sim.step(1, record_last=True)

@@ -33,7 +33,7 @@ def test_the_traffic_table_is_the_kernels():
     assert counted == _readme_table()
     # the figures are bytes: a float64 node array is 24 B per node (3 components), an
     # int8 flag 1 B per element
-    assert counted["block_forces_and_velocity_gradients"] == ("104 t + 1 f + 48 n", "72 t + 24 n")
+    assert counted["block_forces"] == ("88 t + 24 n", "24 n")
 
 
 def test_a_model_in_one_arena_steps_bit_identically():

@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 import pytest
-from prescribed_forces import prescribe_block_forces
 
 from cdem.mesh import box_mesh
+from cdem.sim import kernels
 from cdem.sim.solver import Parameters, Simulation
 from cdem.sim.topology import build_blocks
 
@@ -34,11 +34,11 @@ def pressed_nodes(monkeypatch, force):
     p = Parameters(fracture=False, local_damping=0.0, wall_friction=MU, time_step_method="power", time_step_factor=0.9)
     sim = Simulation(blocks, p)
 
-    def constant_force(f, w_block):
-        f[:] = np.asarray(force, float)[:, None]
-        w_block[:] = 0.0
+    def constant_force(*args):  # (x, grad, volume, lam, mu, f, w_block, record)
+        args[5][:] = np.asarray(force, float)[:, None]
+        args[6][:] = 0.0
 
-    prescribe_block_forces(monkeypatch, constant_force)
+    monkeypatch.setattr(kernels, "block_forces", constant_force)
     sim.mass[:] = MASS
     sim.k_wall[:] = K_WALL
     sim.dt = DT

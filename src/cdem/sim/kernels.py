@@ -83,46 +83,6 @@ def strain_energy(volume, lam, mu, e00, e11, e22, e01, e02, e12):
     )
 
 
-@nb.njit(inline="always", cache=True)
-def block_force(x, grad, volume, lam, mu, f, w_block, record, e, n, f00, f01, f02, f10, f11, f12, f20, f21, f22):
-    """Eq. (1) of block ``e`` from its deformation gradient F: its nodal forces into ``f``
-    and, with ``record``, its strain energy into ``w_block`` (see :func:`block_forces`)."""
-    # Green-Lagrange strain E = (F^T F - I) / 2
-    e00 = 0.5 * (f00 * f00 + f10 * f10 + f20 * f20 - 1.0)
-    e11 = 0.5 * (f01 * f01 + f11 * f11 + f21 * f21 - 1.0)
-    e22 = 0.5 * (f02 * f02 + f12 * f12 + f22 * f22 - 1.0)
-    e01 = 0.5 * (f00 * f01 + f10 * f11 + f20 * f21)
-    e02 = 0.5 * (f00 * f02 + f10 * f12 + f20 * f22)
-    e12 = 0.5 * (f01 * f02 + f11 * f12 + f21 * f22)
-    # second Piola-Kirchhoff stress, eq. (1)
-    tr = e00 + e11 + e22
-    s00 = lam * tr + 2.0 * mu * e00
-    s11 = lam * tr + 2.0 * mu * e11
-    s22 = lam * tr + 2.0 * mu * e22
-    s01 = 2.0 * mu * e01
-    s02 = 2.0 * mu * e02
-    s12 = 2.0 * mu * e12
-    # first Piola-Kirchhoff P = F S, times -V
-    v = -volume[e]
-    nodal_forces(
-        f,
-        grad,
-        e,
-        n,
-        v * (f00 * s00 + f01 * s01 + f02 * s02),
-        v * (f00 * s01 + f01 * s11 + f02 * s12),
-        v * (f00 * s02 + f01 * s12 + f02 * s22),
-        v * (f10 * s00 + f11 * s01 + f12 * s02),
-        v * (f10 * s01 + f11 * s11 + f12 * s12),
-        v * (f10 * s02 + f11 * s12 + f12 * s22),
-        v * (f20 * s00 + f21 * s01 + f22 * s02),
-        v * (f20 * s01 + f21 * s11 + f22 * s12),
-        v * (f20 * s02 + f21 * s12 + f22 * s22),
-    )
-    if record:
-        w_block[e] = strain_energy(volume[e], lam, mu, e00, e11, e22, e01, e02, e12)
-
-
 @nb.njit(**JIT)
 def block_forces(x, grad, volume, lam, mu, f, w_block, record):
     """Elastic forces of constant-strain tets (eq. 1), written to ``f`` (3, 4n).
@@ -135,24 +95,40 @@ def block_forces(x, grad, volume, lam, mu, f, w_block, record):
     n = volume.shape[0]
     for e in prange(n):
         f00, f01, f02, f10, f11, f12, f20, f21, f22 = deformation_gradient(x, grad, e, n)
-        block_force(x, grad, volume, lam, mu, f, w_block, record, e, n, f00, f01, f02, f10, f11, f12, f20, f21, f22)
-
-
-@nb.njit(**JIT)
-def block_forces_and_velocity_gradients(
-    x, v, grad, volume, lam, mu, f, w_block, record, block_faces, face_live, grad_v
-):
-    """:func:`block_forces` and :func:`block_velocity_gradients` in one pass over the
-    blocks: each block's F is computed and its corners and ∇N read once for both (the same
-    arithmetic, so the same bits as the two passes)."""
-    n = volume.shape[0]
-    for e in prange(n):
-        f00, f01, f02, f10, f11, f12, f20, f21, f22 = deformation_gradient(x, grad, e, n)
-        block_force(x, grad, volume, lam, mu, f, w_block, record, e, n, f00, f01, f02, f10, f11, f12, f20, f21, f22)
-        if block_is_live(block_faces, face_live, e):
-            store_velocity_gradient(
-                grad_v, e, rate_of_deformation(v, grad, e, n, f00, f01, f02, f10, f11, f12, f20, f21, f22)
-            )
+        # Green-Lagrange strain E = (F^T F - I) / 2
+        e00 = 0.5 * (f00 * f00 + f10 * f10 + f20 * f20 - 1.0)
+        e11 = 0.5 * (f01 * f01 + f11 * f11 + f21 * f21 - 1.0)
+        e22 = 0.5 * (f02 * f02 + f12 * f12 + f22 * f22 - 1.0)
+        e01 = 0.5 * (f00 * f01 + f10 * f11 + f20 * f21)
+        e02 = 0.5 * (f00 * f02 + f10 * f12 + f20 * f22)
+        e12 = 0.5 * (f01 * f02 + f11 * f12 + f21 * f22)
+        # second Piola-Kirchhoff stress, eq. (1)
+        tr = e00 + e11 + e22
+        s00 = lam * tr + 2.0 * mu * e00
+        s11 = lam * tr + 2.0 * mu * e11
+        s22 = lam * tr + 2.0 * mu * e22
+        s01 = 2.0 * mu * e01
+        s02 = 2.0 * mu * e02
+        s12 = 2.0 * mu * e12
+        # first Piola-Kirchhoff P = F S, times -V
+        v = -volume[e]
+        nodal_forces(
+            f,
+            grad,
+            e,
+            n,
+            v * (f00 * s00 + f01 * s01 + f02 * s02),
+            v * (f00 * s01 + f01 * s11 + f02 * s12),
+            v * (f00 * s02 + f01 * s12 + f02 * s22),
+            v * (f10 * s00 + f11 * s01 + f12 * s02),
+            v * (f10 * s01 + f11 * s11 + f12 * s12),
+            v * (f10 * s02 + f11 * s12 + f12 * s22),
+            v * (f20 * s00 + f21 * s01 + f22 * s02),
+            v * (f20 * s01 + f21 * s11 + f22 * s12),
+            v * (f20 * s02 + f21 * s12 + f22 * s22),
+        )
+        if record:
+            w_block[e] = strain_energy(volume[e], lam, mu, e00, e11, e22, e01, e02, e12)
 
 
 @nb.njit(**JIT)
@@ -380,24 +356,23 @@ def dissipated_work(fn_old, s_old2, fn_new, s_new, kn, ks, f_old, gx, gy, gz, du
 
 
 @nb.njit(**JIT)
-def elastic_springs(v, dt, normal, geom, st, law, active, skip_until, travel, intact, broken):
-    """Elastic trial update, eq. (2), of the ``intact`` springs; flags the ones the full law needs.
+def elastic_springs(v, dt, normal, geom, st, law, active, skip_until, travel):
+    """Elastic trial update, eq. (2), of every spring; flags the ones the full law needs.
 
-    Branch-free so that it vectorises.  An intact spring is ``active`` (handed to
-    :func:`spring_law`) if its trial forces exceed its current strengths σt A_c
-    (tension) or Fn tan φ + c A_c (shear): while undamaged σt0 and c0 (the rate factor of
-    eq. 5 is >= 1, so below them nothing can yield), raised with a running-max rate to
-    the largest rate-enhanced peak :func:`spring_law` has found (the rate can only grow,
-    so σ0 (1 + ε̇)^e stays above it); the softened σt and c once damaged.  Inactive
-    springs get their new forces here; active ones keep their old state for
-    :func:`spring_law`.  The ``broken`` springs (contacts: their law is all in
-    :func:`spring_law`) are only flagged, unless their ``skip_until`` is beyond
-    ``travel`` (certain to stay apart, see :func:`spring_law`; ``travel`` = inf: none is
-    skipped).  ``intact`` and ``broken`` (:func:`partition_springs`) list every spring once.
+    Branch-free so that it vectorises.  A spring is ``active`` (handed to
+    :func:`spring_law`) if it is broken, or if its trial forces exceed its current
+    strengths σt A_c (tension) or Fn tan φ + c A_c (shear): while undamaged σt0 and c0
+    (the rate factor of eq. 5 is >= 1, so below them nothing can yield), raised with a
+    running-max rate to the largest rate-enhanced peak :func:`spring_law` has found
+    (the rate can only grow, so σ0 (1 + ε̇)^e stays above it); the softened σt and c
+    once damaged.  Inactive springs get their new forces here; active ones
+    keep their old state for :func:`spring_law`.  Broken pairs whose ``skip_until`` is
+    beyond ``travel`` (certain to stay apart, see :func:`spring_law`) keep their state
+    but are not flagged (``travel`` = inf: none is skipped).
     """
+    ns = geom.node_a.shape[0]
     fn, fs, force = st.fn, st.fs, st.force
-    for i in prange(intact.shape[0]):
-        s = intact[i]
+    for s in prange(ns):
         kn = geom.k_normal[s]
         nx, ny, nz, dux, duy, duz, dun, sx, sy, sz = trial_increment(
             v, dt, normal, geom.node_a, geom.node_b, fs, s, law.shear_ratio * kn
@@ -406,8 +381,9 @@ def elastic_springs(v, dt, normal, geom, st, law, active, skip_until, travel, in
         area = geom.area[s]
         limit = max(0.0, n_force * law.tan_phi + st.strength_c[s] * area)
         over = (-n_force > st.strength_t[s] * area) | (sx * sx + sy * sy + sz * sz > limit * limit)
-        act = law.fracture & over
-        active[s] = act
+        broken = st.broken[s] != 0
+        act = broken | (law.fracture & over)
+        active[s] = act & ~(broken & (travel < skip_until[s]))
         keep = 1.0 if act else 0.0
         new = 1.0 - keep
         fn[s] = keep * fn[s] + new * n_force
@@ -417,26 +393,6 @@ def elastic_springs(v, dt, normal, geom, st, law, active, skip_until, travel, in
         force[0, s] = keep * force[0, s] + new * (n_force * nx + sx)
         force[1, s] = keep * force[1, s] + new * (n_force * ny + sy)
         force[2, s] = keep * force[2, s] + new * (n_force * nz + sz)
-    for i in prange(broken.shape[0]):
-        s = broken[i]
-        active[s] = not travel < skip_until[s]
-
-
-@nb.njit(cache=True)
-def partition_springs(broken, intact, broken_list):
-    """The intact and the broken springs' indices, each in increasing order, into the
-    fronts of ``intact`` and ``broken_list`` (preallocated, n_springs); returns how many
-    are intact."""
-    n_intact = 0
-    n_broken = 0
-    for s in range(broken.shape[0]):
-        if broken[s] != 0:
-            broken_list[n_broken] = s
-            n_broken += 1
-        else:
-            intact[n_intact] = s
-            n_intact += 1
-    return n_intact
 
 
 @nb.njit(inline="always", cache=True)
@@ -544,8 +500,10 @@ RATE_MEASURES = {
 
 
 @nb.njit(inline="always", cache=True)
-def rate_of_deformation(v, grad, e, n, f00, f01, f02, f10, f11, f12, f20, f21, f22):
-    """L = Ḟ F⁻¹ of block ``e`` from its deformation gradient F (1/s), row-major."""
+def velocity_gradient(x, v, grad, e, n):
+    """L = Ḟ F⁻¹ of block ``e`` in the current configuration (1/s), row-major: exactly the
+    spin (L = −Lᵀ, D = 0) in a rigid rotation, so the rate measures are objective."""
+    f00, f01, f02, f10, f11, f12, f20, f21, f22 = deformation_gradient(x, grad, e, n)
     g00, g01, g02, g10, g11, g12, g20, g21, g22 = deformation_gradient(v, grad, e, n)  # Ḟ
     c00 = f11 * f22 - f12 * f21  # cofactors: F⁻¹ = adj(F) / det F
     c01 = f02 * f21 - f01 * f22
@@ -570,32 +528,6 @@ def rate_of_deformation(v, grad, e, n, f00, f01, f02, f10, f11, f12, f20, f21, f
     )
 
 
-@nb.njit(inline="always", cache=True)
-def velocity_gradient(x, v, grad, e, n):
-    """L = Ḟ F⁻¹ of block ``e`` in the current configuration (1/s), row-major: exactly the
-    spin (L = −Lᵀ, D = 0) in a rigid rotation, so the rate measures are objective."""
-    f00, f01, f02, f10, f11, f12, f20, f21, f22 = deformation_gradient(x, grad, e, n)
-    return rate_of_deformation(v, grad, e, n, f00, f01, f02, f10, f11, f12, f20, f21, f22)
-
-
-@nb.njit(inline="always", cache=True)
-def block_is_live(block_faces, face_live, e):
-    """Some interface of block ``e`` is live (``face_live``, :func:`interface_strain_rates`)."""
-    live = False
-    for k in range(4):
-        f = block_faces[k, e]
-        if f >= 0 and face_live[f] != 0:
-            live = True
-    return live
-
-
-@nb.njit(inline="always", cache=True)
-def store_velocity_gradient(grad_v, e, lv):
-    """Block ``e``'s L (a row-major 9-tuple) into row ``e`` of ``grad_v``."""
-    for i in range(9):
-        grad_v[e, i] = lv[i]
-
-
 @nb.njit(**JIT)
 def block_velocity_gradients(x, v, grad, block_faces, face_live, grad_v):
     """L = Ḟ F⁻¹ (:func:`velocity_gradient`) of every block, once per step, into
@@ -605,8 +537,22 @@ def block_velocity_gradients(x, v, grad, block_faces, face_live, grad_v):
     :func:`interface_strain_rates`) are skipped: no rate of theirs is used any more."""
     n = grad.shape[1]
     for e in prange(n):
-        if block_is_live(block_faces, face_live, e):
-            store_velocity_gradient(grad_v, e, velocity_gradient(x, v, grad, e, n))
+        live = False
+        for k in range(4):
+            f = block_faces[k, e]
+            if f >= 0 and face_live[f] != 0:
+                live = True
+        if live:
+            l00, l01, l02, l10, l11, l12, l20, l21, l22 = velocity_gradient(x, v, grad, e, n)
+            grad_v[e, 0] = l00
+            grad_v[e, 1] = l01
+            grad_v[e, 2] = l02
+            grad_v[e, 3] = l10
+            grad_v[e, 4] = l11
+            grad_v[e, 5] = l12
+            grad_v[e, 6] = l20
+            grad_v[e, 7] = l21
+            grad_v[e, 8] = l22
 
 
 @nb.njit(inline="always", cache=True)
@@ -1075,8 +1021,7 @@ def unbalanced_force(
             ) * (1.0 if fnw > 0.0 else 0.0)
         wall_ft[0, p] = tx
         wall_ft[1, p] = ty
-    if fnw != 0.0 or wall_fn[p] != 0.0:  # written where it changes: most nodes never touch the plane
-        wall_fn[p] = fnw
+    wall_fn[p] = fnw
     return fx + tx, fy + ty, fz + fnw
 
 
@@ -1156,6 +1101,32 @@ def node_update(
             v_mid[0, p] = 0.5 * (vx + vnx)
             v_mid[1, p] = 0.5 * (vy + vny)
             v_mid[2, p] = 0.5 * (vz + vnz)
+
+
+@nb.njit(**JIT)
+def unbalanced_forces(
+    x, v, dt, f_block, force, node_spring, node_sign, k_wall, wall_friction, wall_fn, wall_ft, w_wall_friction
+):
+    """The unbalanced force of every node (:func:`unbalanced_force`), written over ``f_block``."""
+    for p in prange(k_wall.shape[0]):
+        fx, fy, fz = unbalanced_force(
+            p,
+            x,
+            v,
+            dt,
+            f_block,
+            force,
+            node_spring,
+            node_sign,
+            k_wall,
+            wall_friction,
+            wall_fn,
+            wall_ft,
+            w_wall_friction,
+        )
+        f_block[0, p] = fx
+        f_block[1, p] = fy
+        f_block[2, p] = fz
 
 
 @nb.njit(inline="always", cache=True)
@@ -1320,88 +1291,36 @@ def rigid_part_removed(p, x, mass, d, cx, cy, cz, a, beta):
 
 
 @nb.njit(**JIT)
-def deformation_damped_update(
-    x,
-    v,
-    dt,
-    f,
-    force,
-    node_spring,
-    node_sign,
-    k_wall,
-    wall_friction,
-    wall_fn,
-    wall_ft,
-    w_wall_friction,
-    mass,
-    damping,
-    w_damping,
-    v_mid,
-    record,
-    block_speed2,
-):
-    """Step every block's four nodes under their unbalanced forces and the deformation
-    damping λ d' of :func:`deformation_damping` (``numerics.damping: deformation``):
-    v += (F + λ d') dt/m, x += v dt.
-
-    The unbalanced force F of each corner (:func:`unbalanced_force`: the block force in
-    ``f``, the gathered springs and the plane) is written over ``f`` first, in the same
-    iteration: a split node belongs to one block only, so the block's four forces are
-    all there before any of its velocities changes, and its arrays are read from memory
-    once for both.
+def deformation_damped_update(x, v, dt, f, mass, damping, w_damping, v_mid, record):
+    """Step every block's four nodes under their unbalanced forces ``f`` (3, n_nodes) and
+    the deformation damping λ d' of :func:`deformation_damping` (``numerics.damping:
+    deformation``): v += (F + λ d') dt/m, x += v dt.
 
     The damping work of the step at the mid-step velocity vs + λ d' dt/(2m) is
     ΔW = λ dt (A − λ dt B/2).  λ = min(1, A/(dt B)) keeps it ≥ 0: where the full damping
     force would reverse the deformation motion it opposes within the step, it is scaled
     down to the force that stops it (the discrete sign(0) = 0).  ΔW is booked on corner 0
     of the block (``w_damping`` is summed over nodes).  One block per iteration, each
-    writing only its own four nodes: no race.  ``block_speed2`` gets the largest |v|² of
-    each block's new velocities (the maximum over them is :func:`chunk_max_speed2`'s,
-    read here from the velocities in registers instead of from memory in a pass of its own).
+    writing only its own four nodes: no race.
     """
     n = mass.shape[0] // 4
     for e in prange(n):
-        for k in range(4):
-            p = k * n + e
-            fx, fy, fz = unbalanced_force(
-                p, x, v, dt, f, force, node_spring, node_sign, k_wall, wall_friction, wall_fn, wall_ft, w_wall_friction
-            )
-            f[0, p] = fx
-            f[1, p] = fy
-            f[2, p] = fz
         # d' of every corner before any velocity changes (it reads the four corners' v)
         d0, d1, d2, d3, power, b2 = deformation_damping(e, n, x, v, f, mass, dt, damping)
         lam = 1.0
         if dt * b2 > power:
             lam = power / (dt * b2)
         w_damping[e] += lam * dt * (power - 0.5 * lam * dt * b2)
-        speed2 = 0.0
         for k in range(4):
             p = k * n + e
             d = d0 if k == 0 else (d1 if k == 1 else (d2 if k == 2 else d3))
             inv_m = dt / mass[p]
-            node_speed2 = 0.0
             for i in range(3):
                 vn = v[i, p] + (f[i, p] + lam * d[i]) * inv_m
                 if record:
                     v_mid[i, p] = 0.5 * (v[i, p] + vn)
                 v[i, p] = vn
                 x[i, p] += vn * dt
-                node_speed2 += vn * vn
-            speed2 = max(speed2, node_speed2)
-        block_speed2[e] = speed2
-
-
-@nb.njit(cache=True)
-def active_springs(active, index):
-    """The indices of the flagged springs (``active``, from :func:`elastic_springs`) into the
-    front of ``index`` (preallocated, n_springs), in increasing order; returns how many."""
-    count = 0
-    for s in range(active.shape[0]):
-        if active[s]:
-            index[count] = s
-            count += 1
-    return count
 
 
 @nb.njit(**JIT)

@@ -309,28 +309,15 @@ class Simulation:
             ns, p.tensile_strength * self.strength_factor, p.cohesion * self.strength_factor
         )
         self.active = np.zeros(ns, np.bool_)  # scratch: springs handed to kernels.spring_law
-        self.active_index = np.zeros(ns, np.int32)  # scratch: their indices (kernels.active_springs)
-        # the intact and the broken springs' indices (kernels.partition_springs), rebuilt when springs break
-        self.intact = np.zeros(ns, np.int32)
-        self.broken_list = np.zeros(ns, np.int32)
-        self.n_intact = 0
-        self.n_broken_listed = -1  # none listed yet
         # broken pairs certain to stay apart are skipped until the nodes have moved that far
         # (kernels.spring_law); derived, not state: a restart checks every pair again
         self.skip_until = np.zeros(ns)
         self.travel = 0.0  # bound on any node's displacement since the start (sum of max |v| dt)
         self.skip_idle_pairs = True  # False: every broken pair through the full law (same results, slower)
         self.chunk_speed2 = np.zeros(CHUNKS)
-        self.block_speed2 = np.zeros(b.n_tets)  # largest |v|² of each block's corners (deformation damping)
         # rate measures from the blocks' velocity gradients: L of each block once per step
         self.grad_v = np.zeros((b.n_tets, 9))  # block-major: one block's L is contiguous
         self.face_live = np.ones(b.n_faces, np.int8)
-        # the blocks' L and their faces that still need it, when a rate pass reads them
-        self.gradient_faces = None
-        if self.rate_grid is not None:
-            self.gradient_faces = self.all_faces_live
-        elif self.law.rate_from_state and self.rate_measure != kernels.RATE_SPRING:
-            self.gradient_faces = self.face_live
         # reference velocity of the local damping per block: 0 (classical) or the block's mean
         self.v_damping_ref = np.zeros((3, b.n_tets if p.damping == "local_relative" else 1))
         # its column for each node: the node's block (node p is a corner of block p mod n_tets), or 0
@@ -379,20 +366,10 @@ class Simulation:
         block strain energies and mid-step velocities used by :meth:`statistics`."""
         b, p = self.blocks, self.params
         block_kernel = kernels.block_forces if p.objective_stress else kernels.block_forces_small_strain
-        # each block's F once for its forces and its L (the rate pass), where both are needed
-        fused = p.objective_stress and self.gradient_faces is not None
         for i in range(n):
             record = record_last and i == n - 1
-            if fused:
-                kernels.block_forces_and_velocity_gradients(
-                    self.x, self.v, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block,
-                    record, b.block_faces, self.gradient_faces, self.grad_v,
-                )  # fmt: skip
-            else:
-                block_kernel(
-                    self.x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, record
-                )
-            self.update_springs(self.v, self.dt, skip_idle=self.skip_idle_pairs, gradients_done=fused)
+            block_kernel(self.x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, record)
+            self.update_springs(self.v, self.dt, skip_idle=self.skip_idle_pairs)
             if p.damping == "deformation" and p.local_damping > 0.0:  # c_d = 0: every form is no damping
                 self.deformation_damped_update(record)
                 continue
@@ -431,27 +408,36 @@ class Simulation:
     def deformation_damped_update(self, record: bool) -> None:
         """The node update with ``numerics.damping: deformation`` (momentum-conserving)."""
         b, p = self.blocks, self.params
+        kernels.unbalanced_forces(
+            self.x,
+            self.v,
+            self.dt,
+            self.f_block,
+            self.spring_force,
+            b.node_spring,
+            b.node_sign,
+            self.k_wall,
+            p.wall_friction,
+            self.wall_fn,
+            self.wall_ft,
+            self.w_wall_friction,
+        )
         kernels.deformation_damped_update(
-            self.x, self.v, self.dt, self.f_block, self.spring_force, b.node_spring, b.node_sign, self.k_wall,
-            p.wall_friction, self.wall_fn, self.wall_ft, self.w_wall_friction, self.mass, p.local_damping,
-            self.w_damping, self.v_mid, record, self.block_speed2,
-        )  # fmt: skip
-        self.travel += math.sqrt(self.block_speed2.max()) * self.dt  # as after_node_update, from the blocks
+            self.x, self.v, self.dt, self.f_block, self.mass, p.local_damping, self.w_damping, self.v_mid, record
+        )
+        self.after_node_update()
 
-    def update_springs(self, v: np.ndarray, dt: float, skip_idle: bool = False, gradients_done: bool = False) -> None:
+    def update_springs(self, v: np.ndarray, dt: float, skip_idle: bool = False) -> None:
         """Interface springs for the node velocities ``v`` over ``dt`` (eqs. 2-5):
         face normals, the vectorised elastic trial, then the full law where needed.
 
         ``skip_idle`` (the time loop's own steps only, where ``travel`` bounds the
-        displacements): broken pairs certain to be apart are left out of the full law.
-        ``gradients_done``: the blocks' L of ``v`` are in ``grad_v`` already
-        (:func:`kernels.block_forces_and_velocity_gradients`)."""
+        displacements): broken pairs certain to be apart are left out of the full law."""
         b = self.blocks
         kernels.face_normals(self.x, b.face_nodes, self.normal)
-        if self.gradient_faces is not None and not gradients_done:
-            kernels.block_velocity_gradients(self.x, v, b.grad, b.block_faces, self.gradient_faces, self.grad_v)
         if self.rate_grid is not None:  # the non-local measure: every block's L, averaged over ℓ
             p, g = self.params, self.rate_grid
+            kernels.block_velocity_gradients(self.x, v, b.grad, b.block_faces, self.all_faces_live, self.grad_v)
             nl.spread(self.grad_v, g.block_cell, g.block_weight, g.field)
             st = self.springs
             nl.spread_jumps(
@@ -464,6 +450,8 @@ class Simulation:
                 p.strain_rate_memory == "max", relax,
             )  # fmt: skip
         elif self.law.rate_from_state:  # eq. (5)'s rates by numerics.strain_rate_measure
+            if self.rate_measure != kernels.RATE_SPRING:
+                kernels.block_velocity_gradients(self.x, v, b.grad, b.block_faces, self.face_live, self.grad_v)
             kernels.interface_strain_rates(
                 self.x,
                 v,
@@ -478,15 +466,10 @@ class Simulation:
                 self.face_live,
             )
         travel = self.travel if skip_idle else math.inf  # inf: nothing skipped, no skip recorded
-        n_broken = int(np.count_nonzero(self.springs.broken))
-        if n_broken != self.n_broken_listed:  # broken is permanent: the lists change only when springs break
-            self.n_intact = kernels.partition_springs(self.springs.broken, self.intact, self.broken_list)
-            self.n_broken_listed = n_broken
         kernels.elastic_springs(
-            v, dt, self.normal, self.geometry, self.springs, self.law, self.active, self.skip_until, travel,
-            self.intact[: self.n_intact], self.broken_list[:n_broken],
-        )  # fmt: skip
-        active = self.active_index[: kernels.active_springs(self.active, self.active_index)]
+            v, dt, self.normal, self.geometry, self.springs, self.law, self.active, self.skip_until, travel
+        )
+        active = np.flatnonzero(self.active).astype(np.int32)
         kernels.spring_law(
             self.x, v, dt, self.normal, self.geometry, self.springs, self.law, active, self.skip_until, travel
         )

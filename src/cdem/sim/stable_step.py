@@ -204,8 +204,6 @@ class StiffnessOperator:
         self.law = sim.law._replace(fracture=False)
         self.active = np.zeros(ns, np.bool_)
         self._no_skip = np.zeros(ns)  # kernels.elastic_springs' skipping, off
-        self._all_intact = np.arange(ns, dtype=np.int32)  # the linearised model: every spring intact
-        self._none_broken = np.zeros(0, np.int32)
         # displacement scale: small against the mesh (round-off of x0 + s u stays ~1e-9 relative)
         self.scale = 1e-4 * float(np.cbrt(b.volume).min())
         self.products = 0
@@ -224,9 +222,8 @@ class StiffnessOperator:
         self.springs.fn[:] = 0.0
         self.springs.fs[:] = 0.0
         kernels.elastic_springs(
-            u, 1.0, self.normal, sim.geometry, self.springs, self.law, self.active, self._no_skip, np.inf,
-            self._all_intact, self._none_broken,
-        )  # fmt: skip
+            u, 1.0, self.normal, sim.geometry, self.springs, self.law, self.active, self._no_skip, np.inf
+        )
         # gather as kernels.node_update does: +force on side B, -force on side A
         ku -= (self.force[:, b.node_spring] * b.node_sign).sum(axis=1)
         if self.wall:
