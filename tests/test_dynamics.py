@@ -115,7 +115,7 @@ def series_bar_modulus(blocks, p, alpha):
     kn = alpha * p.p_wave_modulus / blocks.spring_length[::3]
     ks = kn * p.shear_modulus / p.p_wave_modulus
     compliance = (blocks.face_area / blocks.volume.sum() * (nx**4 / kn + nx**2 * (1 - nx**2) / ks)).sum()
-    return 1.0 / (1.0 / p.youngs_modulus + compliance)
+    return 1.0 / (1.0 / (p.block_stiffening * p.youngs_modulus) + compliance)  # blocks: E, or stiffened
 
 
 #: α -> (tolerance, measured error, numerics) of the pulse speed against sqrt(E_eff/ρ):

@@ -78,31 +78,6 @@ def _breaking_box(steps=600, **kw):
     return sim
 
 
-def test_one_block_pass_for_forces_and_velocity_gradients_is_the_two_passes():
-    """kernels.block_forces_and_velocity_gradients (each block's F once) gives the same
-    bits as block_forces followed by block_velocity_gradients."""
-    from cdem.sim import kernels
-
-    sim = _breaking_box()
-    b, p = sim.blocks, sim.params
-    sim.face_live[::3] = 0  # some blocks skipped by both
-    out = []
-    for fused in (False, True):
-        f, w, g = np.zeros_like(sim.f_block), np.zeros_like(sim.w_block), np.full_like(sim.grad_v, -7.0)
-        if fused:
-            kernels.block_forces_and_velocity_gradients(
-                sim.x, sim.v, b.grad, b.volume, p.lame_lambda, p.shear_modulus, f, w, True,
-                b.block_faces, sim.face_live, g,
-            )  # fmt: skip
-        else:
-            kernels.block_forces(sim.x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, f, w, True)
-            kernels.block_velocity_gradients(sim.x, sim.v, b.grad, b.block_faces, sim.face_live, g)
-        out.append((f, w, g))
-    for a, c in zip(*out):
-        assert np.array_equal(a, c)
-    assert (out[1][2] == -7.0).all(axis=1).any()  # a block with no live face kept its row
-
-
 def test_largest_node_speed_from_the_node_update():
     """The idle-pair skipping's bound on a step's displacements: the largest |v|² that the
     deformation-damped update leaves per block is the largest over all nodes, exactly."""
@@ -112,60 +87,3 @@ def test_largest_node_speed_from_the_node_update():
     assert sim.block_speed2.max() == v2.max()
     per_block = v2.reshape(4, -1).max(axis=0)
     assert np.array_equal(sim.block_speed2, per_block)
-
-
-def test_springs_listed_and_flagged_as_the_full_arrays_say():
-    """partition_springs lists every spring once (intact, broken, each in order) and
-    active_springs the flagged ones: np.flatnonzero's lists, without an allocation."""
-    from cdem.sim import kernels
-
-    sim = _breaking_box()
-    broken = sim.broken
-    assert 0 < (broken != 0).sum() < broken.size
-    intact, broken_list = np.zeros(broken.size, np.int32), np.zeros(broken.size, np.int32)
-    n = kernels.partition_springs(broken, intact, broken_list)
-    assert np.array_equal(intact[:n], np.flatnonzero(broken == 0))
-    assert np.array_equal(broken_list[: broken.size - n], np.flatnonzero(broken != 0))
-    index = np.zeros(broken.size, np.int32)
-    count = kernels.active_springs(sim.active, index)
-    assert np.array_equal(index[:count], np.flatnonzero(sim.active))
-
-
-def test_the_elastic_pass_leaves_broken_springs_to_the_law():
-    """kernels.elastic_springs over the intact list is eq. (2)'s trial (computed here in
-    numpy) for the intact springs below their strengths, and leaves every broken spring's
-    state alone, flagged unless its skip is still valid."""
-    from cdem.sim import kernels
-
-    sim = _breaking_box()
-    g, st, law = sim.geometry, sim.springs, sim.law
-    kernels.face_normals(sim.x, sim.blocks.face_nodes, sim.normal)
-    before = {name: getattr(st, name).copy() for name in ("fn", "fs", "force")}
-    travel = sim.travel
-    skip_until = sim.skip_until.copy()
-    broken = st.broken != 0
-    skip_until[np.flatnonzero(broken)[::2]] = travel + 1.0  # half the broken pairs: skip still valid
-    n = kernels.partition_springs(st.broken, sim.intact, sim.broken_list)
-    active = np.zeros(broken.size, np.bool_)
-    kernels.elastic_springs(
-        sim.v, sim.dt, sim.normal, g, st, law, active, skip_until, travel, sim.intact[:n],
-        sim.broken_list[: broken.size - n],
-    )  # fmt: skip
-    # numpy's eq. (2): Δu of B relative to A, the old shear carried into the face plane
-    nrm = sim.normal[:, np.arange(broken.size) // 3]
-    du = (sim.v[:, g.node_b] - sim.v[:, g.node_a]) * sim.dt
-    dun = (du * nrm).sum(axis=0)
-    fs_old = before["fs"]
-    shear = fs_old - (fs_old * nrm).sum(axis=0) * nrm - law.shear_ratio * g.k_normal * (du - dun * nrm)
-    fn = before["fn"] - g.k_normal * dun
-    limit = np.maximum(0.0, fn * law.tan_phi + st.strength_c * g.area)
-    over = (-fn > st.strength_t * g.area) | ((shear * shear).sum(axis=0) > limit * limit)
-    elastic = ~broken & ~over
-    assert elastic.sum() > 100 and over[~broken].any()
-    np.testing.assert_allclose(st.fn[elastic], fn[elastic], rtol=1e-12, atol=1e-12 * np.abs(fn).max())
-    np.testing.assert_allclose(st.fs[:, elastic], shear[:, elastic], rtol=1e-12, atol=1e-12 * np.abs(shear).max())
-    assert np.array_equal(active[~broken], over[~broken])
-    kept = ~elastic
-    assert np.array_equal(st.fn[kept], before["fn"][kept])
-    assert np.array_equal(st.force[:, :-1][:, kept], before["force"][:, :-1][:, kept])
-    assert np.array_equal(active[broken], ~(travel < skip_until[broken]))

@@ -1021,7 +1021,8 @@ def unbalanced_force(
             ) * (1.0 if fnw > 0.0 else 0.0)
         wall_ft[0, p] = tx
         wall_ft[1, p] = ty
-    wall_fn[p] = fnw
+    if fnw != 0.0 or wall_fn[p] != 0.0:  # written where it changes: most nodes never touch the plane
+        wall_fn[p] = fnw
     return fx + tx, fy + ty, fz + fnw
 
 
@@ -1291,7 +1292,7 @@ def rigid_part_removed(p, x, mass, d, cx, cy, cz, a, beta):
 
 
 @nb.njit(**JIT)
-def deformation_damped_update(x, v, dt, f, mass, damping, w_damping, v_mid, record):
+def deformation_damped_update(x, v, dt, f, mass, damping, w_damping, v_mid, record, block_speed2):
     """Step every block's four nodes under their unbalanced forces ``f`` (3, n_nodes) and
     the deformation damping λ d' of :func:`deformation_damping` (``numerics.damping:
     deformation``): v += (F + λ d') dt/m, x += v dt.
@@ -1301,7 +1302,9 @@ def deformation_damped_update(x, v, dt, f, mass, damping, w_damping, v_mid, reco
     force would reverse the deformation motion it opposes within the step, it is scaled
     down to the force that stops it (the discrete sign(0) = 0).  ΔW is booked on corner 0
     of the block (``w_damping`` is summed over nodes).  One block per iteration, each
-    writing only its own four nodes: no race.
+    writing only its own four nodes: no race.  ``block_speed2`` gets the largest |v|² of
+    each block's new velocities (the maximum over them is :func:`chunk_max_speed2`'s,
+    taken from the velocities in registers instead of in a pass of its own).
     """
     n = mass.shape[0] // 4
     for e in prange(n):
@@ -1311,16 +1314,21 @@ def deformation_damped_update(x, v, dt, f, mass, damping, w_damping, v_mid, reco
         if dt * b2 > power:
             lam = power / (dt * b2)
         w_damping[e] += lam * dt * (power - 0.5 * lam * dt * b2)
+        speed2 = 0.0
         for k in range(4):
             p = k * n + e
             d = d0 if k == 0 else (d1 if k == 1 else (d2 if k == 2 else d3))
             inv_m = dt / mass[p]
+            node_speed2 = 0.0
             for i in range(3):
                 vn = v[i, p] + (f[i, p] + lam * d[i]) * inv_m
                 if record:
                     v_mid[i, p] = 0.5 * (v[i, p] + vn)
                 v[i, p] = vn
                 x[i, p] += vn * dt
+                node_speed2 += vn * vn
+            speed2 = max(speed2, node_speed2)
+        block_speed2[e] = speed2
 
 
 @nb.njit(**JIT)

@@ -68,6 +68,7 @@ _PARAMETER_KEYS = {
     "strain_rate_memory": ("numerics", "strain_rate_memory"),
     "strain_rate_length": ("numerics", "strain_rate_length"),
     "damping": ("numerics", "damping"),
+    "spring_compliance_correction": ("numerics", "spring_compliance_correction"),
 }
 
 
@@ -117,6 +118,7 @@ class Parameters:
     strain_rate_memory: str = _default("strain_rate_memory")
     strain_rate_length: float | None = _default("strain_rate_length")
     damping: str = _default("damping")
+    spring_compliance_correction: bool = _default("spring_compliance_correction")
 
     @classmethod
     def from_config(cls, cfg: dict) -> Parameters:
@@ -153,6 +155,34 @@ class Parameters:
     def p_wave_modulus(self) -> float:
         """M = K + 4G/3, the modulus of uniaxial strain."""
         return self.bulk_modulus + 4.0 * self.shear_modulus / 3.0
+
+    # the blocks' elastic constants (eq. 1): the material's, or stiffened for the springs
+    @property
+    def block_stiffening(self) -> float:
+        """α/(α − 1) with ``numerics.spring_compliance_correction``, else 1: a block of modulus
+        M α/(α − 1) in series with its interface spring αM/L (per unit area, MODEL.md §2) has
+        the material's stiffness M/L across the face (1D series estimate)."""
+        if not self.spring_compliance_correction:
+            return 1.0
+        a = self.spring_stiffness_factor
+        if a <= 1.0:
+            raise CdemError(
+                f"numerics.spring_compliance_correction needs numerics.spring_stiffness_factor > 1 (it is {a}): "
+                "the blocks would need a negative or infinite modulus"
+            )
+        return a / (a - 1.0)
+
+    @property
+    def block_lambda(self) -> float:
+        return self.block_stiffening * self.lame_lambda
+
+    @property
+    def block_shear_modulus(self) -> float:
+        return self.block_stiffening * self.shear_modulus
+
+    @property
+    def block_p_wave_modulus(self) -> float:
+        return self.block_stiffening * self.p_wave_modulus
 
 
 def weibull_strength_factors(face_area, modulus: float, reference_area: float, u) -> np.ndarray:
@@ -315,6 +345,7 @@ class Simulation:
         self.travel = 0.0  # bound on any node's displacement since the start (sum of max |v| dt)
         self.skip_idle_pairs = True  # False: every broken pair through the full law (same results, slower)
         self.chunk_speed2 = np.zeros(CHUNKS)
+        self.block_speed2 = np.zeros(b.n_tets)  # largest |v|² of each block's corners (deformation damping)
         # rate measures from the blocks' velocity gradients: L of each block once per step
         self.grad_v = np.zeros((b.n_tets, 9))  # block-major: one block's L is contiguous
         self.face_live = np.ones(b.n_faces, np.int8)
@@ -352,7 +383,7 @@ class Simulation:
 
             return float(2.0 / math.sqrt((node_stiffness(self) / self.mass).max()))
         b, p = self.blocks, self.params
-        c_p = math.sqrt(p.p_wave_modulus / p.density)
+        c_p = math.sqrt(p.block_p_wave_modulus / p.density)  # the blocks' wave speed
         omega_block = np.tile(2.0 * c_p / b.h_min, 4)
         k_node = self.k_wall.copy()
         np.add.at(k_node, b.spring_a, 2.0 * self.k_normal)
@@ -368,7 +399,9 @@ class Simulation:
         block_kernel = kernels.block_forces if p.objective_stress else kernels.block_forces_small_strain
         for i in range(n):
             record = record_last and i == n - 1
-            block_kernel(self.x, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_block, self.w_block, record)
+            block_kernel(
+                self.x, b.grad, b.volume, p.block_lambda, p.block_shear_modulus, self.f_block, self.w_block, record
+            )
             self.update_springs(self.v, self.dt, skip_idle=self.skip_idle_pairs)
             if p.damping == "deformation" and p.local_damping > 0.0:  # c_d = 0: every form is no damping
                 self.deformation_damped_update(record)
@@ -423,9 +456,10 @@ class Simulation:
             self.w_wall_friction,
         )
         kernels.deformation_damped_update(
-            self.x, self.v, self.dt, self.f_block, self.mass, p.local_damping, self.w_damping, self.v_mid, record
-        )
-        self.after_node_update()
+            self.x, self.v, self.dt, self.f_block, self.mass, p.local_damping, self.w_damping, self.v_mid, record,
+            self.block_speed2,
+        )  # fmt: skip
+        self.travel += math.sqrt(self.block_speed2.max()) * self.dt  # as after_node_update, from the blocks
 
     def update_springs(self, v: np.ndarray, dt: float, skip_idle: bool = False) -> None:
         """Interface springs for the node velocities ``v`` over ``dt`` (eqs. 2-5):
@@ -631,8 +665,8 @@ class Simulation:
                 self.x,
                 self.blocks.grad,
                 self.blocks.volume,
-                p.lame_lambda,
-                p.shear_modulus,
+                p.block_lambda,
+                p.block_shear_modulus,
                 self.f_block,
                 self.w_block,
                 True,

@@ -193,7 +193,7 @@ class StiffnessOperator:
         self.f = np.zeros_like(b.x0)
         self._w = np.zeros(b.n_tets)
         kernels.block_forces_small_strain(
-            b.x0, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f_ref, self._w, False
+            b.x0, b.grad, b.volume, p.block_lambda, p.block_shear_modulus, self.f_ref, self._w, False
         )
         self.normal = np.zeros((3, b.n_faces))
         kernels.face_normals(b.x0, b.face_nodes, self.normal)
@@ -216,7 +216,7 @@ class StiffnessOperator:
             return np.zeros_like(u)
         s = self.scale / umax
         kernels.block_forces_small_strain(
-            self.x0 + s * u, b.grad, b.volume, p.lame_lambda, p.shear_modulus, self.f, self._w, False
+            self.x0 + s * u, b.grad, b.volume, p.block_lambda, p.block_shear_modulus, self.f, self._w, False
         )
         ku = (self.f_ref - self.f) / s
         self.springs.fn[:] = 0.0
@@ -291,7 +291,7 @@ def node_stiffness(sim) -> np.ndarray:
     2 / √max(S / m).
     """
     b, p = sim.blocks, sim.params
-    c_p = math.sqrt(p.p_wave_modulus / p.density)
+    c_p = math.sqrt(p.block_p_wave_modulus / p.density)  # the blocks' wave speed
     omega_block = np.tile(2.0 * c_p / b.h_min, 4)
     k_node = sim.k_wall.copy()
     np.add.at(k_node, b.spring_a, 2.0 * sim.k_normal)

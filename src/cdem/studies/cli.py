@@ -182,6 +182,14 @@ def cmd_study_sphere_refinement(args):
     print(f"{len(tab)} records -> {args.csv}, {args.markdown}")
 
 
+def cmd_study_spring_compliance(args):
+    """Hertz with and without the spring-compliance correction (one CSV row per run, resumable)."""
+    from . import spring_compliance as sc
+
+    rows = sc.run(args.tets, args.csv, dampings=args.damping)
+    print(sc.markdown(rows))
+
+
 def register_study(ss) -> None:
     """Add this module's ``cdem study …`` commands to the study subparsers ``ss``."""
     p = ss.add_parser("fragmentation-point", help="one point of the fragmentation verification (one CSV record)")
@@ -206,6 +214,11 @@ def register_study(ss) -> None:
     p.add_argument("--csv", required=True)
     p.add_argument("--markdown", required=True)
     p.set_defaults(func=cmd_study_sphere_refinement)
+    p = ss.add_parser("spring-compliance", help="Hertz with and without numerics.spring_compliance_correction")
+    p.add_argument("--tets", type=int, nargs="+", required=True, help="target tets of the gmsh spheres")
+    p.add_argument("--damping", type=float, nargs="+", default=[0.0], help="local_damping c_d of the runs")
+    p.add_argument("--csv", required=True, help="the record (appended to; points already in it are skipped)")
+    p.set_defaults(func=cmd_study_spring_compliance)
 
 
 # ---------------------------------------------------------------------------- cdem study …
