@@ -69,6 +69,7 @@ def test_defaults_match_model_and_validate():
     # extra keys: the early stop, off (docs/stop_when_settled.md)
     expected["scene"].update(stop_when_settled=False, settled_window=10.0e-6, settled_tolerance=1.0e-3)
     expected["numerics"]["spring_compliance_correction"] = False  # extra key, off (docs/spring_compliance.md)
+    expected["numerics"]["strain_rate_jumps"] = True  # extra key: the non-local rate's interface share
     expected["mesh"]["optimize"] = "default"  # extra key: gmsh optimiser (docs/stable_step.md)
     expected["mesh"]["algorithm"] = "delaunay"  # extra keys: gmsh volume algorithm and topology seed
     expected["mesh"]["gmsh_seed"] = 0

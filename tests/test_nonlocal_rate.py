@@ -133,3 +133,19 @@ def test_the_material_rate_includes_the_interfaces_share():
     blocks_only = np.median(sim.grad_v[:, 0]) / rate
     assert blocks_only < 0.9  # what a blocks-only average would have seen
     assert fr.homogeneous_rate_peak(p, rate)["ratio"] == pytest.approx(1.0, abs=2e-3)
+
+
+def test_without_the_jumps_the_rate_is_the_blocks_alone():
+    """numerics.strain_rate_jumps: false (a diagnostic): the same stretched bar's non-local
+    rate is then the blocks' average alone, below ε̇ by the springs' share, as the blocks'
+    own mean D_xx is."""
+    from cdem.studies import fragmentation as fr
+
+    rate = 1.0e3
+    p = Parameters(**NONLOCAL, strain_rate_memory="filtered", rate_scaled_fracture_energy=True, strain_rate_jumps=False)
+    sim = fr.stretched_bar(p, rate, 1e-3, 200)
+    central = fr._central_normal_springs(sim)
+    sim.step(80)
+    blocks_only = np.median(sim.grad_v[:, 0]) / rate
+    assert blocks_only < 0.9
+    assert np.median(sim.rate_t[central]) / rate == pytest.approx(blocks_only, abs=0.03)

@@ -67,6 +67,7 @@ _PARAMETER_KEYS = {
     "strain_rate_measure": ("numerics", "strain_rate_measure"),
     "strain_rate_memory": ("numerics", "strain_rate_memory"),
     "strain_rate_length": ("numerics", "strain_rate_length"),
+    "strain_rate_jumps": ("numerics", "strain_rate_jumps"),
     "damping": ("numerics", "damping"),
     "spring_compliance_correction": ("numerics", "spring_compliance_correction"),
 }
@@ -117,6 +118,7 @@ class Parameters:
     strain_rate_measure: str = _default("strain_rate_measure")
     strain_rate_memory: str = _default("strain_rate_memory")
     strain_rate_length: float | None = _default("strain_rate_length")
+    strain_rate_jumps: bool = _default("strain_rate_jumps")
     damping: str = _default("damping")
     spring_compliance_correction: bool = _default("spring_compliance_correction")
 
@@ -474,9 +476,10 @@ class Simulation:
             kernels.block_velocity_gradients(self.x, v, b.grad, b.block_faces, self.all_faces_live, self.grad_v)
             nl.spread(self.grad_v, g.block_cell, g.block_weight, g.field)
             st = self.springs
-            nl.spread_jumps(
-                v, self.normal, b.spring_a, b.spring_b, b.face_area, st.broken, g.face_cell, g.face_weight, g.field
-            )
+            if p.strain_rate_jumps:  # the interfaces' share of the material's rate (off: a diagnostic)
+                nl.spread_jumps(
+                    v, self.normal, b.spring_a, b.spring_b, b.face_area, st.broken, g.face_cell, g.face_weight, g.field
+                )
             nl.convolve(g.field, g.scratch, g.taps)
             relax = -math.expm1(-dt / self.rate_relaxation_time) if p.strain_rate_memory == "filtered" else 1.0
             nl.face_rates(
