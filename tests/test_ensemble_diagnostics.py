@@ -216,6 +216,12 @@ def test_config_errors(tmp_path):
     bad.write_text("seeds: [1]\nset: {numerics.local_damping: 7}\n")
     with pytest.raises(EnsembleInputError, match="local_damping"):
         load_ensemble_config(bad, [150])
+    bad.write_text("seeds: [1]\nspred: 2\n")  # its JSON Schema (src/cdem/studies/ensemble.schema.json)
+    with pytest.raises(EnsembleInputError, match="spred"):
+        load_ensemble_config(bad, [150])
+    bad.write_text("seeds: [1]\nspread: 0\n")
+    with pytest.raises(EnsembleInputError, match="spread"):
+        load_ensemble_config(bad, [150])
     bad.write_text("seeds: [1]\nvelocities: [33]\n")
     with pytest.raises(EnsembleInputError, match="not in the study"):
         load_ensemble_config(bad, [150])

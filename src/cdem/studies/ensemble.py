@@ -90,14 +90,12 @@ def check_seeds(path, key, seeds):
 
 def load_ensemble_config(path, study_velocities):
     """Read config/ensemble.yaml; returns dict(seeds, velocities, set (list of --set args), spread)."""
+    from .common import validate_study_config
+
     data = read_yaml(path)
-    unknown = set(data) - {"seeds", "velocities", "set", "spread"}
-    if unknown:
-        raise EnsembleInputError(f"{path}: unknown keys {sorted(unknown)}")
-    seeds = check_seeds(path, "seeds", data.get("seeds", [1, 2, 3, 4, 5]))
+    validate_study_config(data, "ensemble.schema.json", path, EnsembleInputError)  # keys, types, ranges
+    seeds = check_seeds(path, "seeds", data.get("seeds", [1, 2, 3, 4, 5]))  # and no seed twice
     velocities = data.get("velocities") or list(study_velocities)
-    if not all(isinstance(v, (int, float)) and v > 0 for v in velocities):
-        raise EnsembleInputError(f"{path}: velocities = {velocities!r}: must be numbers > 0")
     outside = [v for v in velocities if not any(abs(v - w) < 1e-9 for w in study_velocities)]
     if outside:
         raise EnsembleInputError(
@@ -105,8 +103,6 @@ def load_ensemble_config(path, study_velocities):
             f"{list(study_velocities)} (the runs reuse the study's per-velocity config)"
         )
     spread = data.get("spread", 1.0)
-    if not isinstance(spread, (int, float)) or not spread > 0:
-        raise EnsembleInputError(f"{path}: spread = {spread!r}: must be a number > 0")
     return dict(
         seeds=seeds,
         velocities=[float(v) for v in velocities],
