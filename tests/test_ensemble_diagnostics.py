@@ -225,6 +225,12 @@ def test_config_errors(tmp_path):
     bad.write_text("seeds: [1]\nvelocities: [33]\n")
     with pytest.raises(EnsembleInputError, match="not in the study"):
         load_ensemble_config(bad, [150])
+    bad.write_text("seeds: [1]\nvariants: {baseline: {numerics.local_damping: 0}}\n")  # model_study.schema.json
+    with pytest.raises(EnsembleInputError, match="variants"):
+        load_model_study_config(bad, [1, 2])
+    bad.write_text("seeds: [1]\nvelocity: -3\nvariants: {x: {numerics.local_damping: 0}}\n")
+    with pytest.raises(EnsembleInputError, match="velocity"):
+        load_model_study_config(bad, [1, 2])
     bad.write_text("seeds: [9]\nvariants: {x: {numerics.local_damping: 0}}\n")
     with pytest.raises(EnsembleInputError, match="not ensemble members"):
         load_model_study_config(bad, [1, 2])

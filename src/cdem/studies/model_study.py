@@ -24,30 +24,17 @@ from .ensemble import EnsembleInputError, check_seeds, check_sets, fmt_number, m
 
 def load_model_study_config(path, ensemble_seeds):
     """Read config/model_study.yaml; returns dict(velocity, seeds, variants {name: [--set args]})."""
+    from .common import validate_study_config
+
     data = read_yaml(path)
-    unknown = set(data) - {"velocity", "seeds", "variants", "snapshots_us"}
-    if unknown:
-        raise EnsembleInputError(f"{path}: unknown keys {sorted(unknown)}")
+    validate_study_config(data, "model_study.schema.json", path, EnsembleInputError)  # keys, types, ranges
     velocity = data.get("velocity", 150)
-    if not isinstance(velocity, (int, float)) or not velocity > 0:
-        raise EnsembleInputError(f"{path}: velocity = {velocity!r}: must be a number > 0")
     seeds = check_seeds(path, "seeds", data.get("seeds", list(ensemble_seeds)))
     missing = [s for s in seeds if s not in ensemble_seeds]
     if missing:
         raise EnsembleInputError(f"{path}: seeds {missing} are not ensemble members ({ensemble_seeds})")
-    variants = data.get("variants") or {}
-    if not isinstance(variants, dict) or not variants:
-        raise EnsembleInputError(f"{path}: variants must be a non-empty mapping name: {{section.key: value}}")
-    out = {}
-    for name, sets in variants.items():
-        if not isinstance(name, str) or not name or name == "baseline" or "/" in name:
-            raise EnsembleInputError(
-                f"{path}: variant name {name!r}: must be a non-empty string without '/', not 'baseline'"
-            )
-        out[name] = check_sets(path, f"variants.{name}", sets)
+    out = {name: check_sets(path, f"variants.{name}", sets) for name, sets in data["variants"].items()}
     snapshots = data.get("snapshots_us") or []
-    if not isinstance(snapshots, list) or not all(isinstance(t, (int, float)) and t > 0 for t in snapshots):
-        raise EnsembleInputError(f"{path}: snapshots_us = {snapshots!r}: must be a list of durations > 0 (us)")
     return dict(velocity=float(velocity), seeds=seeds, variants=out, snapshots_us=[f"{float(t):g}" for t in snapshots])
 
 
