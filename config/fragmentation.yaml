@@ -48,6 +48,11 @@ fragmentation:
       numerics.strain_rate_memory: filtered
       numerics.strain_rate_length: 2.0e-3
       numerics.rate_scaled_fracture_energy: true
+    R1b:                         # R1 without the rate-scaled fracture energy (Amendment 4): the peak of eq. 5 at
+      numerics.strain_rate_measure: nonlocal   # the non-local rate, Gft and Gfs unscaled, so the energy per
+      numerics.strain_rate_memory: filtered    # broken area stays in [Gft, Gfs]
+      numerics.strain_rate_length: 1.0e-3
+      numerics.rate_scaled_fracture_energy: false
     R2:                          # Tuler-Butcher onset in place of eq. 5: softening starts once the integral of
       material.strength_onset: tuler_butcher   # max(0, sigma/sigma_0 - 1)^2 dt reaches K, K such that
       material.tuler_butcher_exponent: 2.0     # the onset at 1e3 /s under E x 1e3 Pa/s is eq. 5's peak
