@@ -270,3 +270,28 @@ def test_oblique_target_dry_run(tmp_path):
         )
     for angle in ("a30", "a60"):
         assert f"oblique/{angle}/figures/fig07_d50.png" in out and f"oblique/{angle}/summary.nc" in out
+
+
+def test_the_oblique_config_is_checked_before_any_work(tmp_path):
+    """config/oblique.yaml against its JSON Schema (src/cdem/studies/oblique.schema.json) and
+    the study it extends: each bad file refused with its key named."""
+    from cdem.studies.ensemble import EnsembleInputError
+    from cdem.studies.oblique import load_oblique_config
+
+    study = [25.0, 50.0, 150.0]
+    path = tmp_path / "oblique.yaml"
+    ok = load_oblique_config(Path(__file__).resolve().parents[1] / "config" / "oblique.yaml", study)
+    assert ok["angles"] == {"30": 30.0, "60": 60.0} and ok["velocities"] == study
+    for text, words in [
+        ("angles: [0]\n", "angles"),  # the normal impact is the study itself
+        ("angles: [90]\n", "angles"),
+        ("angles: [30, 30.0]\n", "repeat"),
+        ("angel: [30]\n", "angel"),
+        ("velocities: [33]\n", "not in the study"),
+        ("set: {mesh.seed: 3}\n", "mesh.seed"),
+        ("set: {scene.impact_angle: 10}\n", "impact_angle"),
+        ("set: {numerics.local_damping: 7}\n", "local_damping"),
+    ]:
+        path.write_text(text)
+        with pytest.raises(EnsembleInputError, match=words):
+            load_oblique_config(path, study)

@@ -3,47 +3,17 @@
 
 import cdem.plot.studies
 import cdem.studies.ensemble as _ens
+import cdem.studies.oblique as _obl
 
 OBLIQUE_CONFIG_FILE = "config/oblique.yaml"
 
 
 def load_oblique_config(path, study_velocities):
-    """Read config/oblique.yaml: dict(angles, velocities, set (list of --set args))."""
-    data = _ens.read_yaml(path)
-    unknown = set(data) - {"angles", "velocities", "set"}
-    if unknown:
-        raise WorkflowError(f"{path}: unknown keys {sorted(unknown)} (allowed: angles, velocities, set)")
-    angles = data.get("angles", [30, 60])
-    if (
-        not isinstance(angles, list)
-        or not angles
-        or not all(isinstance(a, (int, float)) and not isinstance(a, bool) and 0 < a < 90 for a in angles)
-    ):
-        raise WorkflowError(
-            f"{path}: angles = {angles!r}: must be a non-empty list of angles in (0, 90) degrees from the "
-            "plane's normal (0, the normal impact, is the study itself)"
-        )
-    labels = [velocity_label(a) for a in angles]
-    if len(set(labels)) != len(labels):
-        raise WorkflowError(f"{path}: angles = {angles!r}: angles repeat")
-    velocities = data.get("velocities") or list(study_velocities)
-    outside = [v for v in velocities if not any(abs(float(v) - w) < 1e-9 for w in study_velocities)]
-    if outside:
-        raise WorkflowError(
-            f"{path}: velocities {outside} are not in the study's scene.velocities {list(study_velocities)} "
-            "(the runs reuse the study's per-velocity config and are drawn against its normal runs)"
-        )
-    sets = data.get("set") or {}
-    if isinstance(sets, dict) and any(str(k).startswith("mesh.") or str(k) == "scene.impact_angle" for k in sets):
-        raise WorkflowError(
-            f"{path}: set: mesh keys and scene.impact_angle are not allowed (the runs use the study's mesh; "
-            "the angles are the angles list)"
-        )
+    """config/oblique.yaml, checked (cdem.studies.oblique); a bad file stops the workflow."""
     try:
-        overrides = _ens.check_sets(path, "set", sets)
+        return _obl.load_oblique_config(path, study_velocities)
     except _ens.EnsembleInputError as exc:
         raise WorkflowError(str(exc)) from None
-    return dict(angles={velocity_label(a): float(a) for a in angles}, velocities=[float(v) for v in velocities], set=overrides)
 
 
 OBLIQUE = load_oblique_config(OBLIQUE_CONFIG_FILE, list(VELOCITIES.values()))
