@@ -238,38 +238,27 @@ def test_the_stability_maps_sentence():
 
 
 @pytest.mark.parametrize(
-    "edit, where",
+    "name, edit, where",
     [
-        (("mid_resolution: 12000", "mid_resolution: 2"), "mid_resolution"),
-        (("time_step_factors: [0.25, 0.5, 0.8, 0.9]", "time_step_factors: [0.25, 1.5]"), "time_step_factors"),
-        (("fracture_velocity: 100.0", "fracture_velocitx: 100.0"), "fracture_velocitx"),
+        ("convergence", ("mid_resolution: 12000", "mid_resolution: 2"), "mid_resolution"),
+        (
+            "convergence",
+            ("time_step_factors: [0.25, 0.5, 0.8, 0.9]", "time_step_factors: [0.25, 1.5]"),
+            "time_step_factors",
+        ),
+        ("convergence", ("fracture_velocity: 100.0", "fracture_velocitx: 100.0"), "fracture_velocitx"),
+        ("stability", ("velocities: [25, 150]", "velocities: [25, -150]"), "velocities"),
+        ("stability", ("target_tets: 1500", "target_tets: 1500.5"), "target_tets"),
+        ("stability", ("time_step_factors: [0.5", "time_step_factorz: [0.5"), "time_step_factorz"),
     ],
 )
-def test_the_convergence_config_is_checked_against_its_json_schema(edit, where, tmp_path):
-    text = (REPO / "config" / "convergence.yaml").read_text()
-    assert edit[0] in text, edit
-    bad = tmp_path / "convergence.yaml"
-    bad.write_text(text.replace(edit[0], edit[1], 1))
+def test_the_study_config_is_checked_against_its_json_schema(name, edit, where, tmp_path):
     from cdem.errors import CdemError
 
-    with pytest.raises(CdemError, match=where):
-        convergence.load_convergence_config(bad)
-
-
-@pytest.mark.parametrize(
-    "edit, where",
-    [
-        (("velocities: [25, 150]", "velocities: [25, -150]"), "velocities"),
-        (("target_tets: 1500", "target_tets: 1500.5"), "target_tets"),
-        (("time_step_factors: [0.5", "time_step_factorz: [0.5"), "time_step_factorz"),
-    ],
-)
-def test_the_stability_config_is_checked_against_its_json_schema(edit, where, tmp_path):
-    from cdem.errors import CdemError
-
-    text = (REPO / "config" / "stability.yaml").read_text()
+    load = {"convergence": convergence.load_convergence_config, "stability": stability.load_stability_config}[name]
+    text = (REPO / "config" / f"{name}.yaml").read_text()
     assert edit[0] in text, edit
-    bad = tmp_path / "stability.yaml"
+    bad = tmp_path / f"{name}.yaml"
     bad.write_text(text.replace(edit[0], edit[1], 1))
     with pytest.raises(CdemError, match=where):
-        stability.load_stability_config(bad)
+        load(bad)

@@ -435,10 +435,14 @@ class Simulation:
         self.n_steps += n
         self.time = self.n_steps * self.dt
 
-    def after_node_update(self) -> None:
-        """The bound on any node's travel since the start, for the idle-pair skipping."""
-        kernels.chunk_max_speed2(self.v, self.chunk_speed2)
-        self.travel += math.sqrt(self.chunk_speed2.max()) * self.dt
+    def after_node_update(self, speed2: np.ndarray | None = None) -> None:
+        """The bound on any node's travel since the start, for the idle-pair skipping, from
+        the largest |v|² in ``speed2`` (the blocks', from the deformation-damped update) or,
+        without it, of the fixed node chunks."""
+        if speed2 is None:
+            kernels.chunk_max_speed2(self.v, self.chunk_speed2)
+            speed2 = self.chunk_speed2
+        self.travel += math.sqrt(speed2.max()) * self.dt
 
     def deformation_damped_update(self, record: bool) -> None:
         """The node update with ``numerics.damping: deformation`` (momentum-conserving)."""
@@ -461,7 +465,7 @@ class Simulation:
             self.x, self.v, self.dt, self.f_block, self.mass, p.local_damping, self.w_damping, self.v_mid, record,
             self.block_speed2,
         )  # fmt: skip
-        self.travel += math.sqrt(self.block_speed2.max()) * self.dt  # as after_node_update, from the blocks
+        self.after_node_update(self.block_speed2)
 
     def update_springs(self, v: np.ndarray, dt: float, skip_idle: bool = False) -> None:
         """Interface springs for the node velocities ``v`` over ``dt`` (eqs. 2-5):

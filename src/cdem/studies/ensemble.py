@@ -88,6 +88,18 @@ def check_seeds(path, key, seeds):
     return [int(s) for s in seeds]
 
 
+def study_velocities_of(path, velocities, study_velocities, why):
+    """A series' ``velocities`` (null: the study's ``study_velocities``), each one of the
+    study's, else an error naming them and ``why`` they must be."""
+    velocities = velocities or list(study_velocities)
+    outside = [v for v in velocities if not any(abs(float(v) - w) < 1e-9 for w in study_velocities)]
+    if outside:
+        raise EnsembleInputError(
+            f"{path}: velocities {outside} are not in the study's scene.velocities {list(study_velocities)} ({why})"
+        )
+    return velocities
+
+
 def load_ensemble_config(path, study_velocities):
     """Read config/ensemble.yaml; returns dict(seeds, velocities, set (list of --set args), spread)."""
     from .common import validate_study_config
@@ -95,13 +107,9 @@ def load_ensemble_config(path, study_velocities):
     data = read_yaml(path)
     validate_study_config(data, "ensemble.schema.json", path, EnsembleInputError)  # keys, types, ranges
     seeds = check_seeds(path, "seeds", data.get("seeds", [1, 2, 3, 4, 5]))  # and no seed twice
-    velocities = data.get("velocities") or list(study_velocities)
-    outside = [v for v in velocities if not any(abs(v - w) < 1e-9 for w in study_velocities)]
-    if outside:
-        raise EnsembleInputError(
-            f"{path}: velocities {outside} are not in the study's scene.velocities "
-            f"{list(study_velocities)} (the runs reuse the study's per-velocity config)"
-        )
+    velocities = study_velocities_of(
+        path, data.get("velocities"), study_velocities, "the runs reuse the study's per-velocity config"
+    )
     spread = data.get("spread", 1.0)
     return dict(
         seeds=seeds,

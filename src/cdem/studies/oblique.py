@@ -5,7 +5,7 @@ every run, checked against ``oblique.schema.json`` and against the study it exte
 from __future__ import annotations
 
 from .common import label, validate_study_config
-from .ensemble import EnsembleInputError, check_sets, read_yaml
+from .ensemble import EnsembleInputError, check_sets, read_yaml, study_velocities_of
 
 
 def load_oblique_config(path, study_velocities) -> dict:
@@ -16,12 +16,9 @@ def load_oblique_config(path, study_velocities) -> dict:
     labels = [label(a) for a in angles]
     if len(set(labels)) != len(labels):
         raise EnsembleInputError(f"{path}: angles = {angles!r}: angles repeat")
-    velocities = data.get("velocities") or list(study_velocities)
-    outside = [v for v in velocities if not any(abs(float(v) - w) < 1e-9 for w in study_velocities)]
-    if outside:
-        raise EnsembleInputError(
-            f"{path}: velocities {outside} are not in the study's scene.velocities {list(study_velocities)} "
-            "(the runs reuse the study's per-velocity config and are drawn against its normal runs)"
-        )
+    velocities = study_velocities_of(
+        path, data.get("velocities"), study_velocities,
+        "the runs reuse the study's per-velocity config and are drawn against its normal runs",
+    )  # fmt: skip
     overrides = check_sets(path, "set", data.get("set"))
     return dict(angles={label(a): float(a) for a in angles}, velocities=[float(v) for v in velocities], set=overrides)

@@ -14,7 +14,6 @@ several sizes, and measures the contact time and the peak force against Hertz::
 from __future__ import annotations
 
 import csv
-import math
 import time
 from pathlib import Path
 
@@ -76,6 +75,11 @@ def hertz_point(target_tets: int, correction: bool, local_damping: float = 0.0, 
     }
 
 
+def corrected(row) -> bool:
+    """A record row's ``correction`` (written by csv as ``True`` / ``False``)."""
+    return str(row["correction"]) == "True"
+
+
 def markdown(rows) -> str:
     """The record as a markdown table."""
     lines = [
@@ -83,7 +87,7 @@ def markdown(rows) -> str:
         "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in rows:
-        blocks = "α/(α−1) E" if str(r["correction"]) in ("True", "true", "1") else "E"
+        blocks = "α/(α−1) E" if corrected(r) else "E"
         lines.append(
             f"| {int(r['n_tets']):,} | {blocks} | {float(r['local_damping']):g} | {int(r['n_steps']):,} | "
             f"{1e6 * float(r['contact_time']):.2f} | {100 * float(r['contact_time_error']):+.1f} % | "
@@ -103,7 +107,7 @@ def run(targets, csv_path, dampings=(0.0,), progress=print) -> list[dict]:
     as each finishes (a rerun resumes); returns all rows."""
     path = Path(csv_path)
     rows = read(path) if path.exists() else []
-    done = {(int(r["target_tets"]), r["correction"] == "True", float(r["local_damping"])) for r in rows}
+    done = {(int(r["target_tets"]), corrected(r), float(r["local_damping"])) for r in rows}
     path.parent.mkdir(parents=True, exist_ok=True)
     for target in targets:
         for damping in dampings:
@@ -124,14 +128,3 @@ def run(targets, csv_path, dampings=(0.0,), progress=print) -> list[dict]:
                     f"({row['wall_time']:.0f} s)"
                 )
     return rows
-
-
-def within(rows, tolerance=0.015, min_tets=11000) -> bool:
-    """The corrected runs of at least ``min_tets`` tets are within ``tolerance`` of Hertz
-    in both contact time and peak force (issue 38 item 6's criterion)."""
-    ok = [
-        abs(float(r["contact_time_error"])) <= tolerance and abs(float(r["peak_force_error"])) <= tolerance
-        for r in rows
-        if r["correction"] == "True" and int(r["n_tets"]) >= min_tets
-    ]
-    return bool(ok) and all(ok) and not any(math.isnan(float(r["contact_time_error"])) for r in rows)

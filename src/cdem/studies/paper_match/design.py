@@ -9,7 +9,7 @@ from pathlib import Path
 
 from cdem.config import choices
 
-from ..ensemble import EnsembleInputError, read_yaml
+from ..ensemble import EnsembleInputError, read_yaml, study_velocities_of
 
 # ---------------------------------------------------------------------------
 # Config and candidates (§1, Amendment 1)
@@ -205,12 +205,7 @@ def load_paper_match_config(path, study_velocities=None):
     threads = data.get("threads_per_run", 1)
     velocities = [float(v) for v in data["velocities"]]
     if study_velocities is not None:
-        outside = [v for v in velocities if not any(abs(v - w) < 1e-9 for w in study_velocities)]
-        if outside:
-            raise EnsembleInputError(
-                f"{path}: velocities {outside} are not in the study's scene.velocities "
-                f"{list(study_velocities)} (the runs reuse the study's per-velocity config)"
-            )
+        study_velocities_of(path, velocities, study_velocities, "the runs reuse the study's per-velocity config")
     for v in (25.0, 50.0, 100.0):  # the calibration targets need them
         if not any(abs(v - w) < 1e-9 for w in velocities):
             raise EnsembleInputError(f"{path}: velocities must include {v:g} m/s (targets C1-C6)")
