@@ -1,12 +1,14 @@
-"""The verification quantities of tests/test_dynamics.py at two steps, side by side.
+"""The verification quantities of tests/test_dynamics.py at the defaults' steps, side by side.
 
 Prints a markdown table of what the tests measure (their assertions' left-hand sides)
 with the former default step (``bound`` × 0.5, the numerics the tests pinned until
-0.2.0) and the default since 0.2.0 (``power`` × 0.9), so that each tolerance can be
-sorted into a physical limit or a regression pin and the pins set from measured values
-(docs/stable_step.md, "The verification suite at the new step").
+0.2.0), the step of 0.2.0-0.3.0 (``power`` × 0.9) and the default since 0.4.0 (the same
+with selective mass scaling, ``mass_scaling_ratio`` 1.5 within a ``mass_scaling_budget``
+of 0.5 % of the mass), so that each tolerance can be sorted into a physical limit or a
+regression pin and the pins set from measured values (docs/stable_step.md, "The
+verification suite at the new step" and Amendment 3's criterion 4).
 
-    python benchmarks/verification_at_two_steps.py        # about 2 min on 2 cores
+    python benchmarks/verification_at_two_steps.py        # about 3 min on 2 cores
 """
 
 from __future__ import annotations
@@ -24,9 +26,13 @@ from cdem.mesh import box_mesh, sphere_mesh  # noqa: E402
 from cdem.sim.solver import Parameters, Simulation, impact_simulation  # noqa: E402
 from cdem.sim.topology import build_blocks  # noqa: E402
 
+NO_SCALING = dict(mass_scaling_ratio=None, mass_scaling_budget=None)
 STEPS = {
-    "bound × 0.5": dict(time_step_method="bound", time_step_factor=0.5),
-    "power × 0.9": dict(time_step_method="power", time_step_factor=0.9),
+    "bound × 0.5": dict(time_step_method="bound", time_step_factor=0.5, **NO_SCALING),
+    "power × 0.9": dict(time_step_method="power", time_step_factor=0.9, **NO_SCALING),
+    "power × 0.9, mass scaling 1.5": dict(
+        time_step_method="power", time_step_factor=0.9, mass_scaling_ratio=1.5, mass_scaling_budget=0.005
+    ),
 }
 
 

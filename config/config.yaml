@@ -37,6 +37,8 @@ numerics:
   spring_stiffness_factor: 10.0  # alpha
   time_step_method: power        # 2/omega_max of the linearised model (deterministic Lanczos), not the Gershgorin bound
   time_step_factor: 0.9          # of that exact limit; answers unchanged over ten meshes, 28 % fewer steps (docs/stable_step.md)
+  mass_scaling_ratio: 1.5        # mass added to the nodes whose own step is below 1.5 x the smallest one ...
+  mass_scaling_budget: 0.005     # ... adding at most 0.5 % of the mass: 0.76 x the steps, answers unchanged (Amendment 3)
   local_damping: 0.05            # c_d
   fracture: true
   # eq. 5's rate and the fragment rule: the identification study's S2 winner

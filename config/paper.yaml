@@ -15,6 +15,8 @@ mesh:
 numerics:
   time_step_method: power        # as config/config.yaml (docs/stable_step.md): 2/omega_max of the linearised model
   time_step_factor: 0.9
+  mass_scaling_ratio: 1.5
+  mass_scaling_budget: 0.005
 
 workflow:
   results: results/paper         # keep the default study's results apart

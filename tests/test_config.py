@@ -46,8 +46,8 @@ EXTRA_NUMERICS = {
     "objective_stress": True,
     "time_step_method": "power",
     "mass_scaling_dt": None,
-    "mass_scaling_ratio": None,
-    "mass_scaling_budget": None,
+    "mass_scaling_ratio": 1.5,  # since 0.4.0 (docs/stable_step.md, Amendment 3)
+    "mass_scaling_budget": 0.005,
     "fragment_rule": "two_of_three_broken",
     "strain_rate_measure": "face",
     "strain_rate_memory": "max",

@@ -13,14 +13,19 @@ from cdem.sim.topology import build_blocks
 from cdem.studies.paper_match import DEFAULT_AT_REGISTRATION
 
 # the numerics the physics below depends on, pinned (the defaults may change): the
-# default step since 0.2.0.  Which tolerance is a physical limit and which a regression
-# pin re-set at this step: docs/stable_step.md, "The verification suite at the new step"
-# (measured by benchmarks/verification_at_two_steps.py).
-NUMERICS = dict(time_step_method="power", time_step_factor=0.9)
+# default since 0.4.0, the step of 0.2.0 with selective mass scaling.  Which tolerance is
+# a physical limit and which a regression pin re-set at this step: docs/stable_step.md,
+# "The verification suite at the new step" and Amendment 3's criterion 4 (measured by
+# benchmarks/verification_at_two_steps.py).
+NUMERICS = dict(time_step_method="power", time_step_factor=0.9, mass_scaling_ratio=1.5, mass_scaling_budget=0.005)
 ELASTIC = dict(fracture=False, local_damping=0.0, **NUMERICS)
-#: the Gershgorin bound at half of it, the step these tests pinned until 0.2.0; the tests
-#: of the bound itself, and the α = 1 bar whose physical limit holds only at a finer step
-BOUND = dict(time_step_method="bound", time_step_factor=0.5)
+#: the Gershgorin bound at half of it without mass scaling, the step these tests pinned
+#: until 0.2.0; the tests of the bound itself, and the α = 1 bar whose physical limit
+#: holds only at a finer step
+BOUND = dict(time_step_method="bound", time_step_factor=0.5, mass_scaling_ratio=None, mass_scaling_budget=None)
+#: the step of 0.2.0-0.3.0 on the lumped masses: the free rigid motion's physical limits
+#: hold there (mass scaling's uneven masses double its small strain, pinned below)
+UNSCALED = dict(NUMERICS, mass_scaling_ratio=None, mass_scaling_budget=None)
 
 
 @pytest.fixture(scope="module")
@@ -48,27 +53,54 @@ def test_prescribed_rigid_rotation_carries_no_stress():
     assert sim.w_block.sum() < 1e-20
 
 
-def test_free_rigid_motion_gains_no_strain_energy():
-    """A cluster translating and spinning at 1e4 rad/s for 100 µs stores no strain energy."""
+def free_rigid_motion(numerics):
+    """A 6-tet cube translating and spinning at 1e4 rad/s for 100 µs: (strain energy / E0
+    at most, largest spring force / largest centripetal m ω² r, largest spring force /
+    σt A_c,min, kinetic energy change / E0)."""
     points, tets = box_mesh(1, 1, 1, 1e-3, 1e-3, 1e-3)
     blocks = build_blocks(points, tets)
-    sim = Simulation(blocks, Parameters(**ELASTIC), wall=False)
+    p = Parameters(fracture=False, local_damping=0.0, **numerics)
+    sim = Simulation(blocks, p, wall=False)
     omega = np.array([3e3, -4e3, 8.66e3])  # |omega| = 1e4 rad/s
     centre = blocks.x0.mean(axis=1, keepdims=True)
     sim.v[:] = np.array([[10.0], [-5.0], [2.0]]) + np.cross(omega, (blocks.x0 - centre).T).T
     hist = sim.run(100e-6, 5e-6)
     e0 = sim.initial_kinetic_energy
     strain = hist["element_strain_energy"] + hist["spring_strain_energy"]
-    assert strain.max() < 1e-6 * e0  # measured 6.1e-7 (6.5e-7 at BOUND)
     # the springs carry only the centripetal forces that hold the split nodes together
     # (of order m ω² r per node), far below their strength σt A_c
     centripetal = (sim.mass * np.linalg.norm(omega) ** 2 * np.linalg.norm(blocks.x0 - centre, axis=0)).max()
-    assert np.abs(sim.spring_force[:, :-1]).max() < 1.7 * centripetal  # pin: measured 1.13 (0.91 at BOUND)
-    assert (
-        np.abs(sim.spring_force[:, :-1]).max()
-        < 5.5e-3 * Parameters(**NUMERICS).tensile_strength * blocks.spring_area.min()  # measured 4.6e-3
+    fmax = np.abs(sim.spring_force[:, :-1]).max()
+    return (
+        strain.max() / e0,
+        fmax / centripetal,
+        fmax / (p.tensile_strength * blocks.spring_area.min()),
+        hist["kinetic_energy"][-1] / e0 - 1.0,
     )
-    assert hist["kinetic_energy"][-1] == pytest.approx(e0, rel=3.5e-7)  # measured -2.5e-7 (-2.3e-7 at BOUND)
+
+
+def test_free_rigid_motion_gains_no_strain_energy():
+    """A cluster translating and spinning stores no strain energy beyond the centripetal
+    loading's (∝ ω⁴), keeps its kinetic energy and loads its springs far below their
+    strength: physical limits, on the lumped masses (UNSCALED)."""
+    strain, centripetal, strength, kinetic = free_rigid_motion(UNSCALED)
+    assert strain < 1e-6  # measured 6.1e-7 (6.5e-7 at BOUND)
+    assert centripetal < 1.7  # a regression pin: measured 1.13 (0.91 at BOUND)
+    assert strength < 5.5e-3  # measured 4.6e-3
+    assert abs(kinetic) < 3.5e-7  # measured -2.5e-7 (-2.3e-7 at BOUND)
+
+
+def test_free_rigid_motion_with_mass_scaling():
+    """The same at the default numerics (0.4.0): mass scaling adds its 0.5 % budget to a
+    few of the cube's nodes, and the uneven masses double the strain (1.38e-6 of E0; with
+    a random 5 % spread of the lumped masses and no scaling it is 1.27e-6, and at any step
+    factor 0.3-0.9 it is 0.9-1.4e-6: a property of the mass distribution, not of the
+    step).  Regression pins at 1.5 x the measured values; the strength's limit is kept."""
+    strain, centripetal, strength, kinetic = free_rigid_motion(NUMERICS)
+    assert strain < 2.1e-6  # pin: measured 1.375e-6
+    assert centripetal < 0.65  # pin: measured 0.435 (1.13 on the lumped masses)
+    assert strength < 5.5e-3  # measured 1.8e-3
+    assert abs(kinetic) < 1.4e-6  # pin: measured -9.36e-7
 
 
 def pulse_speed(alpha, numerics=None):
@@ -119,9 +151,10 @@ def series_bar_modulus(blocks, p, alpha):
 
 
 #: α -> (tolerance, measured error, numerics) of the pulse speed against sqrt(E_eff/ρ):
-#: physical limits.  α = 10 (the model's) holds at the default step; α = 1 holds only at
-#: BOUND (measured +1.13e-3); at the default step the α = 1 bar is 2.4 % slow (pinned below).
-BAR_TOLERANCE = {1.0: (1.7e-3, +1.13e-3, BOUND), 10.0: (0.024, -0.0135, NUMERICS)}
+#: physical limits.  α = 10 (the model's) holds at the default numerics (measured -1.35 %
+#: at power × 0.9, -1.75 % with mass scaling); α = 1 holds only at BOUND (measured
+#: +1.13e-3); at the default numerics the α = 1 bar is 2.8 % slow (pinned below).
+BAR_TOLERANCE = {1.0: (1.7e-3, +1.13e-3, BOUND), 10.0: (0.024, -0.0175, NUMERICS)}
 
 
 @pytest.mark.parametrize("alpha", sorted(BAR_TOLERANCE))
@@ -141,12 +174,14 @@ def test_bar_wave_speed(alpha):
 
 def test_soft_spring_bar_at_the_default_step():
     """The accuracy the larger step costs (README, verification table): with α = 1 the
-    bar's wave is 2.39 % slow at ``power`` × 0.9 (measured -2.392e-2; +1.1e-3 at BOUND).
-    A regression pin, not a physical limit: the model's α = 10 meets its limit above."""
+    bar's wave is 2.82 % slow at the default numerics (measured -2.817e-2; -2.392e-2 at
+    ``power`` × 0.9 without mass scaling, the 0.5 % budget of mass all spent on this
+    uniform bar; +1.1e-3 at BOUND).  A regression pin, not a physical limit: the model's
+    α = 10 meets its limit above."""
     points, tets = box_mesh(80, 1, 1, 80e-3, 1e-3, 1e-3)
     p = Parameters(**NUMERICS)
     c_ref = math.sqrt(series_bar_modulus(build_blocks(points, tets), p, 1.0) / p.density)
-    assert pulse_speed(1.0) / c_ref - 1.0 == pytest.approx(-0.0239, abs=0.004)
+    assert pulse_speed(1.0) / c_ref - 1.0 == pytest.approx(-0.0282, abs=0.004)
 
 
 def hertz(v, d=0.01, rho=3200.0, e=60e9, nu=0.25):
@@ -171,11 +206,12 @@ def test_hertz_impact(coarse_sphere):
     on = np.flatnonzero(force > 0)
     contact = t[on[-1] + 1] - t[max(on[0] - 1, 0)]
     e0 = sim.initial_kinetic_energy
-    assert contact == pytest.approx(tc, rel=0.072)  # measured -5.2 % (-4.8 % at BOUND)
-    assert force.max() == pytest.approx(fmax, rel=0.12)  # measured -7.7 % (-8.1 % at BOUND)
-    assert hist["kinetic_energy"][-1] == pytest.approx(e0, rel=0.0058)  # elastic rebound, measured 99.62 %
-    assert sim.v[2].mean() > 0.993 * 25.0  # moving up again, measured 99.54 %
-    assert np.abs(hist["energy_residual"]).max() < 3.7e-5 * e0  # pin: measured 2.44e-5 (4.9e-6 at BOUND)
+    # measured at the default numerics (at power x 0.9 without mass scaling; at BOUND)
+    assert contact == pytest.approx(tc, rel=0.072)  # measured -4.8 % (-5.2 %; -4.8 %)
+    assert force.max() == pytest.approx(fmax, rel=0.12)  # measured -7.5 % (-7.7 %; -8.1 %)
+    assert hist["kinetic_energy"][-1] == pytest.approx(e0, rel=0.0058)  # elastic rebound, measured 99.63 %
+    assert sim.v[2].mean() > 0.993 * 25.0  # moving up again, measured 99.56 %
+    assert np.abs(hist["energy_residual"]).max() < 5.8e-5 * e0  # pin: measured 3.90e-5 (2.44e-5; 4.9e-6)
 
 
 @pytest.fixture(scope="module")
@@ -186,17 +222,18 @@ def default_like_sphere():
 
 #: the models the energy balance is checked for, each pinned (not the defaults), with its
 #: bound on the residual: a regression pin, 1.5x the larger of its two measured values at
-#: the default step (the physical limit is criterion 2 of the numerics check, 5e-3 E0;
-#: the measured values at BOUND were 1.1-1.8e-4)
+#: the default numerics (the physical limit is criterion 2 of the numerics check, 5e-3 E0;
+#: the measured values at BOUND were 1.1-1.8e-4, at power x 0.9 without mass scaling
+#: 3.9-5.2e-4)
 BALANCE_MODELS = {
-    # the former default: the spring's own rate, classical damping; measured 5.03e-4
-    # (125 m/s) and 5.16e-4 (150 m/s)
-    "former_default": (dict(strain_rate_measure="spring", strain_rate_memory="current", damping="local"), 7.8e-4),
-    # the S2 winner (the default from 2026-12-24 to 0.2.0); measured 4.23e-4 and 4.52e-4
-    "s2_winner": (dict(strain_rate_measure="face", strain_rate_memory="max", damping="local_relative"), 6.8e-4),
+    # the former default: the spring's own rate, classical damping; measured 7.80e-4
+    # (125 m/s) and 7.72e-4 (150 m/s)
+    "former_default": (dict(strain_rate_measure="spring", strain_rate_memory="current", damping="local"), 1.17e-3),
+    # the S2 winner (the default from 2026-12-24 to 0.2.0); measured 7.46e-4 and 7.56e-4
+    "s2_winner": (dict(strain_rate_measure="face", strain_rate_memory="max", damping="local_relative"), 1.13e-3),
     # the default since 0.2.0: the S2 winner with the momentum-conserving damping;
-    # measured 3.93e-4 and 3.97e-4
-    "default": (dict(strain_rate_measure="face", strain_rate_memory="max", damping="deformation"), 6.0e-4),
+    # measured 6.86e-4 and 5.82e-4
+    "default": (dict(strain_rate_measure="face", strain_rate_memory="max", damping="deformation"), 1.03e-3),
 }
 
 
@@ -218,7 +255,7 @@ def test_energy_balance_fracturing_impact(default_like_sphere, velocity, model):
     assert np.abs(hist["energy_residual"]).max() < bound * e0
     assert np.all(hist["damage_degree"] >= hist["fracture_degree"] - 1e-12)  # D_d >= D_f (MODEL.md §5)
     assert np.all(np.diff(hist["fracture_degree"]) >= 0)
-    assert np.linalg.norm(sim.v, axis=0).max() < 3 * velocity  # no runaway fragments (measured <= 2.08 v)
+    assert np.linalg.norm(sim.v, axis=0).max() < 3 * velocity  # no runaway fragments (measured <= 2.04 v)
 
 
 def test_critical_time_step_bounds_the_true_one(coarse_sphere):

@@ -18,6 +18,7 @@ NONLOCAL = dict(
     local_damping=0.0,
     time_step_method="power",
     time_step_factor=0.9,
+    mass_scaling_ratio=None,  # the benchmarks' numerics (config/fragmentation.yaml): a uniform bar stays uniform
     strain_rate_measure="nonlocal",
     strain_rate_length=ELL,
 )

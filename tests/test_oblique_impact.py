@@ -41,6 +41,7 @@ INTERVAL = 0.5e-6  # s
 ELASTIC = [
     "numerics.time_step_method=power",
     "numerics.time_step_factor=0.9",
+    "numerics.mass_scaling_ratio=null",  # the helpers' impulses take the lumped masses (no mass added)
     "numerics.fracture=false",
     "numerics.local_damping=0.0",
 ]

@@ -733,7 +733,8 @@ def test_the_paper_configuration_runs_are_member_1s_runs_of_the_same_model():
     its run of a model at a velocity is the member's run of that model (the run cache
     shares them, docs/paper_match.md 2026-12-23): the resolved configs are equal, velocity
     list, post-processing keys and workflow section aside, and the step: the study froze
-    ``bound`` × 0.8, the default since 0.2.0 is ``power`` × 0.9 (docs/stable_step.md).
+    ``bound`` × 0.8, the default since 0.2.0 is ``power`` × 0.9, with mass scaling since
+    0.4.0 (docs/stable_step.md).
     Checked for the model the defaults give, whatever it becomes."""
     import yaml
 
@@ -758,6 +759,7 @@ def test_the_paper_configuration_runs_are_member_1s_runs_of_the_same_model():
     assert {k: (a.get(k), b.get(k)) for k in set(a) | set(b) if a.get(k) != b.get(k)} == {
         "numerics.time_step_method": ("power", "bound"),
         "numerics.time_step_factor": (0.9, 0.8),
+        "numerics.mass_scaling_ratio": (1.5, None),
     }
     assert a["mesh.target_tets"] == 79901 and a["mesh.gmsh_seed"] == 0
 

@@ -4,6 +4,7 @@ go stale: regenerated here from records/ and compared with the committed page.""
 from pathlib import Path
 
 import pandas as pd
+import xarray as xr
 
 from cdem.studies import results_page
 
@@ -23,7 +24,9 @@ def test_the_page_quotes_the_records():
     for _, row in t.iterrows():
         d50 = results_page._fmt(row["d50 (mm)"])
         assert f"| {results_page._fmt(row['impact velocity (m/s)'])} | {d50} |" in page
-    assert "11,422 tets, cdem 0.2.0" in page
+    with xr.open_dataset(REPO / "records" / "default" / "summary.nc") as ds:
+        version = ds.attrs["cdem_version"]
+    assert f"11,422 tets, cdem {version}" in page  # the mesh and the code the record names
 
 
 def test_a_missing_record_says_so(tmp_path):

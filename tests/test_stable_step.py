@@ -12,14 +12,17 @@ import pytest
 from forced_blas import run_on_cores
 
 from cdem.config import ConfigError, load_config
+from cdem.errors import CdemError
 from cdem.mesh import box_mesh, sphere_mesh, tet_altitudes
 from cdem.sim import kernels
 from cdem.sim.solver import Parameters, Simulation, SimulationDiverged
 from cdem.sim.stable_step import max_frequency, round_down
 from cdem.sim.topology import build_blocks
 
-# the numerics these tests depend on, pinned (the defaults may change)
-NUMERICS = dict(time_step_method="bound", time_step_factor=0.5)
+# the numerics these tests depend on, pinned (the defaults may change): the bound at half
+# of it, without mass scaling
+NO_SCALING = dict(mass_scaling_ratio=None, mass_scaling_budget=None)
+NUMERICS = dict(time_step_method="bound", time_step_factor=0.5, **NO_SCALING)
 ELASTIC = dict(fracture=False, local_damping=0.0, **NUMERICS)
 
 
@@ -106,7 +109,7 @@ def test_bound_method_is_the_gershgorin_bound_bit_for_bit(tiny_sphere):
     assert Parameters.from_config(load_config()).time_step_method == "power"
     assert Parameters().time_step_factor == 0.9
     b = build_blocks(*tiny_sphere)
-    p = Parameters(time_step_method="bound", time_step_factor=0.5)
+    p = Parameters(time_step_method="bound", time_step_factor=0.5, **NO_SCALING)
     sim = Simulation(b, p)
     c_p = math.sqrt(p.p_wave_modulus / p.density)
     k_node = sim.k_wall.copy()
@@ -129,6 +132,28 @@ def test_config_keys():
             load_config(overrides=[bad])
 
 
+def test_mass_scaling_is_the_default_and_an_absolute_target_replaces_it():
+    """0.4.0: ratio 1.5 within a budget of 0.5 % by default (docs/stable_step.md,
+    Amendment 3); a config's mass_scaling_dt replaces the default ratio; both given by the
+    user are refused, naming both keys, and so is a Parameters with both."""
+    numerics = load_config()["numerics"]
+    assert (numerics["mass_scaling_ratio"], numerics["mass_scaling_budget"]) == (1.5, 0.005)
+    assert (Parameters().mass_scaling_ratio, Parameters().mass_scaling_budget) == (1.5, 0.005)
+    absolute = load_config(overrides=["numerics.mass_scaling_dt=5e-9"])["numerics"]
+    assert (absolute["mass_scaling_dt"], absolute["mass_scaling_ratio"], absolute["mass_scaling_budget"]) == (
+        5e-9,
+        None,
+        0.005,
+    )
+    off = load_config(overrides=["numerics.mass_scaling_ratio=null"])["numerics"]
+    assert off["mass_scaling_ratio"] is None and off["mass_scaling_dt"] is None
+    with pytest.raises(ConfigError, match=r"numerics\.mass_scaling_ratio = 1\.2.*numerics\.mass_scaling_dt = 5e-09"):
+        load_config(overrides=["numerics.mass_scaling_dt=5e-9", "numerics.mass_scaling_ratio=1.2"])
+    b = build_blocks(*box_mesh(1, 1, 1, 1e-3, 1e-3, 1e-3))
+    with pytest.raises(CdemError, match="mass_scaling_ratio=None"):
+        Simulation(b, Parameters(mass_scaling_dt=1e-9), wall=False)
+
+
 def test_mass_scaling_adds_mass_only_where_needed(tiny_sphere):
     b = build_blocks(*tiny_sphere)
     dt0 = Simulation(b, Parameters(**NUMERICS)).dt_critical
@@ -138,7 +163,7 @@ def test_mass_scaling_adds_mass_only_where_needed(tiny_sphere):
     added = sim.mass > sim.lumped_mass
     assert 0 < added.sum() < added.size and 0 < sim.added_mass_fraction < 0.2
     # the power step with the scaled masses still limits stability
-    power = Simulation(b, Parameters(mass_scaling_dt=target, time_step_method="power"), wall=False)
+    power = Simulation(b, Parameters(mass_scaling_dt=target, time_step_method="power", **NO_SCALING), wall=False)
     assert power.dt_critical > target
     r = max_frequency(power, wall=False)
     assert 2.0 / r["omega_max"] >= power.dt_critical
@@ -154,9 +179,11 @@ def test_the_mass_scaling_budget_caps_the_added_mass_exactly():
     from cdem.sim.stable_step import budget_target, scaled_mass
 
     bar = build_blocks(*box_mesh(20, 1, 1, 0.02, 0.001, 0.001))
-    free = Simulation(bar, Parameters(**NUMERICS, mass_scaling_ratio=1.5), wall=False)
+    free = Simulation(bar, Parameters(**dict(NUMERICS, mass_scaling_ratio=1.5)), wall=False)
     assert free.added_mass_fraction > 0.5
-    capped = Simulation(bar, Parameters(**NUMERICS, mass_scaling_ratio=1.5, mass_scaling_budget=0.005), wall=False)
+    capped = Simulation(
+        bar, Parameters(**dict(NUMERICS, mass_scaling_ratio=1.5, mass_scaling_budget=0.005)), wall=False
+    )
     assert capped.added_mass_fraction == pytest.approx(0.005, rel=1e-9)
     plain = Simulation(bar, Parameters(**NUMERICS), wall=False)
     lo, hi = plain.dt_critical, 1.5 * plain.dt_critical  # bisection on the added mass itself
@@ -168,8 +195,8 @@ def test_the_mass_scaling_budget_caps_the_added_mass_exactly():
     assert budget_target(plain, 1.5 * plain.dt_critical, 0.9) == pytest.approx(1.5 * plain.dt_critical)
     assert plain.dt_critical < capped.dt_critical < free.dt_critical
     sphere = build_blocks(*sphere_mesh(0.01, target_tets=1500)[:2])
-    a = Simulation(sphere, Parameters(**NUMERICS, mass_scaling_ratio=1.2))
-    b = Simulation(sphere, Parameters(**NUMERICS, mass_scaling_ratio=1.2, mass_scaling_budget=0.1))
+    a = Simulation(sphere, Parameters(**dict(NUMERICS, mass_scaling_ratio=1.2)))
+    b = Simulation(sphere, Parameters(**dict(NUMERICS, mass_scaling_ratio=1.2, mass_scaling_budget=0.1)))
     assert a.added_mass_fraction < 0.1 and np.array_equal(a.mass, b.mass)
 
 

@@ -221,7 +221,7 @@ def test_the_stability_maps_sentence():
     stab = stability.load_stability_config(REPO / "config" / "stability.yaml")
     points, tets, _ = sphere_mesh(0.010, target_tets=stab["target_tets"])
     # the model the map was run with (2026-12-24, the S2 winner), whatever the defaults become
-    cfg = load_config(None, ["numerics.time_step_method=bound", *S2_WINNER])
+    cfg = load_config(None, ["numerics.time_step_method=bound", "numerics.mass_scaling_ratio=null", *S2_WINNER])
     expected = {
         (1.0, 25.0): {1.0: 1, 1.05: 0},
         (1.0, 150.0): {1.0: 1, 1.05: 0},

@@ -88,7 +88,8 @@ def test_node_that_sticks_books_no_friction(monkeypatch):
 def test_block_bouncing_while_sliding_takes_mu_times_the_normal_impulse():
     """A cube of tets hits the plane at 5 m/s while sliding at 20 m/s: every contact node
     slides the whole time, so the block's tangential momentum drops by μ times the normal
-    momentum change (measured 1.06e-3 of it; tolerance 1.6e-3)."""
+    momentum change (measured 1.13e-3 of it at the default numerics, 1.06e-3 without mass
+    scaling; tolerance 1.6e-3)."""
     points, tets = box_mesh(1, 1, 1, 1e-3, 1e-3, 1e-3)
     blocks = build_blocks(points, tets)
     p = Parameters(
@@ -110,7 +111,8 @@ def test_block_bouncing_while_sliding_takes_mu_times_the_normal_impulse():
     assert normal_impulse > 1.5 * 5.0 * m  # a bounce, not a stop
     assert p0[0] - p1[0] == pytest.approx(MU * normal_impulse, rel=1.6e-3)
     # the friction work is booked: the energy balance closes (a pin: measured residual
-    # 4.3e-3 E0 at the default step, 9.2e-4 at bound x 0.5; tolerance 6.5e-3)
+    # 3.9e-3 E0 at the default numerics, 4.3e-3 without mass scaling, 9.2e-4 at bound x 0.5;
+    # tolerance 6.5e-3)
     assert hist["wall_friction_energy"][-1] > 0.1 * sim.initial_kinetic_energy
     assert np.abs(hist["energy_residual"]).max() < 6.5e-3 * sim.initial_kinetic_energy
     assert math.isclose(hist["friction_energy"][-1], 0.0)  # no spring is broken

@@ -256,6 +256,16 @@ def _apply_override(cfg, override):
     node[parts[-1]] = value
 
 
+def _absolute_target_replaces_default_ratio(cfg, given):
+    """A ``mass_scaling_dt`` the user gives replaces the default ``mass_scaling_ratio`` (0.4.0).
+
+    Both given by the user stays an error (left for :func:`validate` to name)."""
+    numerics = given.get("numerics") if isinstance(given.get("numerics"), dict) else {}
+    if numerics.get("mass_scaling_dt") is not None and "mass_scaling_ratio" not in numerics:
+        if isinstance(cfg.get("numerics"), dict):
+            cfg["numerics"]["mass_scaling_ratio"] = None
+
+
 def load_config(path=None, overrides=()):
     """Read a YAML config, merge it onto :data:`DEFAULTS`, apply overrides, validate.
 
@@ -285,8 +295,13 @@ def load_config(path=None, overrides=()):
         if not isinstance(data, dict):
             raise ConfigError(f"{path}: the config must be a mapping of sections, not {type(data).__name__}")
         _deep_merge(cfg, data)
+    else:
+        data = {}
+    given = copy.deepcopy(data)  # what the user gave, defaults left out
     for override in overrides:
         _apply_override(cfg, override)
+        _apply_override(given, override)
+    _absolute_target_replaces_default_ratio(cfg, given)
     validate(cfg)
     return _normalise(cfg)
 

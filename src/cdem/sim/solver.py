@@ -119,8 +119,9 @@ class Simulation:
         self.added_mass_fraction = 0.0
         if p.mass_scaling_dt is not None and p.mass_scaling_ratio is not None:
             raise CdemError(
-                "numerics.mass_scaling_dt and numerics.mass_scaling_ratio are both set: give one target for "
-                "the selective mass scaling"
+                f"numerics.mass_scaling_dt = {p.mass_scaling_dt} and numerics.mass_scaling_ratio = "
+                f"{p.mass_scaling_ratio} are both set: give one target for the selective mass scaling "
+                "(the ratio's default is 1.5 since 0.4.0: pass mass_scaling_ratio=None with an absolute target)"
             )
         self.mass_scaling_target = p.mass_scaling_dt
         if p.mass_scaling_ratio is not None:  # the target relative to this mesh's own bound step
