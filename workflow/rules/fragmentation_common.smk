@@ -6,14 +6,15 @@ import cdem.studies.fragmentation as _fr
 FR_CONFIG_FILE = "config/fragmentation.yaml"
 FR = _fr.load_fragmentation_config(FR_CONFIG_FILE)
 FR_RATES = {_fr.rate_label(r): r for r in FR["rates"]}
+FR_RES = FR["results"] or res("fragmentation")  # fragmentation.results (null: <workflow.results>/fragmentation)
 
 # the record of each point, written under results/ and kept as a copy under
 # records/fragmentation/ (committed as batches finish): a kept copy stands for its
 # point, so a fresh clone runs only the points not yet recorded (fr_records)
-FR_RECORD = res("fragmentation", "records", "{frmodel}", "{benchmark}", "r{rate}", "c{cells}.csv")
+FR_RECORD = os.path.join(FR_RES, "records", "{frmodel}", "{benchmark}", "r{rate}", "c{cells}.csv")
 FR_KEPT = os.path.join("records", "fragmentation", "{frmodel}", "{benchmark}", "r{rate}", "c{cells}.csv")
-FR_TABLE = res("fragmentation", "table.csv")
-FR_REPORT = res("fragmentation", "report.md")
+FR_TABLE = os.path.join(FR_RES, "table.csv")
+FR_REPORT = os.path.join(FR_RES, "report.md")
 FR_TABLE_KEPT = os.path.join("records", "fragmentation", "reports", "table.csv")
 FR_REPORT_KEPT = os.path.join("docs", "fragmentation_verification", "report.md")
 
@@ -84,10 +85,10 @@ def sr_priority(wildcards):
 # records/fragmentation/long_bar/; a bar checkpoints itself, so a stopped batch resumes
 import cdem.studies.long_bar as _lb
 
-LB_RECORD = res("fragmentation", "long_bar", "{frmodel}", "r{rate}", "c{cells}", "s{seed}.csv")
+LB_RECORD = os.path.join(FR_RES, "long_bar", "{frmodel}", "r{rate}", "c{cells}", "s{seed}.csv")
 LB_KEPT = os.path.join("records", "fragmentation", "long_bar", "{frmodel}", "r{rate}", "c{cells}", "s{seed}.csv")
-LB_TABLE = res("fragmentation", "long_bar", "table.csv")
-LB_REPORT = res("fragmentation", "long_bar", "report.md")
+LB_TABLE = os.path.join(FR_RES, "long_bar", "table.csv")
+LB_REPORT = os.path.join(FR_RES, "long_bar", "report.md")
 LB_TABLE_KEPT = os.path.join("records", "fragmentation", "reports", "long_bar_table.csv")
 LB_REPORT_KEPT = os.path.join("docs", "fragmentation_verification", "long_bar.md")
 
