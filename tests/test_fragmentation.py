@@ -14,8 +14,9 @@ from cdem.sim.solver import Parameters
 from cdem.studies import fragmentation as fr
 
 REPO = Path(__file__).resolve().parents[1]
-#: the benchmarks are undamped, at the default step (pinned)
-UNDAMPED = dict(local_damping=0.0, time_step_method="power", time_step_factor=0.9)
+#: the benchmarks' numerics (config/fragmentation.yaml, pinned): undamped, at the step of
+#: 0.2.0 without mass scaling (a uniform bar would get the whole budget)
+UNDAMPED = dict(local_damping=0.0, time_step_method="power", time_step_factor=0.9, mass_scaling_ratio=None)
 
 
 @pytest.mark.parametrize("rate", [1e3, 1e4])

@@ -88,8 +88,8 @@ def test_node_that_sticks_books_no_friction(monkeypatch):
 def test_block_bouncing_while_sliding_takes_mu_times_the_normal_impulse():
     """A cube of tets hits the plane at 5 m/s while sliding at 20 m/s: every contact node
     slides the whole time, so the block's tangential momentum drops by μ times the normal
-    momentum change (measured 1.13e-3 of it at the default numerics, 1.06e-3 without mass
-    scaling; tolerance 1.6e-3)."""
+    momentum change (measured 1.13e-3 of it at the default numerics, 1.11e-3 without mass
+    scaling, 1.06e-3 at bound x 0.5; tolerance 1.6e-3)."""
     points, tets = box_mesh(1, 1, 1, 1e-3, 1e-3, 1e-3)
     blocks = build_blocks(points, tets)
     p = Parameters(
