@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import test_dynamics as td  # noqa: E402  (the tests' own cases and helpers)
 
 from cdem.mesh import box_mesh, sphere_mesh  # noqa: E402
-from cdem.sim.solver import Parameters, Simulation, impact_simulation  # noqa: E402
+from cdem.sim.solver import Parameters, impact_simulation  # noqa: E402
 from cdem.sim.topology import build_blocks  # noqa: E402
 
 NO_SCALING = dict(mass_scaling_ratio=None, mass_scaling_budget=None)
@@ -37,23 +37,12 @@ STEPS = {
 
 
 def rigid_motion(numerics):
-    points, tets = box_mesh(1, 1, 1, 1e-3, 1e-3, 1e-3)
-    blocks = build_blocks(points, tets)
-    sim = Simulation(blocks, Parameters(fracture=False, local_damping=0.0, **numerics), wall=False)
-    omega = np.array([3e3, -4e3, 8.66e3])
-    centre = blocks.x0.mean(axis=1, keepdims=True)
-    sim.v[:] = np.array([[10.0], [-5.0], [2.0]]) + np.cross(omega, (blocks.x0 - centre).T).T
-    hist = sim.run(100e-6, 5e-6)
-    e0 = sim.initial_kinetic_energy
-    strain = hist["element_strain_energy"] + hist["spring_strain_energy"]
-    centripetal = (sim.mass * np.linalg.norm(omega) ** 2 * np.linalg.norm(blocks.x0 - centre, axis=0)).max()
-    fmax = np.abs(sim.spring_force[:, :-1]).max()
+    strain, centripetal, strength, kinetic = td.free_rigid_motion(numerics)
     return {
-        "rigid motion: max strain energy / E0": strain.max() / e0,
-        "rigid motion: max spring force / max centripetal": fmax / centripetal,
-        "rigid motion: max spring force / (σt A_c,min)": fmax
-        / (sim.params.tensile_strength * blocks.spring_area.min()),
-        "rigid motion: kinetic energy change / E0": hist["kinetic_energy"][-1] / e0 - 1.0,
+        "rigid motion: max strain energy / E0": strain,
+        "rigid motion: max spring force / max centripetal": centripetal,
+        "rigid motion: max spring force / (σt A_c,min)": strength,
+        "rigid motion: kinetic energy change / E0": kinetic,
     }
 
 

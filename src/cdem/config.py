@@ -256,14 +256,15 @@ def _apply_override(cfg, override):
     node[parts[-1]] = value
 
 
-def _absolute_target_replaces_default_ratio(cfg, given):
-    """A ``mass_scaling_dt`` the user gives replaces the default ``mass_scaling_ratio`` (0.4.0).
-
-    Both given by the user stays an error (left for :func:`validate` to name)."""
-    numerics = given.get("numerics") if isinstance(given.get("numerics"), dict) else {}
-    if numerics.get("mass_scaling_dt") is not None and "mass_scaling_ratio" not in numerics:
-        if isinstance(cfg.get("numerics"), dict):
-            cfg["numerics"]["mass_scaling_ratio"] = None
+def _absolute_target_replaces_default_ratio(cfg, data, overrides):
+    """A ``mass_scaling_dt`` (null by default, so the user's) replaces the default
+    ``mass_scaling_ratio`` (0.4.0) unless the file ``data`` or an override gives the ratio
+    too, which stays an error (left for :func:`validate` to name)."""
+    numerics = cfg.get("numerics")
+    given = isinstance(data.get("numerics"), dict) and "mass_scaling_ratio" in data["numerics"]
+    given = given or any(str(o).partition("=")[0].strip() == "numerics.mass_scaling_ratio" for o in overrides)
+    if isinstance(numerics, dict) and numerics.get("mass_scaling_dt") is not None and not given:
+        numerics["mass_scaling_ratio"] = None
 
 
 def load_config(path=None, overrides=()):
@@ -297,11 +298,9 @@ def load_config(path=None, overrides=()):
         _deep_merge(cfg, data)
     else:
         data = {}
-    given = copy.deepcopy(data)  # what the user gave, defaults left out
     for override in overrides:
         _apply_override(cfg, override)
-        _apply_override(given, override)
-    _absolute_target_replaces_default_ratio(cfg, given)
+    _absolute_target_replaces_default_ratio(cfg, data, overrides)
     validate(cfg)
     return _normalise(cfg)
 
