@@ -28,7 +28,7 @@ import xarray as xr
 
 from cdem.config import ConfigError, load_config
 from cdem.mesh import sphere_mesh
-from cdem.post.summary import SummaryInputError, build_summary, rigid_body_motion, summary_table
+from cdem.post.summary import SummaryInputError, build_summary, node_masses, rigid_body_motion, summary_table
 from cdem.sim.run import run_impact
 from cdem.sim.solver import Parameters, impact_simulation
 
@@ -41,7 +41,7 @@ INTERVAL = 0.5e-6  # s
 ELASTIC = [
     "numerics.time_step_method=power",
     "numerics.time_step_factor=0.9",
-    "numerics.mass_scaling_ratio=null",  # the helpers' impulses take the lumped masses (no mass added)
+    "numerics.mass_scaling_ratio=null",  # the tolerances below were measured on the lumped masses
     "numerics.fracture=false",
     "numerics.local_damping=0.0",
 ]
@@ -67,11 +67,6 @@ def elastic_run(sphere, angle, friction, speed=SPEED, snapshots=False):
     if snapshots:  # the node state at every output time
         cfg["scene"]["snapshot_times"] = [k * INTERVAL for k in range(1, int(round(DURATION / INTERVAL)) + 1)]
     return run_impact(cfg, *sphere, speed)
-
-
-def node_masses(ds):
-    density = json.loads(ds.attrs["config"])["material"]["density"]
-    return np.tile(density * ds["tet_volume"].values / 4.0, 4)
 
 
 def impulses(ds):
@@ -181,6 +176,36 @@ def test_rebound_spin_matches_the_rigid_impulse_balance(sliding):
     assert omega[1] == pytest.approx(rigid, rel=0.05)
     # the final node state and the last snapshot agree (the helper of the summary)
     assert v_c[0] == pytest.approx(SPEED * math.sin(math.radians(60.0)) + j_t[-1] / mass, rel=1e-12)
+
+
+def test_a_mass_scaled_run_keeps_the_momentum_of_the_masses_it_integrates(sphere):
+    """At the default numerics (selective mass scaling adds 0.5 % of the mass to this
+    mesh's smallest blocks) a frictionless plane still exerts no tangential force: the
+    centre-of-mass velocity along x is kept to round-off when weighed by the masses the run
+    integrated (its ``node_mass``), and E0 is half their sum times v².  Weighed by the
+    physical lumped masses it is not (measured 2.1e-4 m/s off, 1.7e-5 of v sin a), which is
+    why the run file stores them."""
+    cfg = load_config(
+        None,
+        [item for item in ELASTIC if not item.startswith("numerics.mass_scaling")]
+        + ["scene.impact_angle=30.0", "scene.wall_friction=0.0", f"scene.duration={DURATION!r}"],
+    )
+    assert cfg["numerics"]["mass_scaling_ratio"] == 1.5  # the default since 0.4.0
+    run = run_impact(cfg, *sphere, SPEED)
+    added = float(run["added_mass_fraction"])
+    assert added > 0.004  # measured 0.0050: the budget's cap
+    assert run["node_mass"].attrs["units"] == "kg"
+    lumped = np.tile(json.loads(run.attrs["config"])["material"]["density"] * run["tet_volume"].values / 4.0, 4)
+    assert (run["node_mass"].values >= lumped).all()
+    assert run["node_mass"].values.sum() == pytest.approx(lumped.sum() * (1.0 + added), rel=1e-13)
+    assert float(run["wall_force"].max()) > 0 and float(run["wall_force"][-1]) == 0.0  # bounced off
+    mass, v_c, _ = rigid_body_motion(run)
+    assert float(run["initial_kinetic_energy"]) == pytest.approx(0.5 * mass * SPEED**2, rel=1e-12)
+    assert abs(v_c[0] - SPEED * 0.5) <= 1e-13 * SPEED  # measured 7.1e-15 m/s
+    v_lumped = (lumped[:, None] * run["node_velocity"].values).sum(axis=0) / lumped.sum()
+    assert abs(v_lumped[0] - SPEED * 0.5) > 1e-6 * SPEED  # the physical masses' momentum is not the one kept
+    # a file without node_mass (written before 0.4.1) falls back to the lumped masses
+    np.testing.assert_array_equal(node_masses(run.drop_vars("node_mass")), lumped)
 
 
 def test_rigid_body_motion_does_not_depend_on_the_blas_threads(tmp_path):

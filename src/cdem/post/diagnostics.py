@@ -14,8 +14,6 @@ Command line (the workflow's model study): ``cdem contacts RUN.nc -o contacts.js
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
 #: Relative tolerance of the inside test (barycentric coordinates > TOL): nodes on a
@@ -184,8 +182,9 @@ def interpenetrations(
 
 def run_interpenetrations(run_ds):
     """:func:`interpenetrations` of a run dataset's final state (plus its velocity)."""
-    density = json.loads(run_ds.attrs.get("config", "{}")).get("material", {}).get("density", 3200.0)
-    mass = np.tile(density * np.asarray(run_ds["tet_volume"].values, float) / 4.0, 4)  # node k*n + e
+    from cdem.post.summary import node_masses
+
+    mass = node_masses(run_ds)  # node k*n + e, as integrated
     out = interpenetrations(
         run_ds["node_position"].values,
         run_ds["tet_node_connectivity"].values,

@@ -257,21 +257,30 @@ def _final(ds, name):
     return float(var.isel(time=-1).values) if "time" in var.dims else float(var.values)
 
 
+def node_masses(ds):
+    """The split nodes' masses (kg, node k*n_tets+e is corner k of tet e) of a run dataset:
+    its ``node_mass`` (the masses the run integrated, selective mass scaling's addition
+    included), or for a run file written before 0.4.1 without it the lumped masses
+    density * tet_volume / 4 (the physical ones; a mass-scaled run's differ from them by
+    its ``added_mass_fraction``)."""
+    if "node_mass" in ds.variables:
+        return np.asarray(ds["node_mass"].values, float)
+    density = float(json.loads(ds.attrs["config"])["material"]["density"])
+    return np.tile(density * np.asarray(ds["tet_volume"].values, float) / 4.0, 4)
+
+
 def rigid_body_motion(ds):
-    """Final rigid-body motion of a run dataset from its node state (lumped masses).
+    """Final rigid-body motion of a run dataset from its node state (:func:`node_masses`).
 
     Returns ``(mass, v_c, omega)``: the total mass (kg), the centre-of-mass velocity
     (3,) in m/s and the angular velocity about the centre of mass (3,) in rad/s,
     omega = I^-1 L with L = sum m (x - x_c) x (v - v_c) and I the nodes' inertia tensor
-    about x_c.  The node masses are density * tet_volume / 4 (node k*n_tets+e is
-    corner k of tet e); with selective mass scaling (``added_mass_fraction`` > 0) the
-    scaled masses are not stored and these are the physical ones.  For a body broken
+    about x_c.  The masses are those the run integrated, so that a mass-scaled run's
+    momentum balance holds (its momentum is that of the scaled masses).  For a body broken
     into pieces omega is the rigid-body fit of their angular momentum; it is NaN where
     the nodes' inertia tensor is singular (nodes on a line or at one point).
     """
-    cfg = json.loads(ds.attrs["config"])
-    density = float(cfg["material"]["density"])
-    mass = np.tile(density * np.asarray(ds["tet_volume"].values, float) / 4.0, 4)
+    mass = node_masses(ds)
     x = np.asarray(ds["node_position"].values, float)
     v = np.asarray(ds["node_velocity"].values, float)
     total = mass.sum()

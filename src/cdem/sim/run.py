@@ -111,6 +111,14 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
             sim.v.T.copy(),
             {"units": "m s-1", "long_name": "final velocity of the split nodes"},
         ),
+        node_mass=(
+            ("node",),
+            sim.mass.copy(),
+            {
+                "units": "kg",
+                "long_name": "mass of each split node as integrated: the lumped density*V/4 plus what selective mass scaling added (added_mass_fraction)",
+            },
+        ),
         tet_volume=(("tet",), b.volume, {"units": "m3", "long_name": "reference volume of each block"}),
         mesh_node_position=(
             ("mesh_node", "xyz"),
