@@ -219,11 +219,12 @@ def test_damping_of_a_free_body_over_many_steps(damping):
     drift_l_undamped = np.abs(l_ref - l_start).max() / np.abs(l_start).max()
     steps_work = np.diff([0.0, *works])
     if damping == "deformation":
-        # measured: 3.5e-17 and 6e-8 against 1.1e-7 undamped; the work rises at every step
+        # measured at 0.4.0: 0 and 1.5e-7 against 9.0e-8 undamped (0.3.0: 3.5e-17, 6e-8
+        # against 1.1e-7); the work rises at every step
         assert drift_p < 1e-14
         assert drift_l < 2.0 * drift_l_undamped + 1e-14
         assert steps_work.min() >= 0.0
         assert works[-1] > 0.0
-    else:  # measured: P drifts 1.5e-2 (local_relative) and 0.46 (local)
+    else:  # measured at 0.4.0: P drifts 4.3e-3 (local_relative) and 1.0 (local); 0.3.0: 1.5e-2, 0.46
         assert drift_p > 1e-3
         assert drift_l > 1e-3

@@ -228,8 +228,8 @@ def test_relative_local_damping_is_galilean_invariant():
     rest, moving = vibrating_block_run("local_relative", 0.0, old), vibrating_block_run("local_relative", 50.0, old)
     classic_rest, classic_moving = vibrating_block_run("local", 0.0, old), vibrating_block_run("local", 50.0, old)
     classic_loss = drift_loss(classic_rest, classic_moving)
-    assert classic_loss > 4.1  # measured 6.2 m/s
-    assert classic_moving.w_damping.sum() > 3.7 * classic_rest.w_damping.sum()  # measured 5.6
+    assert classic_loss > 4.1  # measured 6.3 m/s at 0.4.0 (6.2 before)
+    assert classic_moving.w_damping.sum() > 3.7 * classic_rest.w_damping.sum()  # measured 5.7 (5.6)
     # In exact arithmetic the two relative runs are the same motion.  In floating point a
     # relative velocity that passes zero can take the other sign in one of them, and that
     # step kicks the node by 2 c_d |F| dt / m; how many such flips happen depends on the
@@ -237,7 +237,8 @@ def test_relative_local_damping_is_galilean_invariant():
     # machine of 2026-12-14 and 6.4e-4 m/s on an AVX-512 one (2026-12-21), against the
     # classical form's 6.2 m/s.  The bound is on the physics: at most 1 % of the classical
     # brake, and the same damping work to 0.1 % (measured 3.5e-4 and 2.7e-4; with the closed-form
-    # gradients, 2026-12-24 on an AVX2 machine: 2.3e-4, drift loss -2.0e-12 m/s).
+    # gradients, 2026-12-24 on an AVX2 machine: 2.3e-4, drift loss -2.0e-12 m/s; at 0.4.0,
+    # 2026-12-25: 1.8e-4 and -1.1e-12 m/s).
     assert abs(drift_loss(rest, moving)) < 0.01 * classic_loss
     assert moving.w_damping.sum() == pytest.approx(rest.w_damping.sum(), rel=1e-3)
 
