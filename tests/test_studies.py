@@ -240,6 +240,24 @@ def test_the_stability_maps_sentence():
         assert got == cells, (alpha, v, got)
 
 
+def test_the_stability_map_at_the_defaults():
+    """docs/convergence.md (the map of 2026-12-25, 0.4.1): at config/config.yaml's numerics
+    (the ``power`` estimate of the mass-scaled model) every cell is stable at 1.0 x the
+    estimate and diverges at 1.4 x; the boundary cells between (1.1-1.2) are left out,
+    being the ones a machine's floating-point code can flip."""
+    stab = stability.load_stability_config(REPO / "config" / "stability.yaml")
+    points, tets, _ = sphere_mesh(0.010, target_tets=stab["target_tets"])
+    cfg = load_config(REPO / "config" / "config.yaml")
+    assert cfg["numerics"]["time_step_method"] == "power" and cfg["numerics"]["mass_scaling_ratio"] == 1.5
+    for alpha in stab["spring_stiffness_factors"]:
+        for v in stab["velocities"]:
+            ds = stability.stability_cell(
+                cfg, points, tets, alpha, v, [1.0, 1.4], stab["duration"], stab["output_interval"]
+            )
+            got = dict(zip(ds.time_step_factor.values.tolist(), ds.stable.values.tolist()))
+            assert got == {1.0: 1, 1.4: 0}, (alpha, v, got)
+
+
 @pytest.mark.parametrize(
     "name, edit, where",
     [
