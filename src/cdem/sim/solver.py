@@ -115,24 +115,9 @@ class Simulation:
             self.rate_grid = nl.rate_grid(b, p.strain_rate_length)
             self.rate_relaxation_time = p.strain_rate_length / math.sqrt(p.p_wave_modulus / p.density)  # ℓ / c_p
             self.all_faces_live = np.ones(b.n_faces, np.int8)
-        self.lumped_mass = self.mass  # before mass scaling
-        self.added_mass_fraction = 0.0
-        if p.mass_scaling_dt is not None and p.mass_scaling_ratio is not None:
-            raise CdemError(
-                f"numerics.mass_scaling_dt = {p.mass_scaling_dt} and numerics.mass_scaling_ratio = "
-                f"{p.mass_scaling_ratio} are both set: give one target for the selective mass scaling "
-                "(the ratio's default is 1.5 since 0.4.0: pass mass_scaling_ratio=None with an absolute target)"
-            )
-        self.mass_scaling_target = p.mass_scaling_dt
-        if p.mass_scaling_ratio is not None:  # the target relative to this mesh's own bound step
-            self.mass_scaling_target = p.mass_scaling_ratio * self.critical_time_step("bound")
-        if self.mass_scaling_target is not None:  # selective mass scaling of the nodes below the target step
-            from .stable_step import budget_target, scaled_mass
+        from .stable_step import apply_mass_scaling
 
-            if p.mass_scaling_budget is not None:  # lowered to the step that adds at most the budget
-                self.mass_scaling_target = budget_target(self, self.mass_scaling_target, p.mass_scaling_budget)
-            self.mass = scaled_mass(self, self.mass_scaling_target)
-            self.added_mass_fraction = float((self.mass.sum() - self.lumped_mass.sum()) / self.lumped_mass.sum())
+        apply_mass_scaling(self)  # numerics.mass_scaling_*: self.mass, lumped_mass, added_mass_fraction
         self.dt_critical = self.critical_time_step()
         if not 0.0 < p.time_step_factor <= 1.0:
             raise CdemError(

@@ -41,6 +41,8 @@ import numba as nb
 import numpy as np
 from numba import prange
 
+from cdem.errors import CdemError
+
 from . import kernels
 
 # iteration controls of :func:`max_frequency`
@@ -327,3 +329,31 @@ def budget_target(sim, dt_target: float, budget: float) -> float:
     k = int(reached[0]) if reached.size else len(t_sorted) - 1  # nodes 0..k are scaled
     t_budget = 2.0 * math.sqrt((allowed + m_cum[k]) / s_cum[k])
     return float(min(dt_target, t_budget))
+
+
+def apply_mass_scaling(sim) -> None:
+    """Set up a new simulation's masses from ``numerics.mass_scaling_*``.
+
+    ``sim.lumped_mass`` keeps the lumped masses; ``sim.mass`` becomes the scaled ones
+    (:func:`scaled_mass`) at the target ``mass_scaling_dt``, or ``mass_scaling_ratio`` ×
+    the mesh's own ``bound`` step, lowered to the budget's step (:func:`budget_target`)
+    where ``mass_scaling_budget`` is set; ``sim.added_mass_fraction`` is what was added
+    over the lumped total. Both targets given is refused."""
+    p = sim.params
+    sim.lumped_mass = sim.mass  # before mass scaling
+    sim.added_mass_fraction = 0.0
+    if p.mass_scaling_dt is not None and p.mass_scaling_ratio is not None:
+        raise CdemError(
+            f"numerics.mass_scaling_dt = {p.mass_scaling_dt} and numerics.mass_scaling_ratio = "
+            f"{p.mass_scaling_ratio} are both set: give one target for the selective mass scaling "
+            "(the ratio's default is 1.5 since 0.4.0: pass mass_scaling_ratio=None with an absolute target)"
+        )
+    sim.mass_scaling_target = p.mass_scaling_dt
+    if p.mass_scaling_ratio is not None:  # the target relative to this mesh's own bound step
+        sim.mass_scaling_target = p.mass_scaling_ratio * sim.critical_time_step("bound")
+    if sim.mass_scaling_target is None:
+        return
+    if p.mass_scaling_budget is not None:  # lowered to the step that adds at most the budget
+        sim.mass_scaling_target = budget_target(sim, sim.mass_scaling_target, p.mass_scaling_budget)
+    sim.mass = scaled_mass(sim, sim.mass_scaling_target)
+    sim.added_mass_fraction = float((sim.mass.sum() - sim.lumped_mass.sum()) / sim.lumped_mass.sum())
