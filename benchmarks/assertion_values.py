@@ -9,8 +9,8 @@ and for ``pytest.approx`` and ``assert_allclose`` the largest relative error)::
 
     python benchmarks/assertion_values.py tests/test_interface_law.py tests/test_damping.py
 
-Assertions inside loops are listed once, with the largest relative error over their
-passes. Nothing is asserted here; the tests themselves still decide pass or fail.
+Assertions inside loops are listed once, with what their first three passes compared
+and the largest relative error over all of them. Nothing is asserted here; the tests themselves still decide pass or fail.
 """
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ class AssertionValues:
     def _add(self, line, orig, expl, rel=None):
         row = self.rows.setdefault((self.current, line), {"orig": orig, "expl": expl, "n": 0, "rel": None})
         row["n"] += 1
+        if 1 < row["n"] <= 3 and expl not in row["expl"]:  # a loop's first three passes
+            row["expl"] += "; " + expl
         if rel is not None and np.isfinite(rel) and (row["rel"] is None or abs(rel) > abs(row["rel"])):
             row["rel"] = rel
 

@@ -160,7 +160,7 @@ def test_sticking_bounce_stays_below_the_coulomb_bound(sphere):
     j_t, j_n = impulses(ds)
     assert np.all(-j_t <= 0.839 * j_n * (1 + 1e-12) + 1e-15)
     ratio = -j_t[j_n > 0] / (0.839 * j_n[j_n > 0])
-    assert ratio.max() < 0.8  # measured 0.743: never sliding as a whole
+    assert ratio.max() < 0.8  # measured 0.745 (0.743 at bound x 0.5): never sliding as a whole
     assert ratio[-1] < 0.058  # measured 0.038: the tangential impulse reversed during restitution
 
 

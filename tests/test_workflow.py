@@ -273,8 +273,9 @@ def test_end_to_end_outputs(e2e):
     # physics of the tiny study: energy conserved in every run, more fracture at 150 m/s.
     # Measured (.test/config/config.yaml on the shipped defaults, which this end-to-end test does
     # not pin, so the bound is issue 18's 0.5 %, not 1.5x the measured value): residual
-    # 6.0e-5 (50 m/s) and 7.5e-5 (150 m/s) of E0; D_f(3 µs) = 0.020 and 0.079 (2026-12-24,
-    # the S2 winner's defaults; the former defaults gave 2.6e-4, 3.2e-4, 0.032, 0.177).
+    # 1.8e-4 (50 m/s) and 1.9e-4 (150 m/s) of E0; D_f(3 µs) = 0.020 and 0.074 (2026-12-25, the
+    # defaults of 0.4.1; the S2 winner's defaults gave 6.0e-5, 7.5e-5, 0.020, 0.079 and the
+    # former defaults 2.6e-4, 3.2e-4, 0.032, 0.177).
     degrees = {}
     for v in (50, 150):
         run = open_cdem_dataset(results / "runs" / f"v{v}.nc", "run")
