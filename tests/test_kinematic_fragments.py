@@ -259,11 +259,11 @@ def test_crosscheck_report_cli_lists_diverged_runs_and_refuses_other_files(tmp_p
     assert "| s1 | 100 |" in text and "Not shown (the run diverged" in text and "s2/v50.nc" in text
     main(["fragments-crosscheck-report", str(tmp_path / "s1/v100.nc"), "--labels", "member 1", "-o", str(out)])
     assert "| member 1 | 100 |" in out.read_text()  # a label of one's own instead of the folder's name
-    with pytest.raises(SystemExit, match="1 --labels for 2 files"):
-        main(
-            ["fragments-crosscheck-report", str(tmp_path / "s1/v100.nc"), str(tmp_path / "s2/v50.nc"), "--labels", "a"]
-        )
+    capsys.readouterr()
+    two = [str(tmp_path / "s1/v100.nc"), str(tmp_path / "s2/v50.nc")]
+    assert main(["fragments-crosscheck-report", *two, "--labels", "a"]) == 2  # bad input: exit 2
+    assert "1 --labels for 2 files" in capsys.readouterr().err
     (tmp_path / "other.nc").write_text("not netcdf")
-    with pytest.raises(SystemExit, match="other.nc: not a readable netCDF"):
-        main(["fragments-crosscheck-report", str(tmp_path / "other.nc"), "-o", str(tmp_path / "x.md")])
+    assert main(["fragments-crosscheck-report", str(tmp_path / "other.nc"), "-o", str(tmp_path / "x.md")]) == 2
+    assert "other.nc: not a readable netCDF" in capsys.readouterr().err
     assert not (tmp_path / "x.md").exists()

@@ -69,8 +69,8 @@ def test_the_cli_lists_shows_and_reindexes(tmp_path, capsys):
     # a new record makes the index stale until it is rebuilt; the old row keeps its date
     shutil.copy(root / "breakage/coarse/d10/m1/v100.csv", root / "breakage/coarse/d10/m1/v125.csv")
     assert ri.stale_rows(root) == ["breakage/coarse/d10/m1/v125.csv: not in the index"]
-    with pytest.raises(SystemExit, match="1 differences"):
-        main(["records", "index", "--check", "--root", str(root)])
+    assert main(["records", "index", "--check", "--root", str(root)]) == 4  # a check found differences
+    assert "1 differences" in capsys.readouterr().err
     assert main(["records", "show", str(tmp_path / "elsewhere.nc"), "--root", str(root)]) == 2
     assert "not under the records folder" in capsys.readouterr().err
 

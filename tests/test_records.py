@@ -2,6 +2,7 @@
 rebuilt from records equals the summary built from the runs themselves."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -205,7 +206,7 @@ def test_a_stale_or_misplaced_record_is_refused(study):
         rec.check_record(r, "moved.nc", (), {"velocity": 25.0})
 
 
-def test_keep_is_atomic_and_refuses_to_replace_a_different_kept_table(tmp_path):
+def test_keep_is_atomic_and_refuses_to_replace_a_different_kept_table(tmp_path, capsys):
     from cdem.cli import main
 
     src, kept = tmp_path / "table.csv", tmp_path / "docs" / "table.csv"
@@ -214,8 +215,8 @@ def test_keep_is_atomic_and_refuses_to_replace_a_different_kept_table(tmp_path):
     assert kept.read_text() == src.read_text() and not list(kept.parent.glob(".*tmp*"))
     assert main(["study", "keep", "--refuse-different", str(src), str(kept)]) == 0  # same content: nothing to do
     src.write_text("candidate,rank\nb,1\n")
-    with pytest.raises(SystemExit, match="differs from it"):
-        main(["study", "keep", "--refuse-different", str(src), str(kept)])
+    assert main(["study", "keep", "--refuse-different", str(src), str(kept)]) == 4  # differences: exit 4
+    assert "differs from it" in capsys.readouterr().err
     assert kept.read_text() == "candidate,rank\na,1\n"  # the kept one untouched
     assert (kept.parent / "table.csv.new").read_text() == src.read_text()
     assert main(["study", "keep", str(src), str(kept)]) == 0  # records: the newest wins
@@ -288,18 +289,19 @@ def test_harvest_copies_new_records_skips_equal_ones_and_refuses_a_different_one
 
     (batch / "records/ref80k/a/v100.nc").write_text("a100")
     (batch / "records/ref80k/a/v25.nc").write_text("rerun")  # differs from the kept record
-    with pytest.raises(SystemExit, match=r"differ from the kept ones.*records/ref80k/a/v25.nc"):
-        main(["study", "harvest", str(batch), str(kept)])
+    capsys.readouterr()
+    assert main(["study", "harvest", str(batch), str(kept)]) == 4
+    assert re.search(r"differ from the kept ones.*records/ref80k/a/v25.nc", capsys.readouterr().err)
     assert (kept / "records/ref80k/a/v25.nc").read_text() == "a25"
     assert not (kept / "records/ref80k/a/v100.nc").exists()  # nothing copied
-    with pytest.raises(SystemExit, match="no such directory"):
-        main(["study", "harvest", str(tmp_path / "nowhere"), str(kept)])
+    assert main(["study", "harvest", str(tmp_path / "nowhere"), str(kept)]) == 2  # bad input
+    assert "no such directory" in capsys.readouterr().err
 
 
 def test_a_rerun_compares_equal_and_a_changed_run_does_not(tmp_path, capsys):
     """`cdem study compare-records`: two runs of one config give records equal in every
     variable but the wall time; a run with another density differs, and the comparison
-    names the config key and exits 1."""
+    names the config key and exits 4 (a check found differences)."""
     from cdem.cli import main
 
     def record(name, *sets):
@@ -320,9 +322,7 @@ def test_a_rerun_compares_equal_and_a_changed_run_does_not(tmp_path, capsys):
     assert set(result["cost"]["wall_time"]) == {"first", "again"}
 
     report = tmp_path / "compare.json"
-    with pytest.raises(SystemExit) as exit_:
-        main(["study", "compare-records", str(first), str(denser), "--json", str(report)])
-    assert exit_.value.code == 1
+    assert main(["study", "compare-records", str(first), str(denser), "--json", str(report)]) == 4
     out = capsys.readouterr().out
     assert "material.density: 3200.0 vs 3500.0" in out and "differs: initial_kinetic_energy" in out
     saved = json.loads(report.read_text())

@@ -17,6 +17,8 @@ import math
 import os
 import sys
 
+from .errors import CdemError
+
 
 def _config(args):
     from .config import load_config
@@ -136,19 +138,19 @@ def cmd_fragments_crosscheck_report(args):
     paths, empty, datasets = [Path(p) for p in args.crosschecks], [], []
     labels = args.labels or [p.parent.name for p in paths]
     if len(labels) != len(paths):
-        raise SystemExit(f"cdem fragments-crosscheck-report: {len(labels)} --labels for {len(paths)} files")
+        raise CdemError(f"{len(labels)} --labels for {len(paths)} files")
     for p, label in zip(paths, labels):  # every file checked before anything is written
         if not p.is_file():
-            raise SystemExit(f"cdem fragments-crosscheck-report: {p}: no such file")
+            raise CdemError(f"{p}: no such file")
         if p.stat().st_size == 0:
             empty.append(p)
             continue
         try:
             ds = xr.load_dataset(p)
         except Exception as exc:
-            raise SystemExit(f"cdem fragments-crosscheck-report: {p}: not a readable netCDF file ({exc})") from exc
+            raise CdemError(f"{p}: not a readable netCDF file ({exc})") from exc
         if "definition" not in ds.coords or "reference_velocity_tolerance" not in ds.attrs:
-            raise SystemExit(f"cdem fragments-crosscheck-report: {p}: not a cross-check (cdem fragments-crosscheck)")
+            raise CdemError(f"{p}: not a cross-check (cdem fragments-crosscheck)")
         datasets.append((label, ds))
     text = crosscheck_overview([ds for _, ds in datasets], [label for label, _ in datasets])
     if empty:
@@ -348,8 +350,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Run one command; the exit codes are :mod:`cdem.errors`' (0 done, 2 bad input, 3 the
-    run diverged; a bug's traceback goes through with 1)."""
-    from .errors import EXIT_DIVERGED, EXIT_OK, EXIT_USER_ERROR, CdemError
+    run diverged, 4 a check found differences; a bug's traceback goes through with 1)."""
+    from .errors import EXIT_DIFFERENT, EXIT_DIVERGED, EXIT_OK, EXIT_USER_ERROR, DifferenceFound
     from .sim.solver import SimulationDiverged
 
     args = build_parser().parse_args(argv)
@@ -359,6 +361,9 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # the reader (e.g. `| head`) stopped reading: not an error
         sys.stderr.close()
         return EXIT_OK
+    except DifferenceFound as exc:  # a comparison found differences, named in the message
+        print(f"cdem {args.command}: {exc}", file=sys.stderr)
+        return EXIT_DIFFERENT
     except CdemError as exc:  # bad input, named in the message
         print(f"cdem {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR

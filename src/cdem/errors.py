@@ -13,6 +13,7 @@ bug: ``cdem`` lets its traceback through (exit code 1, Python's own).
 | 1 | a bug: an unexpected exception, with its traceback |
 | 2 | bad input (:class:`CdemError`; an unwritable output, an argparse usage error) |
 | 3 | the run diverged (:class:`~cdem.sim.solver.SimulationDiverged`) |
+| 4 | a check found differences (:class:`DifferenceFound`: `cdem records index --check`, `cdem study compare-records`, `cdem study keep --refuse-different`, `cdem study harvest`) |
 """
 
 from __future__ import annotations
@@ -21,8 +22,14 @@ EXIT_OK = 0
 EXIT_BUG = 1
 EXIT_USER_ERROR = 2
 EXIT_DIVERGED = 3
+EXIT_DIFFERENT = 4
 
 
 class CdemError(ValueError):
     """Bad input: the message names the config key, file or argument.  (A ValueError too,
     so that code catching ValueError from the package keeps working.)"""
+
+
+class DifferenceFound(CdemError):
+    """A check that compares (records, kept files, an index) found differences; the message
+    says which.  ``cdem`` exits with :data:`EXIT_DIFFERENT`."""

@@ -116,7 +116,7 @@ rule paper_match_s2_table:
 
 rule paper_match_held_out:
     # section 5: the held-out checks H1-H12 on the S2 runs of the winner and of today's model,
-    # only once the S2 table is kept under docs/ and committed with the winner and its
+    # only once the S2 table is kept under records/paper_match/ and committed with the winner and its
     # scores in docs/paper_match.md (pm_s2_uncommitted: the DAG refuses before); the
     # report (JSON and markdown) is kept under records/paper_match/reports/ (the markdown under docs/paper_match/)
     input:
@@ -150,7 +150,7 @@ rule paper_match_crosscheck_winner:
     # section 5's fragment-definition cross-check (a report, not a selection criterion):
     # the S2 winner's runs on every member at every velocity, both connectivity rules
     # against the kinematic fragments; waits for the committed winner like the held-out
-    # checks, and its markdown is kept under docs/
+    # checks; its markdown is kept under docs/paper_match/, its data under records/paper_match/
     input:
         lambda wildcards: [path for _, path in pm_winner_crosschecks()],
     output:
@@ -172,7 +172,7 @@ rule paper_match_crosscheck_winner:
 rule paper_match_targets:
     # the paper's statements (the issue's "done when" table) on the ensemble mean of the S2
     # winner's members at all six velocities, with the members' spread; a report derived
-    # from the kept records like the held-out checks, kept under docs/
+    # from the kept records like the held-out checks, kept under records/paper_match/reports/
     input:
         pm_winner_summaries,
     output:
@@ -196,7 +196,8 @@ rule paper_match_targets:
 
 rule paper_match_refinement:
     # the refinement check (Amendment 2.3): the three refinement stages' tables side by side
-    # with the peak-strength gains of their runs; its CSV and markdown are kept under docs/
+    # with the peak-strength gains of their runs; its CSV is kept under records/paper_match/,
+    # its markdown under docs/paper_match/
     input:
         unpack(pm_refinement_inputs),
     output:
@@ -370,7 +371,7 @@ rule paper_match_fragments:
 
 
 rule paper_match_record:
-    # the compact record of one run (Amendment 2.4), kept as a copy under docs/ (commit it)
+    # the compact record of one run (Amendment 2.4), kept as a copy under records/paper_match/ (commit it)
     input:
         unpack(pm_record_inputs),
     output:
@@ -396,7 +397,7 @@ rule paper_match_record:
 
 rule paper_match_crosscheck:
     # a paper-mesh run's fragments under both connectivity rules and the kinematic
-    # definition (about 30 kB), kept under docs/ (commit it); empty for a diverged run
+    # definition (about 30 kB), kept under records/paper_match/ (commit it); empty for a diverged run
     input:
         run=PM_RUN,
     output:

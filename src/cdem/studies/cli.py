@@ -16,6 +16,7 @@ import os
 import sys
 
 from ..cli import _threads
+from ..errors import CdemError
 from . import cli_fragmentation, cli_paper_match, cli_records
 from .cli_records import register  # noqa: F401  (cdem records …, registered by cdem.cli)
 
@@ -163,7 +164,7 @@ def cmd_study_numerics_check_record(args):
 
     cfg = load_numerics_check_config(args.config)
     if len(args.rules) != len(args.fragments):
-        raise SystemExit("cdem study numerics-check-record: give one --rules entry per --fragments file")
+        raise CdemError("give one --rules entry per --fragments file")
     rec = record(
         args.run, dict(zip(args.rules, args.fragments)), args.model, args.numerics, args.member, cfg["quantities"]
     )

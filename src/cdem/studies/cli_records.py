@@ -9,6 +9,7 @@ from collections import Counter
 from pathlib import Path
 
 from ..cli import _check_output
+from ..errors import CdemError, DifferenceFound
 
 
 def cmd_records_list(args):
@@ -80,7 +81,7 @@ def cmd_records_index(args):
         for p in problems:
             print(p)
         if problems:
-            raise SystemExit(f"cdem records index: {len(problems)} differences; run `cdem records index`")
+            raise DifferenceFound(f"{len(problems)} differences; run `cdem records index`")
         print(f"{root / record_index.INDEX_NAME}: up to date")
         return
     from ..io import write_text_atomic
@@ -133,12 +134,12 @@ def cmd_study_record(args):
 
     _check_output(args.output)
     if len(args.rules) != len(args.fragments):
-        raise SystemExit("cdem study record: give one --rules entry per --fragments file")
+        raise CdemError("give one --rules entry per --fragments file")
     keys = {}
     for item in args.key or ():
         name, sep, value = item.partition("=")
         if not sep or not name:
-            raise SystemExit(f"cdem study record: --key {item!r} is not name=value")
+            raise CdemError(f"--key {item!r} is not name=value")
         keys[name] = value
     status = json.loads(Path(args.status).read_text()) if args.status else None
     if status and status.get("diverged"):
@@ -179,7 +180,7 @@ def cmd_study_compare_records(args):
     if args.json:
         write_text_atomic(json.dumps(_json_safe(result), indent=1) + "\n", args.json)
     if not result["same_data"]:
-        raise SystemExit(1)
+        raise DifferenceFound("the run data differ")
 
 
 def cmd_study_record_reuse(args):
@@ -200,13 +201,13 @@ def cmd_study_keep(args):
 
     src, dst = Path(args.source), Path(args.kept)
     if not src.is_file():
-        raise SystemExit(f"cdem study keep: {src}: no such file")
+        raise CdemError(f"{src}: no such file")
     if dst.exists() and filecmp.cmp(src, dst, shallow=False):
         return
     if dst.exists() and args.refuse_different:
         new = dst.with_name(dst.name + ".new")
         shutil.copyfile(src, new)
-        raise SystemExit(
+        raise DifferenceFound(
             f"{dst} is kept (committed results stand for their jobs) and {src} differs from it: the new one is "
             f"in {new}; compare them, and replace the kept copy only in a dated amendment"
         )
@@ -227,7 +228,7 @@ def cmd_study_harvest(args):
 
     src, dst = Path(args.source), Path(args.kept)
     if not src.is_dir():
-        raise SystemExit(f"cdem study harvest: {src}: no such directory")
+        raise CdemError(f"{src}: no such directory")
     files = sorted(
         p.relative_to(src)
         for p in src.rglob("*")
@@ -235,8 +236,8 @@ def cmd_study_harvest(args):
     )
     differ = [f for f in files if (dst / f).exists() and not filecmp.cmp(src / f, dst / f, shallow=False)]
     if differ:
-        raise SystemExit(
-            f"cdem study harvest: {len(differ)} file(s) of {src} differ from the kept ones in {dst}, nothing copied: "
+        raise DifferenceFound(
+            f"{len(differ)} file(s) of {src} differ from the kept ones in {dst}, nothing copied: "
             + ", ".join(str(f) for f in differ)
         )
     new = [f for f in files if not (dst / f).exists()]
@@ -255,7 +256,7 @@ def cmd_study_records_summary(args):
     recs = [records.read_record(p) for p in args.records]
     keys = dict(kv.partition("=")[::2] for kv in (args.expect_key or ()))
     if args.velocities and len(args.velocities) != len(recs):
-        raise SystemExit("cdem study records-summary: give one --velocities entry per record")
+        raise CdemError("give one --velocities entry per record")
     for i, (p, r) in enumerate(zip(args.records, recs)):
         expect = dict(keys, **({"velocity": args.velocities[i]} if args.velocities else {}))
         records.check_record(r, p, args.expect or (), expect)
