@@ -17,6 +17,7 @@ import math
 import os
 import sys
 
+from .config import choices
 from .errors import CdemError
 
 
@@ -262,7 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run")
     p.add_argument(
         "--rule",
-        choices=["any_spring_intact", "two_of_three_broken"],
+        choices=choices("numerics", "fragment_rule"),
         help="fragment rule (default: the run's numerics.fragment_rule)",
     )
     p.add_argument("-o", "--output", required=True)

@@ -204,7 +204,7 @@ def validate(cfg):
                 msgs.append(f"numerics.{key} = {needs}: needs numerics.strain_rate_length (the material length, m)")
         if (
             numerics.get("strain_rate_memory") == "filtered"
-            and numerics.get("strain_rate_measure", "face") != "nonlocal"
+            and numerics.get("strain_rate_measure", DEFAULTS["numerics"]["strain_rate_measure"]) != "nonlocal"
         ):
             msgs.append(
                 f"numerics.strain_rate_memory = filtered: only with numerics.strain_rate_measure = nonlocal "

@@ -153,23 +153,52 @@ def netcdf_attrs(attrs):
     return out
 
 
+def _writer() -> str:
+    """The command that is writing: ``cdem ARGS`` from the command line, else the Python API."""
+    import shlex
+    import sys
+
+    if sys.argv and Path(sys.argv[0]).name == "cdem":
+        return "cdem " + shlex.join(sys.argv[1:])
+    return "the Python API (cdem.api)"
+
+
 def provenance_attrs(cfg=None, kind="run"):
-    """Global attributes identifying what wrote a file: kind, version, git commit, config.
+    """Global attributes identifying what wrote a file: kind, version, git commit, config,
+    and CF's ``source``, ``references`` and ``history``.
 
     ``kind`` is the file's ``cdem_kind`` ("mesh", "run", "fragments", "summary", ...).
-    ``config`` (canonical JSON) is included when ``cfg`` is given.  All values
-    are str/int/float.  Meshes should append ", UGRID-1.0" to ``Conventions``.
+    ``config`` (canonical JSON) is included when ``cfg`` is given.  ``history`` is
+    "<UTC time> cdem <version> wrote this <kind> file (<command>)".  All values are
+    str/int/float.  Meshes should append ", UGRID-1.0" to ``Conventions``.
     """
+    import datetime
+
+    from cdem.paper import PAPER_CITATION
+
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     attrs = {
         "Conventions": "CF-1.10",
         "cdem_kind": str(kind),
         "cdem_version": str(cdem.__version__),
         "git_commit": git_commit(),
         "cdem_source_sha1": source_sha1(),
+        "source": f"cdem {cdem.__version__} (cdem-impact: Continuum-Discontinuum Element Method "
+        f"impact crushing of brittle particles; git {git_commit()})",
+        "references": f"{PAPER_CITATION}; the model as implemented: docs/MODEL.md and docs/model_choices.md of cdem-impact",
+        "history": f"{stamp} cdem {cdem.__version__} wrote this {kind} file ({_writer()})",
     }
     if cfg is not None:
         attrs["config"] = config_json(cfg)
     return attrs
+
+
+#: The labelled Cartesian component of every vector variable (``.sel(xyz="z")``).
+XYZ_COORDINATE = (
+    ("xyz",),
+    ["x", "y", "z"],
+    {"units": "1", "long_name": "Cartesian component (z: the plane's normal, pointing away from it)"},
+)
 
 
 def open_cdem_dataset(path, kind):

@@ -4,9 +4,9 @@ Post-processing of a finished run (Liu, Feng, Lin 2022, eqs. 16-21):
 
 * fragments are the connected components of tets joined across interior faces; the
   rule that decides whether a face joins its two tets is ``numerics.fragment_rule``
-  (:data:`FRAGMENT_RULES`): ``"any_spring_intact"`` (the default) joins them while
-  any of the face's three springs is unbroken, ``"two_of_three_broken"`` separates
-  them once two of the three springs are broken;
+  (:data:`FRAGMENT_RULES`): ``"any_spring_intact"`` joins them while any of the face's
+  three springs is unbroken, ``"two_of_three_broken"`` (the default since 2026-12-24)
+  separates them once two of the three springs are broken;
 * the characteristic size of a fragment is its equivalent sphere diameter
   (6 V / pi)^(1/3); a sieve-like size (the intermediate principal extent) is kept too;
 * the grading curve is the empirical mass distribution: the step function of the
@@ -360,7 +360,9 @@ def fragments_dataset(labels, props, impact_velocity=None, attrs=None, rule=DEFA
         v["fragment_interior_spring_area"] = _q(frag, np.asarray(interior_area, float), "fragment_interior_spring_area")
     if impact_velocity is not None:
         v["impact_velocity"] = _q((), float(impact_velocity), "impact_velocity")
-    return xr.Dataset(v, attrs={**dict(attrs or {}), "fragment_rule": rule})
+    from cdem.io import XYZ_COORDINATE
+
+    return xr.Dataset(v, coords={"xyz": XYZ_COORDINATE}, attrs={**dict(attrs or {}), "fragment_rule": rule})
 
 
 #: The attributes that identify the code that wrote a run (cdem.io.provenance_attrs).
@@ -480,7 +482,11 @@ def fragments_from_run(run_ds, rule=None):
     n_tets = a["tet_volume"].size
     labels = label_fragments(n_tets, a["face_tets"], a["spring_broken"], a["tet_volume"], rule=rule)
     props = run_fragment_properties(labels, a, density)
-    attrs = code_attrs(run_ds)
+    from cdem.io import provenance_attrs
+
+    cf = provenance_attrs(kind="fragments")  # CF's Conventions, source, references, history: this writer's
+    attrs = {k: cf[k] for k in ("Conventions", "source", "references", "history")}
+    attrs.update(code_attrs(run_ds))  # the version, commit and sources of the run's code
     attrs["config"] = json.dumps(config, sort_keys=True)
     source = str(run_ds.encoding.get("source", ""))
     attrs.update(cdem_kind="fragments", source_run=source.replace("\\", "/").split("/")[-1])

@@ -15,7 +15,7 @@ import numpy as np
 import xarray as xr
 
 from cdem.config import config_json
-from cdem.io import checkpoint_path, code_version, provenance_attrs, write_netcdf_atomic
+from cdem.io import XYZ_COORDINATE, checkpoint_path, code_version, provenance_attrs, write_netcdf_atomic
 from cdem.mesh import read_mesh
 from cdem.variables import ENERGY_NAMES, attrs
 
@@ -158,7 +158,7 @@ def run_dataset(sim, hist: dict, cfg: dict, velocity: float) -> xr.Dataset:
         ),
     )
     v.update(snapshot_variables(sim))
-    ds = xr.Dataset(v, coords={"time": time})
+    ds = xr.Dataset(v, coords={"time": time, "xyz": XYZ_COORDINATE})
     ds["time"].attrs.update(units="s", long_name="simulated time")
     ds.attrs.update(provenance_attrs(cfg, kind="run"))
     ds.attrs["title"] = f"CDEM impact of a brittle sphere at {velocity:g} m/s"

@@ -31,6 +31,7 @@ from .topology import Blocks, build_blocks
 
 #: numerics.damping's forms (the schema's enum)
 DAMPING_FORMS = choices("numerics", "damping")
+RATE_MEMORIES = choices("numerics", "strain_rate_memory")
 
 #: fixed node chunks of the largest-speed reduction (kernels.chunk_max_speed2)
 CHUNKS = 256
@@ -101,8 +102,10 @@ class Simulation:
         if p.damping not in DAMPING_FORMS:
             raise CdemError(f"numerics.damping = {p.damping!r}: must be one of {', '.join(DAMPING_FORMS)}")
         self.rate_measure = kernels.RATE_MEASURES[p.strain_rate_measure]
-        if p.strain_rate_memory not in ("current", "max", "filtered"):
-            raise CdemError(f"numerics.strain_rate_memory = {p.strain_rate_memory!r}: must be current, max or filtered")
+        if p.strain_rate_memory not in RATE_MEMORIES:
+            raise CdemError(
+                f"numerics.strain_rate_memory = {p.strain_rate_memory!r}: must be one of {', '.join(RATE_MEMORIES)}"
+            )
         self.rate_grid = None  # the non-local measure's averaging grid (cdem.sim.nonlocal_rate)
         if self.rate_measure == kernels.RATE_NONLOCAL or p.strain_rate_memory == "filtered":
             if p.strain_rate_length is None:
