@@ -20,6 +20,9 @@ PAPER_VALUES = {
     "mean_shear_damage": {25.0: 0.01, 150.0: 0.55},
 }
 
+#: The paper's simulated time (s): it reports its final values at the end of its runs.
+PAPER_DURATION = 150.67e-6
+
 #: The paper's qualitative behaviour per velocity.
 PAPER_BEHAVIOUR = {
     25.0: "rebound, local cracks",

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cdem.paper import PAPER_DURATION
 from cdem.variables import ENERGY_LABELS, ENERGY_NAMES
 
 #: The paper's figures (Figs. 6-12), output base names in order.
@@ -41,7 +42,7 @@ FIGURE_NAMES = PAPER_FIGURE_NAMES + EXTRA_FIGURE_NAMES
 FORMATS = ("png", "pdf")
 DPI = 150
 PAPER_LABEL = "Liu et al. 2022"
-PAPER_DURATION_US = 150.67  # the paper's simulated time, at which it reports its final values
+PAPER_DURATION_US = 1e6 * PAPER_DURATION  # the paper's simulated time, at which it reports its final values
 
 #: The velocity range the colours span (m/s); velocities outside take the end colours.
 VELOCITY_RANGE = (25.0, 150.0)

@@ -8,6 +8,7 @@ import sys
 
 from ..cli import _add_config, _check_output, _threads
 from ..config import choices
+from ..paper import PAPER_DURATION
 
 
 def cmd_study_paper_match_gate(args):
@@ -116,7 +117,9 @@ def register_study(ss) -> None:
     p.add_argument("--local-damping", type=float, required=True, help="c_d")
     p.add_argument("--velocity", type=float, default=25.0, help="impact velocity of the elastic run, m/s")
     p.add_argument("--contact-time", type=float, default=20.0e-6, help="time at which the plane is removed, s")
-    p.add_argument("--end-time", type=float, default=150.67e-6, help="end of the free flight, s")
+    p.add_argument(
+        "--end-time", type=float, default=PAPER_DURATION, help="end of the free flight, s (the paper's duration)"
+    )
     p.add_argument("--boost", type=float, default=100.0, help="velocity added along x, m/s")
     p.add_argument("--velocity-tolerance", type=float, default=1.0, help="m/s")
     p.add_argument("--damping-energy-tolerance", type=float, default=0.01, help="fraction of E0")

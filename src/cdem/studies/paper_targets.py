@@ -83,6 +83,12 @@ def _at_most(quantity, velocity, bound):
 
 
 _LARGEST = "largest_fragment_mass_fraction"
+# the paper's numbers as its text gives them (cdem.paper), for the statements' labels
+_D50_100, _D50_150 = (f"{1e3 * paper_value('d50', v):.2f}" for v in (100.0, 150.0))
+_DF_150 = f"{100 * paper_value('fracture_degree', 150.0):.2f}"
+_DD_150 = f"{100 * paper_value('damage_degree', 150.0):.2f}"
+_FAT_150 = f"{paper_value('mean_tensile_damage', 150.0):.2f}"
+_FAC_150 = f"{paper_value('mean_shear_damage', 150.0):.2f}"
 _ORDER = "friction largest; damping above fracture energy at 150 m/s; residual kinetic next; strain energies ≤ 1 % E0"
 
 #: The issue's "done when" rows: (statement, [(criterion id, label, check, scale, unit)]).
@@ -101,18 +107,18 @@ TARGETS = (
     ("≤ 75 m/s no through-going cracks", (
         ("largest(75)", "largest fragment ≥ 50 %", _at_least(_LARGEST, 75.0, 0.50), 100, "%"),
     )),
-    ("D50 3.19 mm at 100, 0.84 mm at 150 m/s (mass-median)", (
-        ("D50(100)", "3.19 mm ± 25 %", _band("d50", 100.0, paper_value("d50", 100.0), 0.25, True), 1e3, "mm"),
-        ("D50(150)", "0.84 mm ± 25 %", _band("d50", 150.0, paper_value("d50", 150.0), 0.25, True), 1e3, "mm"),
+    (f"D50 {_D50_100} mm at 100, {_D50_150} mm at 150 m/s (mass-median)", (
+        ("D50(100)", f"{_D50_100} mm ± 25 %", _band("d50", 100.0, paper_value("d50", 100.0), 0.25, True), 1e3, "mm"),
+        ("D50(150)", f"{_D50_150} mm ± 25 %", _band("d50", 150.0, paper_value("d50", 150.0), 0.25, True), 1e3, "mm"),
         ("D50(100, 125, 150)", "falls at a slowing rate", d50_falls_at_a_slowing_rate, 1e3, "mm"),
     )),
-    ("D_f 48.04 %, D_d 61.19 % at 150 m/s", (
-        ("D_f(150)", "48.04 % ± 20 % (relative)", _band("fracture_degree", 150.0, paper_value("fracture_degree", 150.0), 0.20, True), 100, "%"),
-        ("D_d(150)", "61.19 % ± 20 % (relative)", _band("damage_degree", 150.0, paper_value("damage_degree", 150.0), 0.20, True), 100, "%"),
+    (f"D_f {_DF_150} %, D_d {_DD_150} % at 150 m/s", (
+        ("D_f(150)", f"{_DF_150} % ± 20 % (relative)", _band("fracture_degree", 150.0, paper_value("fracture_degree", 150.0), 0.20, True), 100, "%"),
+        ("D_d(150)", f"{_DD_150} % ± 20 % (relative)", _band("damage_degree", 150.0, paper_value("damage_degree", 150.0), 0.20, True), 100, "%"),
     )),
-    ("F_AT 0.59, F_AC 0.55 at 150 m/s; tensile dominates", (
-        ("F_AT(150)", "0.59 ± 0.1", _band("mean_tensile_damage", 150.0, paper_value("mean_tensile_damage", 150.0), 0.1, False), 1, ""),
-        ("F_AC(150)", "0.55 ± 0.1", _band("mean_shear_damage", 150.0, paper_value("mean_shear_damage", 150.0), 0.1, False), 1, ""),
+    (f"F_AT {_FAT_150}, F_AC {_FAC_150} at 150 m/s; tensile dominates", (
+        ("F_AT(150)", f"{_FAT_150} ± 0.1", _band("mean_tensile_damage", 150.0, paper_value("mean_tensile_damage", 150.0), 0.1, False), 1, ""),
+        ("F_AC(150)", f"{_FAC_150} ± 0.1", _band("mean_shear_damage", 150.0, paper_value("mean_shear_damage", 150.0), 0.1, False), 1, ""),
         ("min F_AT − F_AC", "F_AT > F_AC at every velocity", _tensile_dominates, 1, ""),
     )),
     ("Fig. 12 at 150 µs, v ≥ 50 m/s", (

@@ -239,7 +239,7 @@ def reusable(path, expect_sets, expect_config=None) -> bool:
         return False
     try:
         check_reusable(read_record(path), path, expect_sets, expect_config)
-    except (RecordError, ValueError, OSError):
+    except (CdemError, OSError):  # not the same run, or not a readable record; a bug's error goes through
         return False
     return True
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cdem.config import choices
+from cdem.paper import PAPER_DURATION
 
 from ..ensemble import EnsembleInputError, read_yaml, study_velocities_of
 
@@ -83,7 +84,7 @@ STAGE_KEYS = (
 GATE_DEFAULTS = dict(
     velocity=25.0,
     contact_time=20.0e-6,
-    end_time=150.67e-6,
+    end_time=PAPER_DURATION,
     boost=100.0,
     velocity_tolerance=1.0,
     damping_energy_tolerance=0.01,
