@@ -1,4 +1,4 @@
-"""Every bound of the config schema has a bad-input test at its edge.
+"""Every bound of the config schema, and of the nine study schemas, has a bad-input test at its edge.
 
 The table below states each bounded key's physical range on its own, with the reason, so
 that loosening a bound in the schema (say ``spring_stiffness_factor`` from > 0 to ≥ 0)
@@ -10,10 +10,13 @@ key of the schema missing from the table fails too.
 import json
 import math
 from importlib.resources import files
+from pathlib import Path
 
 import pytest
 
 from cdem.config import ConfigError, load_config
+
+REPO = Path(__file__).resolve().parents[1]
 
 # key: (low, low included, high, high included, why); None = no bound on that side
 BOUNDS = {
@@ -125,3 +128,144 @@ def test_the_edge_of_the_list_items(key, bad, good):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config(None, [f"{key}={bad}"])
     load_config(None, [f"{key}={good}"])
+
+
+# ---------------------------------------------------------------- the study configs' bounds
+STUDY_SCHEMAS = sorted(p.name for p in files("cdem.studies").iterdir() if p.name.endswith(".schema.json"))
+BOUND_KEYS = ("minimum", "exclusiveMinimum", "maximum", "exclusiveMaximum")
+
+
+def _bounds(schema, path=(), kinds=BOUND_KEYS):
+    """Every (path, keyword, bound, integer) of a bound of ``kinds`` in a JSON schema; "[]"
+    in a path stands for an array's items, "{}" for a map's values."""
+    if not isinstance(schema, dict):
+        return
+    for kw in kinds:
+        if kw in schema and not isinstance(schema[kw], bool):
+            yield path, kw, schema[kw], schema.get("type") == "integer"
+    for key, sub in schema.get("properties", {}).items():
+        yield from _bounds(sub, (*path, key), kinds)
+    if isinstance(schema.get("items"), dict):
+        yield from _bounds(schema["items"], (*path, "[]"), kinds)
+    if isinstance(schema.get("additionalProperties"), dict):
+        yield from _bounds(schema["additionalProperties"], (*path, "{}"), kinds)
+    for kw in ("anyOf", "oneOf", "allOf"):
+        for sub in schema.get(kw, []):
+            yield from _bounds(sub, path, kinds)
+
+
+def _place(data, path):
+    """The container and key at ``path`` in the shipped config (an array's first item, a
+    map's first entry, a missing leaf added under an existing parent); None where the
+    config has no such place."""
+    node = data
+    for i, key in enumerate(path):
+        last = i == len(path) - 1
+        if key in ("[]", "{}"):
+            if not node:
+                return None
+            key = 0 if key == "[]" else next(iter(node))
+        elif not isinstance(node, dict):
+            return None
+        if last:
+            return node, key
+        if isinstance(node, dict) and key not in node:
+            return None
+        node = node[key]
+    return None
+
+
+#: the shipped configs of each study schema
+STUDY_CONFIGS = {"numerics_check": ("numerics_check", "mass_scaling_check")}
+
+
+def _study_cases(kinds=BOUND_KEYS):
+    for schema_name in STUDY_SCHEMAS:
+        name = schema_name.removesuffix(".schema.json")
+        schema = json.loads(files("cdem.studies").joinpath(schema_name).read_text())
+        for config in STUDY_CONFIGS.get(name, (name,)):
+            for path, kw, bound, integer in _bounds(schema, kinds=kinds):
+                yield pytest.param(config, name, path, kw, bound, integer, id=f"{config}:{'.'.join(path)}:{kw}")
+
+
+@pytest.mark.parametrize("config, name, path, kw, bound, integer", list(_study_cases()))
+def test_every_study_config_bound_is_refused_at_its_edge(config, name, path, kw, bound, integer):
+    """Each bound of the nine study schemas: the value just outside it is refused with the
+    file and the key named (before any work: the schema check), the edge itself (or the
+    value just inside an open bound) accepted, on the shipped config/<study>.yaml."""
+    import copy
+
+    import yaml
+
+    from cdem.errors import CdemError
+    from cdem.studies.common import validate_study_config
+
+    shipped = yaml.safe_load((REPO / "config" / f"{config}.yaml").read_text())
+    place = _place(copy.deepcopy(shipped), path)
+    if place is None:  # the shipped config has no such place (an optional list left empty)
+        pytest.skip(f"config/{config}.yaml has no value at {'.'.join(path)}")
+    step = 1 if integer else max(abs(bound) * 1e-9, 1e-12)
+    below = kw in ("minimum", "exclusiveMinimum")
+    inside = bound + (step if below else -step)
+    outside = {"minimum": bound - step, "maximum": bound + step}.get(kw, bound)
+    edge = bound if kw in ("minimum", "maximum") else inside
+    for value, refused in ((outside, True), (edge, False)):
+        data = copy.deepcopy(shipped)
+        container, key = _place(data, path)
+        container[key] = value
+        where = f"config/{config}.yaml"
+        if refused:
+            with pytest.raises(CdemError) as exc:
+                validate_study_config(data, f"{name}.schema.json", where)
+            dotted = ".".join(str(k) for k in _resolved(path, data))
+            assert where in str(exc.value) and dotted in str(exc.value), (value, str(exc.value))
+        else:
+            validate_study_config(data, f"{name}.schema.json", where)
+
+
+def _resolved(path, data):
+    """``path`` with "[]" and "{}" replaced by the index or key :func:`_place` used."""
+    out, node = [], data
+    for key in path:
+        if key == "[]":
+            key = 0
+        elif key == "{}":
+            key = next(iter(node))
+        out.append(key)
+        node = node[key] if isinstance(node, dict | list) and (isinstance(node, list) or key in node) else None
+    return out
+
+
+@pytest.mark.parametrize("config, name, path, kw, bound, integer", list(_study_cases(("minItems", "minLength"))))
+def test_every_study_config_length_bound_is_refused_at_its_edge(config, name, path, kw, bound, integer):
+    """Each minItems / minLength of the study schemas: one item (character) short is refused
+    with the key named, the shortest allowed accepted."""
+    import copy
+
+    import yaml
+
+    from cdem.errors import CdemError
+    from cdem.studies.common import validate_study_config
+
+    shipped = yaml.safe_load((REPO / "config" / f"{config}.yaml").read_text())
+    place = _place(copy.deepcopy(shipped), path)
+    if place is None or bound < 1:
+        pytest.skip(f"config/{config}.yaml has no value at {'.'.join(path)}, or no shorter value exists")
+    container, key = place
+    value = container[key] if isinstance(container, list) or key in container else None
+    if value is None:
+        pytest.skip(f"config/{config}.yaml leaves {'.'.join(path)} out (optional)")
+    if len(value) < bound:
+        pytest.skip(f"config/{config}.yaml's {'.'.join(path)} is shorter than {bound} (its own check refuses it)")
+    where = f"config/{config}.yaml"
+    for length, refused in ((bound - 1, True), (bound, False)):
+        data = copy.deepcopy(shipped)
+        container, key = _place(data, path)
+        container[key] = value[:length]
+        if refused:
+            with pytest.raises(CdemError) as exc:
+                validate_study_config(data, f"{name}.schema.json", where)
+            dotted = ".".join(str(k) for k in _resolved(path, data))
+            assert where in str(exc.value) and dotted in str(exc.value), str(exc.value)
+        else:
+            validate_study_config(data, f"{name}.schema.json", where)

@@ -16,6 +16,7 @@ RESULTS_PAGE_INPUTS = [
         os.path.join("records", _results_page.CONVERGENCE_TABLE),
         "records/fragmentation/reports/table.csv",
         "records/fragmentation/reports/sphere_table.csv",
+        "records/fragmentation/reports/long_bar_table.csv",
     )
     if os.path.exists(p)
 ]
