@@ -1,8 +1,9 @@
 """Property-based fuzzing of the inputs (hypothesis, derandomised so that CI sees the same
 1,000+ cases every time): generated configs for ``cdem mesh``, damaged mesh files for
 ``cdem run`` and damaged run files for ``cdem fragments``.  Each either works or ends with
-exit code 2 and one line naming the bad key or file: never a traceback, and no output
-file left behind when it is refused.
+exit code 2 and one line naming the bad key or file (the file's path, or a key the
+config gave): never a traceback, and nothing left behind when it is refused (no output,
+no checkpoint, no temporary file). The last test checks that all 1,000 cases ran.
 """
 
 import json
@@ -37,6 +38,9 @@ def fuzz(n):
 
 TINY_RUN = ["--set", "scene.duration=1e-6", "--set", "scene.output_interval=5e-7", "--quiet"]
 
+#: the cases each fuzz test ran, checked by the last test of the module
+CASES = {"configs": 0, "mesh files": 0, "run files": 0}
+
 values = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.integers(min_value=-(10**12), max_value=10**12),
@@ -65,6 +69,11 @@ def configs(draw):
     return doc
 
 
+def _left(d):
+    """What a folder holds, hidden files (checkpoints, temporaries) included."""
+    return sorted(p.name for p in Path(d).iterdir())
+
+
 def _refused(rc, err, *names):
     """Exit code 2, the command's error line (a multi-line message lists each bad key
     below it), the bad key or file named, no traceback."""
@@ -90,6 +99,7 @@ def tiny(tmp_path_factory):
 def test_generated_configs(doc, tmp_path_factory, capsys):
     import yaml
 
+    CASES["configs"] += 1
     d = tmp_path_factory.mktemp("cfg")
     path = d / "c.yaml"
     path.write_text(yaml.safe_dump(doc) if not isinstance(doc, str) else doc)
@@ -98,9 +108,10 @@ def test_generated_configs(doc, tmp_path_factory, capsys):
     except ConfigError:
         out = d / "mesh.nc"
         rc, err = _cdem(capsys, "mesh", "--config", path, "-o", out)
-        keys = [f"{s}.{k}" for s, sec in (doc.items() if isinstance(doc, dict) else []) for k in (sec or {})]
-        _refused(rc, err, str(path), "config", *keys, *(doc if isinstance(doc, dict) else []))
-        assert not out.exists()
+        sections = doc.items() if isinstance(doc, dict) else []
+        keys = [f"{s}.{k}" for s, sec in sections for k in (sec if isinstance(sec, dict) else {})]
+        _refused(rc, err, str(path), *keys, *(doc if isinstance(doc, dict) else []))
+        assert _left(d) == ["c.yaml"]  # no output, no temporary file
         return
     # accepted: the schema's types and ranges hold for every key given
     cfg = load_config(path)
@@ -164,13 +175,17 @@ def _write_damaged(d, source, damage):
         path.write_bytes(data)
     else:
         with xr.open_dataset(source) as ds:
-            edit(ds.load()).to_netcdf(path)
+            damaged = edit(ds.load())
+        for var in damaged.variables.values():  # the source file's chunking need not fit the damaged shapes
+            var.encoding.clear()
+        damaged.to_netcdf(path)
     return path
 
 
 @fuzz(200)
 @given(data=st.data())
 def test_damaged_mesh_files(data, tiny, tmp_path_factory, capsys):
+    CASES["mesh files"] += 1
     d = tmp_path_factory.mktemp("mesh")
     path = _write_damaged(d, tiny / "mesh.nc", data.draw(damaged_files(tiny / "mesh.nc")))
     out = d / "run.nc"
@@ -178,15 +193,16 @@ def test_damaged_mesh_files(data, tiny, tmp_path_factory, capsys):
     if rc == 0:
         assert out.exists()
     elif rc == 3:  # a mesh the damage left valid but bad enough to blow up, said so
-        assert "diverged" in err and not out.exists()
+        assert "diverged" in err and _left(d) == ["damaged.nc"]
     else:
-        _refused(rc, err, str(path), "mesh")
-        assert not out.exists()
+        _refused(rc, err, str(path))
+        assert _left(d) == ["damaged.nc"]  # no output, no checkpoint, no temporary file
 
 
 @fuzz(100)
 @given(data=st.data())
 def test_damaged_run_files(data, tiny, tmp_path_factory, capsys):
+    CASES["run files"] += 1
     d = tmp_path_factory.mktemp("run")
     path = _write_damaged(d, tiny / "run.nc", data.draw(damaged_files(tiny / "run.nc")))
     out = d / "fragments.nc"
@@ -194,5 +210,13 @@ def test_damaged_run_files(data, tiny, tmp_path_factory, capsys):
     if rc == 0:
         assert out.exists()
     else:
-        _refused(rc, err, str(path), "run")
-        assert not out.exists()
+        _refused(rc, err, str(path))
+        assert _left(d) == ["damaged.nc"]
+
+
+def test_the_fuzzing_ran_its_cases():
+    """The three fuzz tests above ran 1,000 generated inputs in all (hypothesis's
+    max_examples is an upper limit: this says they were not cut short)."""
+    if not all(CASES.values()):
+        pytest.skip(f"not every fuzz test of this module ran in this session: {CASES}")
+    assert CASES == {"configs": 700, "mesh files": 200, "run files": 100}, CASES
