@@ -1,7 +1,6 @@
 """Datasets a user can slice: the labelled ``xyz`` coordinate, the CF global attributes
 ``source``/``references``/``history``, and the ``ds.cdem`` accessor (cdem.accessor)."""
 
-import datetime
 import json
 import subprocess
 import sys
@@ -13,6 +12,7 @@ import xarray as xr
 import cdem
 from cdem.accessor import AccessorError
 from cdem.config import load_config
+from cdem.io import provenance_attrs
 from cdem.mesh import sphere_mesh
 from cdem.paper import PAPER_CITATION, PAPER_VALUES
 from cdem.post.fragments import fragments_from_run
@@ -47,16 +47,21 @@ def test_vectors_are_sliced_by_their_labelled_component(files):
 
 
 def test_every_file_carries_the_cf_global_attributes(files):
-    now = datetime.datetime.now(datetime.UTC)
     for kind, ds in files.items():
         assert ds.attrs["Conventions"].startswith("CF-"), kind
         assert f"cdem {cdem.__version__}" in ds.attrs["source"], kind
-        assert "Liu, Feng, Lin (2022)" in ds.attrs["references"], kind
-        stamp, _, what = ds.attrs["history"].partition(" ")
-        written = datetime.datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=datetime.UTC)
-        assert abs((now - written).total_seconds()) < 3600, (kind, stamp)  # when: this test's run
-        assert f"cdem {cdem.__version__}" in what and kind in what, (kind, what)
-    assert files["summary"].attrs["references"].startswith(PAPER_CITATION)
+        assert ds.attrs["references"].startswith(PAPER_CITATION) and "docs/MODEL.md" in ds.attrs["references"], kind
+        # written through the Python API here; by the command line it names the command
+        assert ds.attrs["history"] == f"cdem {cdem.__version__} wrote this {kind} file (the Python API)", kind
+    # no time stamp, no paths: the same inputs give the same file, byte for byte
+    assert provenance_attrs({"a": 1}, kind="run") == provenance_attrs({"a": 1}, kind="run")
+
+
+def test_the_command_line_names_itself_in_history(tmp_path):
+    mesh = tmp_path / "mesh.nc"
+    subprocess.run(["cdem", "mesh", "--set", "mesh.element_size=4e-3", "-o", str(mesh)], check=True)
+    history = xr.load_dataset(mesh).attrs["history"]
+    assert history == f"cdem {cdem.__version__} wrote this mesh file (cdem mesh)", history
 
 
 def test_the_accessor_reads_the_files_own_config_and_kind(files):
@@ -84,6 +89,9 @@ def test_energy_fractions_close_the_balance(files):
         assert float(final[e.name].sel(impact_velocity=VELOCITY)) == pytest.approx(float(fractions[e.name][-1]))
     with pytest.raises(AccessorError, match="'fragments'"):
         files["fragments"].cdem.energy_fractions()
+    with pytest.raises(AccessorError, match="initial_kinetic_energy"):
+        run.drop_vars("initial_kinetic_energy").cdem.energy_fractions()
+    assert "not one of them" in fractions["kinetic_energy_block"].attrs["comment"]
 
 
 def test_against_paper_puts_each_number_beside_the_papers(files):
@@ -95,11 +103,21 @@ def test_against_paper_puts_each_number_beside_the_papers(files):
         assert row[name] == float(files["summary"][name].sel(impact_velocity=VELOCITY))
         assert row[f"{name}_relative_difference"] == pytest.approx(row[name] / values[VELOCITY] - 1.0)
     assert table.loc[VELOCITY, "paper_behaviour"] == "pulverised"
+    # the paper's numbers come from cdem.paper: a summary rebuilt from records, without the
+    # paper_* variables, answers the same; a velocity the paper gives no number at, NaN
+    bare = files["summary"].drop_vars([n for n in files["summary"].data_vars if n.startswith("paper_")])
+    assert bare.cdem.against_paper().equals(table)
+    other = files["summary"].assign_coords(impact_velocity=[75.0]).cdem.against_paper()
+    assert np.isnan(other.loc[75.0, "paper_d50"]) and np.isnan(other.loc[75.0, "d50_relative_difference"])
+    assert other.loc[75.0, "paper_behaviour"] == "cracking, incomplete"
     with pytest.raises(AccessorError, match="'summary'"):
         files["run"].cdem.against_paper()
 
 
-def test_import_cdem_registers_the_accessor():
-    code = "import xarray as xr, cdem; print(xr.Dataset(attrs={'cdem_kind': 'run'}).cdem.kind)"
+def test_import_cdem_accessor_registers_the_accessor_and_import_cdem_stays_light():
+    code = "import xarray as xr, cdem.accessor; print(xr.Dataset(attrs={'cdem_kind': 'run'}).cdem.kind)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "run"
+    code = "import sys, cdem, cdem.cli; print(sorted({'xarray', 'pandas', 'jsonschema'} & set(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"  # the command line starts without them

@@ -81,7 +81,7 @@ def _refused(rc, err, *names):
     assert "Traceback" not in err, err
     lines = err.strip().splitlines()
     first = next(i for i, line in enumerate(lines) if ": error: " in line)
-    message = "\n".join(lines[first:])
+    message = "\n".join([lines[first].split(": error: ", 1)[1], *lines[first + 1 :]])  # not the command's name
     assert any(name in message for name in names), (names, message)
 
 
@@ -110,7 +110,12 @@ def test_generated_configs(doc, tmp_path_factory, capsys):
         rc, err = _cdem(capsys, "mesh", "--config", path, "-o", out)
         sections = doc.items() if isinstance(doc, dict) else []
         keys = [f"{s}.{k}" for s, sec in sections for k in (sec if isinstance(sec, dict) else {})]
-        _refused(rc, err, str(path), *keys, *(doc if isinstance(doc, dict) else []))
+        sections = [  # a section named in the message: one that is not a mapping, or not the schema's
+            s
+            for s, sec in (doc.items() if isinstance(doc, dict) else [])
+            if not isinstance(sec, dict) or s not in SCHEMA["properties"]
+        ]
+        _refused(rc, err, str(path), *keys, *sections)
         assert _left(d) == ["c.yaml"]  # no output, no temporary file
         return
     # accepted: the schema's types and ranges hold for every key given

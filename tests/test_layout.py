@@ -29,6 +29,7 @@ def test_every_vocabulary_is_the_schemas():
     assert set(FRAGMENT_RULES) == set(choices("numerics", "fragment_rule"))
     assert solver.DAMPING_FORMS == choices("numerics", "damping")
     assert solver.RATE_MEMORIES == choices("numerics", "strain_rate_memory")
+    assert solver.STRENGTH_ONSETS == choices("material", "strength_onset")
     sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     rule = next(a for a in sub.choices["fragments"]._actions if "--rule" in a.option_strings)
     assert tuple(rule.choices) == choices("numerics", "fragment_rule")

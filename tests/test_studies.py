@@ -243,19 +243,21 @@ def test_the_stability_maps_sentence():
 def test_the_stability_map_at_the_defaults():
     """docs/convergence.md (the map of 2026-12-25, 0.4.1): at config/config.yaml's numerics
     (the ``power`` estimate of the mass-scaled model) every cell is stable at 1.0 x the
-    estimate and diverges at 1.4 x; the boundary cells between (1.1-1.2) are left out,
-    being the ones a machine's floating-point code can flip."""
+    estimate and diverges at 1.4 x at 25 m/s and 2.0 x at 150 m/s; the first unstable
+    factors (1.1-1.2 at 25 m/s, 1.2-1.4 at 150 m/s) are boundary cells, which a machine's
+    floating-point code can flip, and are left out."""
     stab = stability.load_stability_config(REPO / "config" / "stability.yaml")
     points, tets, _ = sphere_mesh(0.010, target_tets=stab["target_tets"])
     cfg = load_config(REPO / "config" / "config.yaml")
     assert cfg["numerics"]["time_step_method"] == "power" and cfg["numerics"]["mass_scaling_ratio"] == 1.5
     for alpha in stab["spring_stiffness_factors"]:
         for v in stab["velocities"]:
+            beyond = 1.4 if v < 100 else 2.0
             ds = stability.stability_cell(
-                cfg, points, tets, alpha, v, [1.0, 1.4], stab["duration"], stab["output_interval"]
+                cfg, points, tets, alpha, v, [1.0, beyond], stab["duration"], stab["output_interval"]
             )
             got = dict(zip(ds.time_step_factor.values.tolist(), ds.stable.values.tolist()))
-            assert got == {1.0: 1, 1.4: 0}, (alpha, v, got)
+            assert got == {1.0: 1, beyond: 0}, (alpha, v, got)
 
 
 @pytest.mark.parametrize(

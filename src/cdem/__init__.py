@@ -7,5 +7,3 @@ try:
     __version__ = _version("cdem-impact")
 except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
-
-from cdem import accessor as _accessor  # noqa: E402, F401  (registers the xarray accessor ds.cdem)

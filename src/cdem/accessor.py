@@ -1,6 +1,9 @@
-"""``ds.cdem``: an xarray accessor for the datasets cdem writes (registered by ``import cdem``).
+"""``ds.cdem``: an xarray accessor for the datasets cdem writes.
 
-    import cdem  # noqa: F401  (registers the accessor)
+Registered by ``import cdem.accessor`` (and by :mod:`cdem.io`, which every reader of cdem
+files imports; ``import cdem`` alone stays light for the command line)::
+
+    import cdem.accessor  # noqa: F401  (registers ds.cdem)
     import xarray as xr
 
     run = xr.open_dataset("results/runs/v150.nc")
@@ -18,12 +21,13 @@ Post-processing only: nothing here changes what a run computes.
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import xarray as xr
 
 from cdem.errors import CdemError
-from cdem.paper import PAPER_VALUES
+from cdem.paper import PAPER_BEHAVIOUR, PAPER_VALUES
 from cdem.variables import ENERGY_LONG_NAMES, ENERGY_NAMES
 
 
@@ -46,7 +50,8 @@ class CdemAccessor:
 
     @property
     def version(self) -> str | None:
-        """The cdem version that wrote the file."""
+        """The cdem version of the file's code (for a fragments file, the run's; its
+        ``source`` names the version that derived it)."""
         return self._ds.attrs.get("cdem_version")
 
     @property
@@ -65,22 +70,28 @@ class CdemAccessor:
     def energy_fractions(self) -> xr.Dataset:
         """Every energy of the balance E0 = Σ terms + residual (MODEL.md §4) over E0.
 
-        For a run: the histories over ``time`` (the block kinetic energy of eq. 7 and the
-        residual included); for a summary: the final values over ``impact_velocity``.
-        Each variable keeps the energy's name, with units "1"."""
+        For a run: the histories over ``time``; for a summary: the final values over
+        ``impact_velocity``. Each variable keeps the energy's name, with units "1"; the
+        block kinetic energy of eq. 7 is reported beside the terms, not one of them (its
+        ``comment`` says so)."""
         self._require("run", "summary")
         ds = self._ds
         out = {}
+        names = (*ENERGY_NAMES, "energy_residual")
         if self.kind == "run":
-            e0 = float(ds["initial_kinetic_energy"])
-            for name in (*ENERGY_NAMES, "energy_residual"):
-                if name in ds:
-                    long_name = ENERGY_LONG_NAMES.get(name, ds[name].attrs.get("long_name", name))
-                    out[name] = (ds[name] / e0).assign_attrs(units="1", long_name=f"{long_name} / E0")
+            e0 = float(ds["initial_kinetic_energy"]) if "initial_kinetic_energy" in ds else math.nan
+            if not e0 > 0:
+                raise AccessorError(f"this run has no positive initial_kinetic_energy (E0 = {e0})")
+            sources = {name: ds[name] / e0 for name in names if name in ds}
         else:
-            for name in (*ENERGY_NAMES, "energy_residual"):
-                if f"{name}_fraction" in ds:
-                    out[name] = ds[f"{name}_fraction"].assign_attrs(units="1")
+            sources = {name: ds[f"{name}_fraction"] for name in names if f"{name}_fraction" in ds}
+        if not sources:
+            raise AccessorError(f"this {self.kind} dataset holds none of the energies {', '.join(names)}")
+        for name, values in sources.items():
+            long_name = ENERGY_LONG_NAMES.get(name, "energy residual E0 - sum of the terms")
+            out[name] = values.assign_attrs(units="1", long_name=f"{long_name} / E0")
+        if "kinetic_energy_block" in out:
+            out["kinetic_energy_block"].attrs["comment"] = "paper eq. 7: beside the balance terms, not one of them"
         return xr.Dataset(out, attrs={"comment": "energies over the initial kinetic energy E0"})
 
     def against_paper(self):
@@ -93,16 +104,20 @@ class CdemAccessor:
 
         self._require("summary")
         ds = self._ds
+        if "impact_velocity" not in ds.coords:
+            raise AccessorError("this summary has no impact_velocity coordinate")
+        velocities = np.asarray(ds["impact_velocity"].values, float)
         table = {}
-        for name in PAPER_VALUES:
+        for name, values in PAPER_VALUES.items():  # the paper's numbers from cdem.paper, not the file
             if name not in ds:
                 continue
             ours = np.asarray(ds[name].values, float)
-            theirs = np.asarray(ds[f"paper_{name}"].values, float)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                table[name], table[f"paper_{name}"] = ours, theirs
-                table[f"{name}_relative_difference"] = np.where(theirs != 0, ours / theirs - 1.0, np.nan)
-        if "paper_behaviour" in ds:
-            table["paper_behaviour"] = ds["paper_behaviour"].values
-        index = pd.Index(np.asarray(ds["impact_velocity"].values, float), name="impact velocity (m/s)")
-        return pd.DataFrame(table, index=index)
+            theirs = np.array([values.get(float(v), math.nan) for v in velocities])
+            table[name], table[f"paper_{name}"] = ours, theirs
+            table[f"{name}_relative_difference"] = ours / theirs - 1.0  # NaN where the paper gives none
+        if not table:
+            raise AccessorError(
+                f"this summary holds none of the quantities the paper reports ({', '.join(PAPER_VALUES)})"
+            )
+        table["paper_behaviour"] = [PAPER_BEHAVIOUR.get(float(v), "") for v in velocities]
+        return pd.DataFrame(table, index=pd.Index(velocities, name="impact velocity (m/s)"))

@@ -17,7 +17,6 @@ import math
 import os
 import sys
 
-from .config import choices
 from .errors import CdemError
 
 
@@ -234,6 +233,7 @@ def cmd_contacts(args):
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
+    from .config import choices
     from .studies import cli as studies_cli
 
     parser = argparse.ArgumentParser(prog="cdem", description="CDEM impact crushing of brittle particles")
@@ -356,6 +356,8 @@ def main(argv=None) -> int:
     from .sim.solver import SimulationDiverged
 
     args = build_parser().parse_args(argv)
+    sub = {"study": getattr(args, "study", None), "records": getattr(args, "records", None)}.get(args.command)
+    command = f"{args.command} {sub}" if isinstance(sub, str) else args.command  # e.g. "study keep"
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     try:
         args.func(args)
@@ -363,17 +365,17 @@ def main(argv=None) -> int:
         sys.stderr.close()
         return EXIT_OK
     except DifferenceFound as exc:  # a comparison found differences, named in the message
-        print(f"cdem {args.command}: {exc}", file=sys.stderr)
+        print(f"cdem {command}: {exc}", file=sys.stderr)
         return EXIT_DIFFERENT
     except CdemError as exc:  # bad input, named in the message
-        print(f"cdem {args.command}: error: {exc}", file=sys.stderr)
+        print(f"cdem {command}: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
     except SimulationDiverged as exc:
-        print(f"cdem {args.command}: error: {exc}", file=sys.stderr)
+        print(f"cdem {command}: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED
     except OSError as exc:  # unwritable output, permission denied, disk full...
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"cdem {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        print(f"cdem {command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_USER_ERROR
     return EXIT_OK
 

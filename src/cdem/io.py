@@ -154,13 +154,15 @@ def netcdf_attrs(attrs):
 
 
 def _writer() -> str:
-    """The command that is writing: ``cdem ARGS`` from the command line, else the Python API."""
-    import shlex
+    """The command that is writing (``cdem run``, ``cdem study keep``, ...), or "the Python
+    API" when cdem was not started by its command line.  Its arguments (paths) are left
+    out, so that the same run written twice is the same file, byte for byte."""
     import sys
 
     if sys.argv and Path(sys.argv[0]).name == "cdem":
-        return "cdem " + shlex.join(sys.argv[1:])
-    return "the Python API (cdem.api)"
+        words = [a for a in sys.argv[1:3] if not a.startswith("-")]
+        return " ".join(["cdem", *words[: 2 if words[:1] in (["study"], ["records"]) else 1]])
+    return "the Python API"
 
 
 def provenance_attrs(cfg=None, kind="run"):
@@ -169,24 +171,24 @@ def provenance_attrs(cfg=None, kind="run"):
 
     ``kind`` is the file's ``cdem_kind`` ("mesh", "run", "fragments", "summary", ...).
     ``config`` (canonical JSON) is included when ``cfg`` is given.  ``history`` is
-    "<UTC time> cdem <version> wrote this <kind> file (<command>)".  All values are
+    "cdem <version> wrote this <kind> file (<command>)", without a time stamp: runs are
+    deterministic, and a file written again from the same inputs by the same code is the
+    same file (the kept records are compared byte for byte).  All values are
     str/int/float.  Meshes should append ", UGRID-1.0" to ``Conventions``.
     """
-    import datetime
-
     from cdem.paper import PAPER_CITATION
 
-    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    commit = git_commit()
     attrs = {
         "Conventions": "CF-1.10",
         "cdem_kind": str(kind),
         "cdem_version": str(cdem.__version__),
-        "git_commit": git_commit(),
+        "git_commit": commit,
         "cdem_source_sha1": source_sha1(),
         "source": f"cdem {cdem.__version__} (cdem-impact: Continuum-Discontinuum Element Method "
-        f"impact crushing of brittle particles; git {git_commit()})",
+        f"impact crushing of brittle particles; git {commit})",
         "references": f"{PAPER_CITATION}; the model as implemented: docs/MODEL.md and docs/model_choices.md of cdem-impact",
-        "history": f"{stamp} cdem {cdem.__version__} wrote this {kind} file ({_writer()})",
+        "history": f"cdem {cdem.__version__} wrote this {kind} file ({_writer()})",
     }
     if cfg is not None:
         attrs["config"] = config_json(cfg)
@@ -270,3 +272,6 @@ def code_version(*parts) -> str:
         digest.update(p.relative_to(root).as_posix().encode() + b"\0")
         digest.update(p.read_bytes() + b"\0")
     return f"{cdem.__version__}+{digest.hexdigest()[:12]}"
+
+
+from cdem import accessor as _accessor  # noqa: E402, F401  (registers ds.cdem for every reader of cdem files)

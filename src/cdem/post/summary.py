@@ -265,6 +265,9 @@ def node_masses(ds):
     its ``added_mass_fraction``)."""
     if "node_mass" in ds.variables:
         return np.asarray(ds["node_mass"].values, float)
+    if "config" not in ds.attrs:
+        source = ds.encoding.get("source", "the run dataset")
+        raise SummaryInputError(f"{source}: neither node_mass nor a config (the density) to weigh the nodes by")
     density = float(json.loads(ds.attrs["config"])["material"]["density"])
     return np.tile(density * np.asarray(ds["tet_volume"].values, float) / 4.0, 4)
 
@@ -518,7 +521,6 @@ def build_summary(run_paths, fragment_paths):
     attrs.update(
         title="CDEM impact crushing of a brittle sphere: study summary"
         + (f", impact {angle:g} deg from the plane's normal" if angle != 0.0 else ""),
-        references=PAPER_CITATION,
         comment=(
             "Final values at the end of each run; energies normalised by the initial "
             "kinetic energy E0. paper_* variables: the values Liu et al. 2022 report "

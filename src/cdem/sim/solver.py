@@ -32,6 +32,7 @@ from .topology import Blocks, build_blocks
 #: numerics.damping's forms (the schema's enum)
 DAMPING_FORMS = choices("numerics", "damping")
 RATE_MEMORIES = choices("numerics", "strain_rate_memory")
+STRENGTH_ONSETS = choices("material", "strength_onset")
 
 #: fixed node chunks of the largest-speed reduction (kernels.chunk_max_speed2)
 CHUNKS = 256
@@ -69,8 +70,10 @@ class Simulation:
             b.spring_a, b.spring_b, b.spring_area, b.spring_length, self.k_normal, self.strength_factor
         )
         tuler_butcher = p.strength_onset == "tuler_butcher"
-        if p.strength_onset not in ("stress", "tuler_butcher"):
-            raise CdemError(f"material.strength_onset = {p.strength_onset!r}: must be stress or tuler_butcher")
+        if p.strength_onset not in STRENGTH_ONSETS:
+            raise CdemError(
+                f"material.strength_onset = {p.strength_onset!r}: must be one of {', '.join(STRENGTH_ONSETS)}"
+            )
         # eq. (5)'s rate from the state (a rate measure's pass), unless the spring's own current
         # rate is meant or the Tuler-Butcher onset replaces eq. (5)
         rate_from_state = not tuler_butcher and not (

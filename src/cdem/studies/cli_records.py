@@ -150,7 +150,7 @@ def cmd_study_record(args):
 
 
 def cmd_study_compare_records(args):
-    """Print the comparison of two records; exit 1 where their run's data differ."""
+    """Print the comparison of two records; exit 4 (cdem.errors.DifferenceFound) where their run's data differ."""
     import json
 
     from ..io import write_text_atomic
