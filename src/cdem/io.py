@@ -165,6 +165,20 @@ def _writer() -> str:
     return "the Python API"
 
 
+def cf_attrs(kind, commit):
+    """CF's global attributes of a ``kind`` file written by this code at git ``commit``:
+    ``Conventions``, ``source``, ``references`` and ``history`` (see :func:`provenance_attrs`)."""
+    from cdem.paper import PAPER_CITATION
+
+    return {
+        "Conventions": "CF-1.10",
+        "source": f"cdem {cdem.__version__} (cdem-impact: Continuum-Discontinuum Element Method "
+        f"impact crushing of brittle particles; git {commit})",
+        "references": f"{PAPER_CITATION}; the model as implemented: docs/MODEL.md and docs/model_choices.md of cdem-impact",
+        "history": f"cdem {cdem.__version__} wrote this {kind} file ({_writer()})",
+    }
+
+
 def provenance_attrs(cfg=None, kind="run"):
     """Global attributes identifying what wrote a file: kind, version, git commit, config,
     and CF's ``source``, ``references`` and ``history``.
@@ -176,19 +190,15 @@ def provenance_attrs(cfg=None, kind="run"):
     same file (the kept records are compared byte for byte).  All values are
     str/int/float.  Meshes should append ", UGRID-1.0" to ``Conventions``.
     """
-    from cdem.paper import PAPER_CITATION
-
     commit = git_commit()
+    cf = cf_attrs(kind, commit)
     attrs = {
-        "Conventions": "CF-1.10",
+        "Conventions": cf.pop("Conventions"),
         "cdem_kind": str(kind),
         "cdem_version": str(cdem.__version__),
         "git_commit": commit,
         "cdem_source_sha1": source_sha1(),
-        "source": f"cdem {cdem.__version__} (cdem-impact: Continuum-Discontinuum Element Method "
-        f"impact crushing of brittle particles; git {commit})",
-        "references": f"{PAPER_CITATION}; the model as implemented: docs/MODEL.md and docs/model_choices.md of cdem-impact",
-        "history": f"cdem {cdem.__version__} wrote this {kind} file ({_writer()})",
+        **cf,
     }
     if cfg is not None:
         attrs["config"] = config_json(cfg)

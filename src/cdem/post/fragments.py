@@ -40,6 +40,7 @@ from scipy.sparse.csgraph import connected_components
 
 from cdem.config import DEFAULTS
 from cdem.errors import CdemError
+from cdem.io import XYZ_COORDINATE, cf_attrs, git_commit
 from cdem.variables import QUANTITIES
 
 from .breakage import (  # noqa: F401  (re-exported: the fragments' breakage index and E_cs)
@@ -360,8 +361,6 @@ def fragments_dataset(labels, props, impact_velocity=None, attrs=None, rule=DEFA
         v["fragment_interior_spring_area"] = _q(frag, np.asarray(interior_area, float), "fragment_interior_spring_area")
     if impact_velocity is not None:
         v["impact_velocity"] = _q((), float(impact_velocity), "impact_velocity")
-    from cdem.io import XYZ_COORDINATE
-
     return xr.Dataset(v, coords={"xyz": XYZ_COORDINATE}, attrs={**dict(attrs or {}), "fragment_rule": rule})
 
 
@@ -482,10 +481,7 @@ def fragments_from_run(run_ds, rule=None):
     n_tets = a["tet_volume"].size
     labels = label_fragments(n_tets, a["face_tets"], a["spring_broken"], a["tet_volume"], rule=rule)
     props = run_fragment_properties(labels, a, density)
-    from cdem.io import provenance_attrs
-
-    cf = provenance_attrs(kind="fragments")  # CF's Conventions, source, references, history: this writer's
-    attrs = {k: cf[k] for k in ("Conventions", "source", "references", "history")}
+    attrs = cf_attrs("fragments", git_commit())  # CF's attributes: this writer's
     attrs.update(code_attrs(run_ds))  # the version, commit and sources of the run's code
     attrs["config"] = json.dumps(config, sort_keys=True)
     source = str(run_ds.encoding.get("source", ""))
